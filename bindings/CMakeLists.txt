@@ -1,0 +1,5 @@
+find_package(Python COMPONENTS Interpreter Development.Module REQUIRED)
+find_package(pybind11 CONFIG REQUIRED)
+pybind11_add_module(_core module.cpp)
+target_link_libraries(_core PRIVATE otmcore)
+install(TARGETS _core DESTINATION otmfrac)

@@ -1,0 +1,27 @@
+add_library(otmcore STATIC
+  src/lme.cpp
+  src/neighbours.cpp
+  src/material.cpp
+  src/rigid.cpp
+  src/erosion.cpp
+  src/solver.cpp
+)
+target_include_directories(otmcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(otmcore PUBLIC Eigen3::Eigen)
+set_target_properties(otmcore PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# -fno-math-errno lets GCC vectorise exp() through libmvec without changing any result bit.
+target_compile_options(otmcore PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -fno-math-errno -Wall -Wextra>)
+find_package(OpenMP)
+if(OpenMP_CXX_FOUND)
+  target_link_libraries(otmcore PUBLIC OpenMP::OpenMP_CXX)
+  target_compile_definitions(otmcore PUBLIC OTM_HAVE_OPENMP=1)
+endif()
+
+if(OTM_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_executable(otmcore_tests tests/test_lme.cpp tests/test_material.cpp tests/test_solver.cpp)
+  target_link_libraries(otmcore_tests PRIVATE otmcore GTest::gtest_main)
+  include(GoogleTest)
+  gtest_discover_tests(otmcore_tests)
+endif()
