@@ -1,0 +1,1 @@
+"""Analysis of otmfrac results: energy balance, Banthia fracture energy, crack speed, figures."""
