@@ -23,6 +23,9 @@ if(NOT Eigen3_FOUND)
   find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 endif()
 
+if(OTM_BUILD_TESTS)
+  enable_testing()
+endif()
 add_subdirectory(core)
 
 if(SKBUILD)
