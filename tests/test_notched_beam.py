@@ -1,0 +1,211 @@
+"""The gmsh discretisation of the notched beam: volumes, the slot, sizes, scaling and the cache."""
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("gmsh")
+
+from otmfrac.discretise.base import Discretisation  # noqa: E402
+from otmfrac.discretise.notched_beam import mesh_notched_beam  # noqa: E402
+
+# A short, stubby beam with a deep, wide-ish notch keeps every mesh here to a few thousand
+# tetrahedra while still exercising the slot, the grading and the notch tip.
+GEOMETRY = SimpleNamespace(length=0.24, depth=0.06, width=0.04, notch_depth=0.03, notch_width=0.004)
+GRADED = SimpleNamespace(h=0.008, h_far=0.016, refine_halfwidth=0.02)
+
+
+@pytest.fixture(scope="module")
+def graded(tmp_path_factory) -> Discretisation:
+    return mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path_factory.mktemp("mesh_cache"))
+
+
+def test_volumes_sum_to_box_minus_slot(graded):
+    # Compares the summed tetrahedron volumes with L B D - w a B. Every face of the solid is
+    # planar, so the tetrahedra tile it exactly and only round-off (~1e-16 per tet, a few
+    # thousand tets) separates the two: 1e-9 relative is far above that, far below any lost tet.
+    g = GEOMETRY
+    exact = g.length * g.width * g.depth - g.notch_width * g.notch_depth * g.width
+    assert np.all(graded.point_volume > 0.0)
+    assert graded.point_volume.sum() == pytest.approx(exact, rel=1e-9)
+    assert graded.info["volume"] == pytest.approx(exact, rel=1e-9)
+
+
+def test_centroids_inside_beam_and_outside_slot(graded):
+    # A centroid of a tetrahedron of the solid lies strictly inside the solid, so none may be in
+    # the slot or outside the outer box; no tolerance needed beyond strictness.
+    g = GEOMETRY
+    x, y, z = graded.point_x.T
+    assert np.all(np.abs(x) < g.length / 2)
+    assert np.all(np.abs(y) < g.width / 2)
+    assert np.all((z > 0.0) & (z < g.depth))
+    in_slot = (np.abs(x) < g.notch_width / 2) & (z < g.notch_depth)
+    assert not np.any(in_slot)
+
+
+def test_array_shapes_and_info(graded):
+    # The record must be self-consistent: counts in info match the arrays, cells index nodes,
+    # every node is used by some tetrahedron (N counts only mesh vertices of the tets).
+    d = graded
+    assert d.info["n_nodes"] == d.n_nodes and d.info["n_points"] == d.n_points
+    assert d.cells.shape == (d.n_points, 4)
+    assert np.array_equal(np.unique(d.cells), np.arange(d.n_nodes))
+    # positive orientation: the signed volume from the stored vertex order equals the volume
+    c = d.node_x[d.cells]
+    signed = np.einsum("ij,ij->i", np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), c[:, 3] - c[:, 0]) / 6
+    assert np.allclose(signed, d.point_volume, rtol=1e-12, atol=0)
+    # point_h is the mean of node_h over the four vertices, by definition
+    assert np.allclose(d.point_h, d.node_h[d.cells].mean(axis=1), rtol=1e-14)
+    # no sliver: a minSICN near zero would mean a flat tetrahedron; 0.1 is a common acceptance floor
+    assert d.info["quality_min"] > 0.1
+    assert 0.5 < d.info["quality_median"] <= 1.0
+
+
+def test_blocker_is_the_notch_rectangle(graded):
+    # The single blocker is the notch mid-plane rectangle, over the full width plus h each side.
+    g, h = GEOMETRY, GRADED.h
+    expected = [0, 0, g.notch_depth / 2, 0, g.width / 2 + h, 0, 0, 0, g.notch_depth / 2]
+    assert graded.blockers.shape == (1, 9)
+    assert np.allclose(graded.blockers[0], expected, rtol=0, atol=1e-15)
+
+
+def test_node_spacing_follows_the_size_field(graded):
+    # Compares the mean edge length at nodes near x = 0 with h and near the ends with h_far.
+    # Loose (30 %) because gmsh's target size is only a target: Delaunay edges scatter +-20 % about
+    # it, the optimiser shifts them, and the near-plane set is pulled down by the 4 mm slot,
+    # which forces short edges around the notch; what matters is that the grading is there.
+    g, m = GEOMETRY, GRADED
+    x = graded.node_x[:, 0]
+    far_from_slot = np.abs(x) > g.notch_width / 2 + m.h
+    near = (np.abs(x) < m.refine_halfwidth) & far_from_slot
+    ends = np.abs(x) > g.length / 2 - m.h_far
+    assert near.sum() > 50 and ends.sum() > 20
+    assert np.mean(graded.node_h[near]) == pytest.approx(m.h, rel=0.3)
+    assert np.mean(graded.node_h[ends]) == pytest.approx(m.h_far, rel=0.3)
+
+
+def test_no_tetrahedron_bridges_the_slot(graded):
+    # The notch is a gap: no tetrahedron edge may cross the plane x = 0 below the notch tip.
+    # For every edge whose ends lie on opposite sides of x = 0, interpolate z where it crosses;
+    # that z must not be below the tip (1e-12 m allows for round-off at the tip's own vertices).
+    a = GEOMETRY.notch_depth
+    pairs = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]
+    c = graded.node_x[graded.cells]
+    for i, j in pairs:
+        p, q = c[:, i], c[:, j]
+        crosses = p[:, 0] * q[:, 0] < 0.0
+        s = p[crosses, 0] / (p[crosses, 0] - q[crosses, 0])
+        z_cross = p[crosses, 2] + s * (q[crosses, 2] - p[crosses, 2])
+        assert np.all(z_cross >= a - 1e-12), f"edge ({i},{j}) crosses the slot at z = {z_cross.min()}"
+
+
+def test_counts_scale_like_h_cubed(tmp_path):
+    # Uniform meshes (h_far = h) at h and h/2: in 3D the number of nodes and of tetrahedra per
+    # unit volume grows like h^-3. Counted over the whole body the exponent comes out near 2.3-2.7
+    # at these coarse sizes, because surface vertices (a share that grows like h^-2) are a large
+    # part of the total; so the counts are taken in an interior block at least 2 coarse spacings
+    # from every face, where only the volume term is left. The band 2.5..3.5 is rough because the
+    # coarse block holds only ~100 nodes (counting noise ~10 %, i.e. +-0.15 on the exponent).
+    geometry = SimpleNamespace(length=0.1, depth=0.08, width=0.08, notch_depth=0.02, notch_width=0.01)
+    h_coarse = 0.008
+    margin = 2 * h_coarse
+
+    def interior(x):
+        return ((np.abs(x[:, 0]) < geometry.length / 2 - margin) & (np.abs(x[:, 1]) < geometry.width / 2 - margin)
+                & (x[:, 2] > geometry.notch_depth + margin) & (x[:, 2] < geometry.depth - margin))
+
+    counts = []
+    for h in (h_coarse, h_coarse / 2):
+        d = mesh_notched_beam(geometry, SimpleNamespace(h=h, h_far=h, refine_halfwidth=0.0), cache_dir=tmp_path)
+        counts.append((interior(d.node_x).sum(), interior(d.point_x).sum()))
+        assert d.n_points > 3 * d.n_nodes  # tetrahedral meshes carry ~4-5.5 tets per vertex
+    for what, coarse, fine in zip(("nodes", "points"), *counts):
+        exponent = np.log(fine / coarse) / np.log(2.0)
+        assert 2.5 < exponent < 3.5, (what, coarse, fine, exponent)
+
+
+def test_cache_hit_returns_identical_arrays(tmp_path):
+    # A second call with equal parameters must come from the cache (flag set, gmsh not needed)
+    # and give bit-identical arrays; a different parameter must miss.
+    first = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path)
+    second = mesh_notched_beam(GEOMETRY, SimpleNamespace(**vars(GRADED)), cache_dir=tmp_path)
+    assert first.info["cache_hit"] is False and second.info["cache_hit"] is True
+    for name in ("node_x", "node_h", "point_x", "point_volume", "point_h", "cells", "blockers"):
+        assert np.array_equal(getattr(first, name), getattr(second, name)), name
+    assert len(list(tmp_path.glob("*.npz"))) == 1
+    assert not list(tmp_path.glob("*.tmp*"))  # the atomic write left no temporary behind
+
+    other = mesh_notched_beam(GEOMETRY, SimpleNamespace(h=0.008, h_far=0.016, refine_halfwidth=0.03),
+                              cache_dir=tmp_path)
+    assert other.info["cache_hit"] is False
+
+
+def test_corrupt_cache_is_regenerated(tmp_path):
+    # A truncated cache file must not be trusted: the mesher regenerates it and overwrites it.
+    first = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path)
+    (path,) = tmp_path.glob("*.npz")
+    path.write_bytes(path.read_bytes()[:1000])
+    again = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path)
+    assert again.info["cache_hit"] is False
+    assert np.array_equal(first.cells, again.cells)
+    assert mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path).info["cache_hit"] is True
+
+
+def test_cache_dir_from_environment(tmp_path, monkeypatch):
+    # Without cache_dir the mesher uses $OTMFRAC_CACHE.
+    monkeypatch.setenv("OTMFRAC_CACHE", str(tmp_path / "env_cache"))
+    d = mesh_notched_beam(GEOMETRY, GRADED)
+    assert d.info["cache_file"].startswith(str(tmp_path / "env_cache"))
+    assert len(list((tmp_path / "env_cache").glob("*.npz"))) == 1
+
+
+@pytest.mark.parametrize("group, key, value, expected", [
+    ("geometry", "notch_depth", 0.06, "notch_depth"),
+    ("geometry", "notch_depth", 0.07, "notch_depth"),
+    ("geometry", "notch_width", 0.0, "notch_width"),
+    ("geometry", "notch_width", -0.001, "notch_width"),
+    ("geometry", "notch_width", 0.24, "notch_width"),
+    ("geometry", "length", float("nan"), "length"),
+    ("mesh", "h", 0.0, "mesh.h"),
+    ("mesh", "h", -0.01, "mesh.h"),
+    ("mesh", "h_far", 0.004, "mesh.h_far"),
+    ("mesh", "refine_halfwidth", -0.01, "refine_halfwidth"),
+    ("mesh", "h", "fine", "mesh.h"),
+])
+def test_invalid_parameters_name_key_and_value(tmp_path, group, key, value, expected):
+    # Each bad value must be refused before gmsh runs, naming the parameter and echoing the value.
+    geometry = SimpleNamespace(**vars(GEOMETRY))
+    mesh = SimpleNamespace(**vars(GRADED))
+    setattr(geometry if group == "geometry" else mesh, key, value)
+    with pytest.raises(ValueError) as err:
+        mesh_notched_beam(geometry, mesh, cache_dir=tmp_path)
+    assert expected in str(err.value) and repr(value) in str(err.value)
+    assert not list(tmp_path.iterdir())
+
+
+def test_missing_attribute_is_named(tmp_path):
+    geometry = SimpleNamespace(length=0.24, depth=0.06, width=0.04, notch_depth=0.03)
+    with pytest.raises(ValueError, match="notch_width"):
+        mesh_notched_beam(geometry, GRADED, cache_dir=tmp_path)
+
+
+def test_pydantic_models_work(tmp_path):
+    # Any attribute-bearing object is accepted; pydantic models are what scene.py hands over.
+    pydantic = pytest.importorskip("pydantic")
+
+    class Geometry(pydantic.BaseModel):
+        length: float
+        depth: float
+        width: float
+        notch_depth: float
+        notch_width: float
+
+    class Mesh(pydantic.BaseModel):
+        h: float
+        h_far: float
+        refine_halfwidth: float
+
+    d = mesh_notched_beam(Geometry(**vars(GEOMETRY)), Mesh(**vars(GRADED)), cache_dir=tmp_path)
+    assert d.n_points > 0 and d.info["cache_hit"] is False
