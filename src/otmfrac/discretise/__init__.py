@@ -1,0 +1,49 @@
+"""Turning a scene body into nodes and material points (see base.Discretisation)."""
+from __future__ import annotations
+
+from typing import Any, Iterable
+
+import numpy as np
+
+from ..errors import SceneError
+from .base import Discretisation
+from .box import discretise_box
+
+__all__ = ["Discretisation", "discretise", "discretise_box", "fixed_flags"]
+
+_COMPONENT_BITS = {"x": 1, "y": 2, "z": 4}
+
+
+def discretise(body: Any, cache_dir: Any = None) -> Discretisation:
+    """The discretisation of a scene Body, chosen by its geometry type."""
+    kind = getattr(body.geometry, "type", None)
+    if kind == "box":
+        return discretise_box(body.geometry, body.mesh)
+    if kind == "notched_beam":
+        from .notched_beam import mesh_notched_beam  # gmsh is heavy: only load it when needed
+        return mesh_notched_beam(body.geometry, body.mesh, cache_dir=cache_dir)
+    raise SceneError(f"geometry.type: got {kind!r}; expected 'box' or 'notched_beam'")
+
+
+def fixed_flags(node_x: np.ndarray, fixed: Iterable[Any], key: str = "fixed") -> np.ndarray:
+    """Per-node held components as bits (bit0 x, bit1 y, bit2 z) from boxes with min, max, components.
+
+    A node on a box's face counts as inside (so a box of zero thickness selects a plane of nodes).
+    A box that holds no node is an error: it is almost always a typo in the coordinates.
+    """
+    node_x = np.asarray(node_x, dtype=float).reshape(-1, 3)
+    flags = np.zeros(len(node_x), dtype=np.uint8)
+    for i, box in enumerate(fixed):
+        lo = np.asarray(box.min, dtype=float)
+        hi = np.asarray(box.max, dtype=float)
+        # a relative slack of 1e-9 of the box span absorbs lattice rounding at the faces
+        slack = 1e-9 * max(float(np.max(np.abs(np.concatenate([lo, hi])))), 1e-12)
+        inside = np.all((node_x >= lo - slack) & (node_x <= hi + slack), axis=1)
+        if not inside.any():
+            raise SceneError(f"{key}[{i}]: the box min {list(lo)}, max {list(hi)} holds no node; "
+                             f"expected a box containing at least one node of the body")
+        bits = 0
+        for component in box.components:
+            bits |= _COMPONENT_BITS[component]
+        flags[inside] |= np.uint8(bits)
+    return flags
