@@ -1,0 +1,17 @@
+# The default study: the UCLM drop-weight test on a notched HSC beam at the three drop-weight
+# impact speeds of Zhang et al. (Int. J. Impact Eng. 37:359, 2010), at two coarse
+# discretisations, so that the whole study fits in about 15 minutes on 2 cores.
+# `snakemake -j2` at the repository root runs it; results go to results/default/.
+name: default
+description: drop-weight HSC beam, 2 coarse discretisations x 3 impact speeds
+scene: experiments/scenes/drop_weight_hsc.yaml
+set:
+  # Coarse far from the notch; h is swept (finer near the notch plane).
+  bodies.beam.mesh.h_far: 0.02
+sweep:
+  bodies.beam.mesh.h: [0.012, 0.009]   # m, nodal spacing near the notch plane
+  impact_speed: [0.881, 1.76, 2.64]    # m/s
+derived:
+  impact_speed: {key: rigid.hammer.velocity, template: [0, 0, "-{value}"], units: m/s}
+threads: 1
+banthia: true
