@@ -1,2 +1,325 @@
+// Thin pybind11 layer over the otm kernel: converts arrays, releases the GIL while stepping, calls a
+// Python progress callback every N steps (which is where Ctrl-C is honoured). Defaults live in Python.
+#include <pybind11/eigen.h>
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
-PYBIND11_MODULE(_core, m) { m.doc() = "otmfrac kernel"; }
+#include <pybind11/stl.h>
+
+#include <sstream>
+
+#ifdef OTM_HAVE_OPENMP
+#include <omp.h>
+#endif
+
+#include "otm/solver.hpp"
+
+namespace py = pybind11;
+using otm::Simulation;
+
+namespace {
+
+template <class T>
+using CArray = py::array_t<T, py::array::c_style | py::array::forcecast>;
+
+template <class T>
+const T* checked(const CArray<T>& a, py::ssize_t rows, py::ssize_t cols, const char* name) {
+  const py::ssize_t want = rows * cols;
+  if (a.size() != want) {
+    std::ostringstream msg;
+    msg << name << ": expected " << rows << " x " << cols << " values, got " << a.size();
+    throw py::value_error(msg.str());
+  }
+  return a.data();
+}
+
+// A NumPy view of kernel memory that keeps the Simulation alive.
+template <class T>
+py::array view(py::object owner, T* data, std::vector<py::ssize_t> shape) {
+  return py::array_t<T>(shape, data, owner);
+}
+
+std::string describe(const otm::Instability& e) {
+  std::ostringstream msg;
+  msg << "step " << e.step << ", t = " << e.time << " s: " << e.cause;
+  if (e.point >= 0)
+    msg << " at point " << e.point << " (" << e.where[0] << ", " << e.where[1] << ", " << e.where[2] << ")";
+  return msg.str();
+}
+
+py::object instability_type;
+
+[[noreturn]] void raise_instability(const otm::Instability& e) {
+  py::object exc = instability_type(describe(e));
+  exc.attr("step") = e.step;
+  exc.attr("time") = e.time;
+  exc.attr("cause") = e.cause;
+  exc.attr("point") = e.point;
+  exc.attr("where") = py::make_tuple(e.where[0], e.where[1], e.where[2]);
+  PyErr_SetObject(instability_type.ptr(), exc.ptr());
+  throw py::error_already_set();
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "otmfrac kernel: OTM with local max-ent shape functions, eigen-erosion, rigid contact";
+
+  instability_type = py::reinterpret_borrow<py::object>(
+      PyErr_NewException("otmfrac._core.InstabilityError", PyExc_RuntimeError, nullptr));
+  m.attr("InstabilityError") = instability_type;
+  m.attr("has_openmp") =
+#ifdef OTM_HAVE_OPENMP
+      true;
+#else
+      false;
+#endif
+
+  m.def("set_num_threads", [](int n) {
+#ifdef OTM_HAVE_OPENMP
+    if (n > 0) omp_set_num_threads(n);
+#else
+    (void)n;
+#endif
+  });
+  m.def("get_max_threads", []() {
+#ifdef OTM_HAVE_OPENMP
+    return omp_get_max_threads();
+#else
+    return 1;
+#endif
+  });
+
+  py::class_<otm::Material>(m, "Material")
+      .def(py::init([](double density, double E, double nu, bool fracture, double gc, double eps, double c) {
+             otm::Material mat;
+             mat.density = density;
+             mat.youngs_modulus = E;
+             mat.poisson_ratio = nu;
+             mat.fracture = fracture;
+             mat.fracture_energy = gc;
+             mat.epsilon = eps;
+             mat.erosion_constant = c;
+             return mat;
+           }),
+           py::arg("density"), py::arg("youngs_modulus"), py::arg("poisson_ratio"), py::arg("fracture") = false,
+           py::arg("fracture_energy") = 0.0, py::arg("epsilon") = 0.0, py::arg("erosion_constant") = 1.0)
+      .def_readonly("density", &otm::Material::density)
+      .def_readonly("youngs_modulus", &otm::Material::youngs_modulus)
+      .def_readonly("poisson_ratio", &otm::Material::poisson_ratio)
+      .def("p_wave_modulus", &otm::Material::p_wave_modulus);
+
+  py::class_<otm::RigidBody>(m, "RigidBody")
+      .def(py::init([](std::string name, std::string kind, Eigen::Vector3d point, Eigen::Vector3d direction,
+                       double radius, double length, double mass, Eigen::Vector3d velocity) {
+             otm::RigidBody b;
+             b.name = std::move(name);
+             if (kind == "plane") b.shape = otm::RigidShape::plane;
+             else if (kind == "cylinder") b.shape = otm::RigidShape::cylinder;
+             else throw py::value_error("RigidBody kind: expected 'plane' or 'cylinder', got '" + kind + "'");
+             if (direction.norm() == 0.0) throw py::value_error("RigidBody direction: must be non-zero");
+             b.point = point;
+             b.direction = direction.normalized();
+             b.radius = radius;
+             b.length = length;
+             b.mass = mass;
+             b.velocity = velocity;
+             return b;
+           }),
+           py::arg("name"), py::arg("kind"), py::arg("point"), py::arg("direction"), py::arg("radius") = 0.0,
+           py::arg("length") = 0.0, py::arg("mass") = 0.0, py::arg("velocity") = Eigen::Vector3d::Zero())
+      .def_readonly("name", &otm::RigidBody::name)
+      .def_readonly("mass", &otm::RigidBody::mass)
+      .def("penetration", [](const otm::RigidBody& b, Eigen::Vector3d x) {
+        Eigen::Vector3d n;
+        double d = b.penetration(x, n);
+        return py::make_tuple(d, n);
+      });
+
+  py::class_<Simulation>(m, "Simulation")
+      .def(py::init([](CArray<double> node_x, CArray<double> node_h, CArray<double> point_x,
+                       CArray<double> point_volume, CArray<double> point_h, CArray<int> point_material,
+                       std::vector<otm::Material> materials, double gamma, double support_tolerance, double cfl,
+                       double contact_penalty, double energy_tolerance, double skin_fraction) {
+             const py::ssize_t n = node_h.size(), mp = point_volume.size();
+             otm::SolverSettings s;
+             s.lme.gamma = gamma;
+             s.lme.support_tolerance = support_tolerance;
+             s.cfl = cfl;
+             s.contact_penalty = contact_penalty;
+             s.energy_tolerance = energy_tolerance;
+             s.skin_fraction = skin_fraction;
+             const int* mat = checked(point_material, mp, 1, "point_material");
+             for (py::ssize_t p = 0; p < mp; ++p)
+               if (mat[p] < 0 || mat[p] >= static_cast<int>(materials.size()))
+                 throw py::value_error("point_material: index out of range of materials");
+             return new Simulation(checked(node_x, n, 3, "node_x"), node_h.data(), static_cast<int>(n),
+                                   checked(point_x, mp, 3, "point_x"), point_volume.data(),
+                                   checked(point_h, mp, 1, "point_h"), mat, static_cast<int>(mp),
+                                   std::move(materials), s);
+           }),
+           py::arg("node_x"), py::arg("node_h"), py::arg("point_x"), py::arg("point_volume"), py::arg("point_h"),
+           py::arg("point_material"), py::arg("materials"), py::arg("gamma"), py::arg("support_tolerance"),
+           py::arg("cfl"), py::arg("contact_penalty"), py::arg("energy_tolerance"), py::arg("skin_fraction"))
+      .def("set_node_velocity",
+           [](Simulation& s, CArray<double> v) { s.set_node_velocity(checked(v, s.n_nodes(), 3, "velocity")); })
+      .def("set_fixed", [](Simulation& s, CArray<std::uint8_t> f) { s.set_fixed(checked(f, s.n_nodes(), 1, "fixed")); })
+      .def("set_gravity", &Simulation::set_gravity)
+      .def("add_rigid", &Simulation::add_rigid)
+      .def("set_blockers",
+           [](Simulation& s, CArray<double> rects) {
+             const py::ssize_t k = rects.size() / 9;
+             const double* r = checked(rects, k, 9, "blockers");
+             std::vector<otm::Rect> out(k);
+             for (py::ssize_t i = 0; i < k; ++i)
+               for (int d = 0; d < 3; ++d) {
+                 out[i].centre[d] = r[9 * i + d];
+                 out[i].half_edge1[d] = r[9 * i + 3 + d];
+                 out[i].half_edge2[d] = r[9 * i + 6 + d];
+               }
+             s.set_blockers(std::move(out));
+           })
+      .def("set_fracture_region", &Simulation::set_fracture_region)
+      .def("add_tracer", &Simulation::add_tracer)
+      .def("initialise",
+           [](Simulation& s) {
+             otm::Instability e;
+             bool ok;
+             {
+               py::gil_scoped_release release;
+               ok = s.initialise(e);
+             }
+             if (!ok) raise_instability(e);
+           })
+      .def(
+          "advance",
+          [](Simulation& s, double t_target, py::object callback, int every) {
+            otm::Instability e;
+            bool ok;
+            bool interrupted = false;
+            std::function<bool()> progress;
+            if (!callback.is_none()) {
+              progress = [&]() {
+                py::gil_scoped_acquire acquire;
+                if (PyErr_CheckSignals() != 0) {
+                  interrupted = true;
+                  return false;
+                }
+                try {
+                  py::object r = callback();
+                  if (!r.is_none() && !r.cast<bool>()) return false;
+                } catch (py::error_already_set&) {
+                  interrupted = true;
+                  return false;
+                }
+                return true;
+              };
+            }
+            {
+              py::gil_scoped_release release;
+              ok = s.advance(t_target, progress, every, e);
+            }
+            if (interrupted) throw py::error_already_set();
+            if (!ok) raise_instability(e);
+          },
+          py::arg("t_target"), py::arg("callback") = py::none(), py::arg("callback_every") = 50)
+      .def_property_readonly("time", &Simulation::time)
+      .def_property_readonly("step", &Simulation::step)
+      .def_property_readonly("dt", &Simulation::dt)
+      .def_property_readonly("dt_next", &Simulation::dt_next)
+      .def_property_readonly("dt_min", &Simulation::dt_min)
+      .def_property_readonly("dt_max", &Simulation::dt_max)
+      .def_property_readonly("n_nodes", &Simulation::n_nodes)
+      .def_property_readonly("n_points", &Simulation::n_points)
+      .def_property_readonly("n_tracers", &Simulation::n_tracers)
+      .def_property_readonly("n_failed", &Simulation::n_failed)
+      .def_property_readonly("newton_mean", &Simulation::newton_mean)
+      .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)
+      .def("mean_support_size", &Simulation::mean_support_size)
+      .def("energy_residual", &Simulation::energy_residual)
+      .def("energies",
+           [](const Simulation& s) {
+             const otm::Energies e = s.energies();
+             py::dict d;
+             d["kinetic"] = e.kinetic;
+             d["rigid_kinetic"] = e.rigid_kinetic;
+             d["strain"] = e.strain;
+             d["contact"] = e.contact;
+             d["fracture"] = e.fracture;
+             d["external_work"] = e.external_work;
+             return d;
+           })
+      .def("take_impulses",
+           [](Simulation& s) {
+             std::vector<double> v = s.take_impulses();
+             py::array_t<double> out({static_cast<py::ssize_t>(s.n_rigid()), py::ssize_t(3)});
+             std::copy(v.begin(), v.end(), out.mutable_data());
+             return out;
+           })
+      .def("rigid_position",
+           [](const Simulation& s) {
+             py::array_t<double> out({static_cast<py::ssize_t>(s.n_rigid()), py::ssize_t(3)});
+             for (int r = 0; r < s.n_rigid(); ++r)
+               for (int d = 0; d < 3; ++d) out.mutable_at(r, d) = s.rigid_position()[r][d];
+             return out;
+           })
+      .def("rigid_velocity",
+           [](const Simulation& s) {
+             py::array_t<double> out({static_cast<py::ssize_t>(s.n_rigid()), py::ssize_t(3)});
+             for (int r = 0; r < s.n_rigid(); ++r)
+               for (int d = 0; d < 3; ++d) out.mutable_at(r, d) = s.rigid()[r].velocity[d];
+             return out;
+           })
+      .def("timers",
+           [](const Simulation& s) {
+             py::dict d;
+             auto t = s.timers();
+             for (int i = 0; i < otm::n_phases; ++i) d[otm::phase_names[i]] = t[i];
+             return d;
+           })
+      .def_property_readonly("node_x", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return view(o, s.node_x(), {s.n_nodes(), 3});
+      })
+      .def_property_readonly("node_v", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return view(o, s.node_v(), {s.n_nodes(), 3});
+      })
+      .def_property_readonly("point_x", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return view(o, s.point_x(), {s.n_points(), 3});
+      })
+      .def_property_readonly("point_F", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return view(o, s.point_F(), {s.n_points(), 9});
+      })
+      .def_property_readonly("point_failed", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return view(o, s.point_failed(), {s.n_points()});
+      })
+      .def_property_readonly("point_volume", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return view(o, s.point_volume(), {s.n_points()});
+      })
+      .def("tracer_x", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return py::array_t<double>({s.n_tracers(), 3}, s.point_x() + 3 * s.n_points()).attr("copy")();
+      })
+      .def("tracer_F", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return py::array_t<double>({s.n_tracers(), 9}, s.point_F() + 9 * s.n_points()).attr("copy")();
+      })
+      .def("point_velocity",
+           [](const Simulation& s) {
+             std::vector<double> all(3 * (s.n_points() + s.n_tracers()));
+             s.point_velocity(all.data());
+             py::array_t<double> out({s.n_points(), 3});
+             std::copy(all.begin(), all.begin() + 3 * s.n_points(), out.mutable_data());
+             return out;
+           })
+      .def("point_stress",
+           [](const Simulation& s) { return py::array_t<double>({s.n_points(), 9}, s.point_stress()); })
+      .def("point_energy_density", [](const Simulation& s) {
+        return py::array_t<double>({s.n_points()}, s.point_energy_density());
+      });
+}

@@ -1,1 +1,64 @@
-// placeholder
+#include "otm/erosion.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace otm {
+
+void EigenErosion::configure(std::vector<int> candidates, std::vector<double> epsilon,
+                             std::vector<double> constant, std::vector<double> critical) {
+  candidates_ = std::move(candidates);
+  epsilon_ = std::move(epsilon);
+  constant_ = std::move(constant);
+  critical_ = std::move(critical);
+  max_epsilon_ = 0.0;
+  for (double e : epsilon_) max_epsilon_ = std::max(max_epsilon_, e);
+  xc_.resize(3 * candidates_.size());
+  decide_.resize(candidates_.size());
+}
+
+void EigenErosion::evaluate(const double* point_x, const double* point_mass, const double* tensile_energy,
+                            const std::int8_t* failed, std::vector<int>& newly_failed) {
+  const int n = static_cast<int>(candidates_.size());
+  if (n == 0) return;
+  // Cheap exit: no neighbourhood average can exceed the largest energy present.
+  double w_max = 0.0, ratio_bound = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const int p = candidates_[i];
+    if (!failed[p]) w_max = std::max(w_max, tensile_energy[p]);
+  }
+  for (int i = 0; i < n; ++i) ratio_bound = std::max(ratio_bound, constant_[i] * epsilon_[i] * w_max / critical_[i]);
+  max_ratio_ = 0.0;
+  if (ratio_bound < 1.0) {
+    max_ratio_ = ratio_bound;  // an upper bound only
+    return;
+  }
+  for (int i = 0; i < n; ++i)
+    for (int d = 0; d < 3; ++d) xc_[3 * i + d] = point_x[3 * candidates_[i] + d];
+  grid_.build(xc_.data(), n, max_epsilon_);
+  double max_ratio = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : max_ratio)
+#endif
+  for (int i = 0; i < n; ++i) {
+    decide_[i] = 0;
+    const int p = candidates_[i];
+    if (failed[p]) continue;
+    double mass = 0.0, weighted = 0.0;
+    const double eps = epsilon_[i];
+    grid_.for_each_within(&xc_[3 * i], eps, [&](int j, double) {
+      const int q = candidates_[j];
+      mass += point_mass[q];
+      if (!failed[q]) weighted += point_mass[q] * tensile_energy[q];
+    });
+    const double release_rate = constant_[i] * eps * weighted / mass;
+    const double ratio = release_rate / critical_[i];
+    max_ratio = std::max(max_ratio, ratio);
+    if (ratio >= 1.0) decide_[i] = 1;
+  }
+  max_ratio_ = max_ratio;
+  for (int i = 0; i < n; ++i)
+    if (decide_[i]) newly_failed.push_back(candidates_[i]);
+}
+
+}  // namespace otm

@@ -1,1 +1,28 @@
-// placeholder
+#include "otm/rigid.hpp"
+
+#include <cmath>
+
+namespace otm {
+
+double RigidBody::penetration(const Eigen::Vector3d& x, Eigen::Vector3d& normal) const {
+  if (shape == RigidShape::plane) {
+    normal = direction;
+    return -(x - point).dot(direction);
+  }
+  const Eigen::Vector3d d = x - point;
+  const double s = d.dot(direction);
+  const Eigen::Vector3d radial = d - s * direction;
+  const double r = radial.norm();
+  const double depth_radial = radius - r;
+  const double depth_axial = 0.5 * length - std::abs(s);
+  if (depth_radial <= 0.0 || depth_axial <= 0.0) return -1.0;
+  // Push out through the nearer surface: the mantle or an end cap.
+  if (depth_radial <= depth_axial && r > 0.0) {
+    normal = radial / r;
+    return depth_radial;
+  }
+  normal = (s >= 0.0 ? 1.0 : -1.0) * direction;
+  return depth_axial;
+}
+
+}  // namespace otm

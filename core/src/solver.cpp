@@ -1,1 +1,625 @@
-// placeholder
+// The OTM explicit update of Li, Habbal & Ortiz (2010), with the seed paper's equations:
+//   (1)-(6)  local max-ent shape functions and their gradients, recomputed on every new configuration;
+//   (7)      mass lumped from the material points: m_a = sum_p m_p N_a(x_p);
+//   (8)      the incremental map phi_{k->k+1}(x) = sum_a x_{a,k+1} N_{a,k}(x), which moves the points
+//            and gives the incremental deformation gradient from the OLD configuration's shape functions;
+//   (9)      eigen-erosion (erosion.cpp).
+// Time integration is the discrete Euler-Lagrange equation of the OTM action with lumped mass:
+//   l_a <- l_a + (dt_k + dt_{k+1})/2 f_{a,k},  x_{a,k+1} = x_{a,k} + dt_{k+1} l_a / m_{a,k},
+// where l_a is the nodal linear momentum carried from step to step (so sum_a l_a changes exactly by the
+// impulse of the external forces: momentum is conserved to round-off). dt_0 = 0 makes the first step a
+// Taylor step from the initial velocity.
+#include "otm/solver.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <sstream>
+
+namespace otm {
+
+const char* const phase_names[n_phases] = {"search", "shape_functions", "gather", "stress",
+                                           "scatter", "update", "contact", "erosion"};
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct PhaseTimer {
+  std::array<double, n_phases>& acc;
+  Phase phase;
+  Clock::time_point start = Clock::now();
+  ~PhaseTimer() { acc[phase] += std::chrono::duration<double>(Clock::now() - start).count(); }
+};
+
+inline Eigen::Map<const Eigen::Vector3d> vec3(const double* p) { return Eigen::Map<const Eigen::Vector3d>(p); }
+inline Eigen::Map<Eigen::Vector3d> vec3(double* p) { return Eigen::Map<Eigen::Vector3d>(p); }
+inline Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(double* p) {
+  return Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(p);
+}
+inline Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(const double* p) {
+  return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(p);
+}
+
+}  // namespace
+
+double Energies::largest() const {
+  return std::max({std::abs(kinetic), std::abs(rigid_kinetic), std::abs(strain), std::abs(contact),
+                   std::abs(fracture), std::abs(external_work)});
+}
+
+Simulation::Simulation(const double* node_x, const double* node_h, int n_nodes, const double* point_x,
+                       const double* point_volume, const double* point_h, const int* point_material,
+                       int n_points, std::vector<Material> materials, SolverSettings settings)
+    : n_nodes_(n_nodes), n_points_(n_points), materials_(std::move(materials)), settings_(settings) {
+  nX0_.assign(node_x, node_x + 3 * n_nodes);
+  nh_.assign(node_h, node_h + n_nodes);
+  pX0_.assign(point_x, point_x + 3 * n_points);
+  pV0_.assign(point_volume, point_volume + n_points);
+  ph_.assign(point_h, point_h + n_points);
+  pmat_.assign(point_material, point_material + n_points);
+  nv_.assign(3 * n_nodes, 0.0);
+  fixed_.assign(n_nodes, 0);
+}
+
+void Simulation::set_node_velocity(const double* v) { nv_.assign(v, v + 3 * n_nodes_); }
+
+void Simulation::set_fixed(const std::uint8_t* flags) { fixed_.assign(flags, flags + n_nodes_); }
+
+int Simulation::add_rigid(const RigidBody& body) {
+  RigidBody b = body;
+  b.direction.normalize();
+  rigid_.push_back(b);
+  rigid_x_.push_back(b.point);
+  rigid_x0_.push_back(b.point);
+  rigid_force_.push_back(Eigen::Vector3d::Zero());
+  rigid_impulse_.push_back(Eigen::Vector3d::Zero());
+  return static_cast<int>(rigid_.size()) - 1;
+}
+
+void Simulation::set_fracture_region(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  has_region_ = true;
+  region_lo_ = lo;
+  region_hi_ = hi;
+}
+
+int Simulation::add_tracer(const Eigen::Vector3d& x) {
+  for (int d = 0; d < 3; ++d) pX0_.push_back(x[d]);
+  // A tracer takes the spacing of the nearest material point: it samples the same interpolation.
+  int best = 0;
+  double best_d2 = std::numeric_limits<double>::infinity();
+  for (int p = 0; p < n_points_; ++p) {
+    const double d2 = (vec3(&pX0_[3 * p]) - x).squaredNorm();
+    if (d2 < best_d2) { best_d2 = d2; best = p; }
+  }
+  ph_.push_back(ph_[best]);
+  return static_cast<int>(ph_.size()) - n_points_ - 1;
+}
+
+bool Simulation::initialise(Instability& error) {
+  n_all_ = static_cast<int>(ph_.size());
+  nx_ = nX0_;
+  px_ = pX0_;
+  ndx_.assign(3 * n_nodes_, 0.0);
+  nf_.assign(3 * n_nodes_, 0.0);
+  nm_.assign(n_nodes_, 0.0);
+  nl_.assign(3 * n_nodes_, 0.0);
+  pF_.assign(9 * n_all_, 0.0);
+  for (int p = 0; p < n_all_; ++p) pF_[9 * p] = pF_[9 * p + 4] = pF_[9 * p + 8] = 1.0;
+  pV_ = pV0_;
+  pm_.resize(n_points_);
+  for (int p = 0; p < n_points_; ++p) pm_[p] = materials_[pmat_[p]].density * pV0_[p];
+  lambda_.assign(3 * n_all_, 0.0);
+  sigma_.assign(9 * n_points_, 0.0);
+  w_.assign(n_points_, 0.0);
+  wt_.assign(n_points_, 0.0);
+  stretch_.assign(n_points_, 1.0);
+  failed_.assign(n_all_, 0);
+  radius_.resize(n_all_);
+  double h_min = std::numeric_limits<double>::infinity();
+  for (int p = 0; p < n_all_; ++p) {
+    const double beta = settings_.lme.gamma / (ph_[p] * ph_[p]);
+    radius_[p] = lme_support_radius(beta, settings_.lme.support_tolerance);
+    h_min = std::min(h_min, ph_[p]);
+  }
+  skin_ = settings_.skin_fraction * h_min;
+  supports_.set_reference(nX0_.data(), n_nodes_, pX0_.data(), n_all_);
+  supports_.set_blockers(blockers_);
+
+  // Eigen-erosion candidates: fracture materials, inside the region when one is given.
+  std::vector<int> cand;
+  std::vector<double> eps, cst, gc;
+  for (int p = 0; p < n_points_; ++p) {
+    const Material& m = materials_[pmat_[p]];
+    if (!m.fracture) continue;
+    if (has_region_) {
+      const auto X = vec3(&pX0_[3 * p]);
+      if ((X.array() < region_lo_.array()).any() || (X.array() > region_hi_.array()).any()) continue;
+    }
+    cand.push_back(p);
+    eps.push_back(m.epsilon);
+    cst.push_back(m.erosion_constant);
+    gc.push_back(m.fracture_energy);
+  }
+  erosion_.configure(std::move(cand), std::move(eps), std::move(cst), std::move(gc));
+
+  {
+    PhaseTimer t{timers_, phase_search};
+    supports_.update(nx_.data(), px_.data(), radius_.data(), skin_, true);
+    ++layout_;
+  }
+  compute_shape_functions(false, error);
+  if (error.happened) return false;
+  assemble_mass();
+  double total_mass = 0.0;
+  for (double m : nm_) total_mass += m;
+  mass_floor_ = 1e-12 * total_mass / std::max(1, n_nodes_);
+  // Initial momentum from the nodal velocities given.
+  for (int a = 0; a < n_nodes_; ++a)
+    for (int d = 0; d < 3; ++d) {
+      if (fixed_[a] & (1u << d)) nv_[3 * a + d] = 0.0;
+      nl_[3 * a + d] = nm_[a] * nv_[3 * a + d];
+    }
+  if (!update_stress(error)) return false;
+  assemble_forces();
+  estimate_time_step();
+  contact_forces();
+  dt_prev_ = 0.0;
+  initialised_ = true;
+  const Energies e = energies();
+  energy0_ = e.total();
+  energy_scale_ = e.largest();
+  return true;
+}
+
+void Simulation::compute_shape_functions(bool count_newton, Instability& error) {
+  PhaseTimer t{timers_, phase_shape};
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
+  if (N_.size() < nnz) { N_.resize(nnz); dN_.resize(3 * nnz); }
+  long newton = 0;
+  int bad = -1;
+  double bad_residual = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel reduction(+ : newton)
+#endif
+  {
+    std::vector<double> dx(3 * std::max(1, supports_.max_count()));
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(dynamic, 256)
+#endif
+    for (int p = 0; p < n_all_; ++p) {
+      const int begin = off[p], k = off[p + 1] - begin;
+      const double* x = &px_[3 * p];
+      for (int j = 0; j < k; ++j) {
+        const double* xa = &nx_[3 * idx[begin + j]];
+        dx[3 * j] = x[0] - xa[0];
+        dx[3 * j + 1] = x[1] - xa[1];
+        dx[3 * j + 2] = x[2] - xa[2];
+      }
+      const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], settings_.lme, &lambda_[3 * p], &N_[begin],
+                                       &dN_[3 * begin]);
+      newton += r.iterations;
+      if (!r.converged && !(p < n_points_ && failed_[p])) {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical
+#endif
+        if (bad < 0 || p < bad) { bad = p; bad_residual = r.residual; }
+      }
+    }
+  }
+  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; }
+  if (bad >= 0) {
+    std::ostringstream msg;
+    msg << "degenerate shape-function support (local max-ent Newton solve did not converge, |r|/h = "
+        << bad_residual << ", " << (off[bad + 1] - off[bad]) << " candidate nodes)";
+    error = {true, step_, time_, msg.str(), bad, vec3(&px_[3 * bad])};
+  }
+}
+
+void Simulation::build_transpose() {
+  // Node -> entries of the point-major CSR, in ascending point order: assembling by gathering over
+  // this list has no write races and sums in the same order whatever the thread count.
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  const int nnz = off[n_all_];
+  t_offsets_.assign(n_nodes_ + 1, 0);
+  entry_point_.resize(nnz);
+  for (int p = 0; p < n_all_; ++p)
+    for (int e = off[p]; e < off[p + 1]; ++e) {
+      entry_point_[e] = p;
+      ++t_offsets_[idx[e] + 1];
+    }
+  for (int a = 0; a < n_nodes_; ++a) t_offsets_[a + 1] += t_offsets_[a];
+  t_entries_.resize(nnz);
+  std::vector<int> fill(t_offsets_.begin(), t_offsets_.end() - 1);
+  for (int e = 0; e < nnz; ++e) {
+    if (entry_point_[e] >= n_points_) continue;  // tracers carry no mass and no stress
+    t_entries_[fill[idx[e]]++] = e;
+  }
+  // Close the gaps left by tracer entries.
+  std::vector<int> compact;
+  compact.reserve(nnz);
+  std::vector<int> new_off(n_nodes_ + 1, 0);
+  for (int a = 0; a < n_nodes_; ++a) {
+    for (int j = t_offsets_[a]; j < fill[a]; ++j) compact.push_back(t_entries_[j]);
+    new_off[a + 1] = static_cast<int>(compact.size());
+  }
+  t_entries_.swap(compact);
+  t_offsets_.swap(new_off);
+  transpose_built_for_ = layout_;
+}
+
+void Simulation::assemble_mass() {
+  PhaseTimer t{timers_, phase_gather};
+  if (transpose_built_for_ != layout_) build_transpose();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    double m = 0.0;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int e = t_entries_[j];
+      m += pm_[entry_point_[e]] * N_[e];
+    }
+    nm_[a] = m;
+  }
+}
+
+bool Simulation::update_stress(Instability& error) {
+  PhaseTimer t{timers_, phase_stress};
+  int bad = -1;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
+  for (int p = 0; p < n_points_; ++p) {
+    if (failed_[p]) continue;
+    StressState s;
+    const Eigen::Matrix3d F = mat3(&pF_[9 * p]);
+    if (!hencky_stress(F, materials_[pmat_[p]], s)) {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical
+#endif
+      if (bad < 0 || p < bad) bad = p;
+      continue;
+    }
+    mat3(&sigma_[9 * p]) = s.cauchy;
+    w_[p] = s.energy;
+    wt_[p] = s.tensile_energy;
+    stretch_[p] = s.min_stretch;
+  }
+  if (bad >= 0) {
+    error = {true, step_, time_, "det F <= 0 (material point inverted)", bad, vec3(&px_[3 * bad])};
+    return false;
+  }
+  return true;
+}
+
+void Simulation::fail(const std::vector<int>& pts) {
+  std::vector<double> centres, radii;
+  for (int p : pts) {
+    if (failed_[p]) continue;
+    failed_[p] = 1;
+    ++n_failed_;
+    // The energy it stored is released: that is what the balance sees as dissipated by fracture.
+    fracture_energy_ += pV0_[p] * w_[p];
+    w_[p] = wt_[p] = 0.0;
+    for (int i = 0; i < 9; ++i) sigma_[9 * p + i] = 0.0;
+    for (int d = 0; d < 3; ++d) centres.push_back(pX0_[3 * p + d]);
+    // The failed point's share of the volume, as a sphere: supports reaching across it are cut.
+    radii.push_back(0.5 * std::cbrt(pV0_[p] * 6.0 / M_PI));
+  }
+  if (!radii.empty()) {
+    supports_.add_sphere_blockers(centres.data(), radii.data(), static_cast<int>(radii.size()));
+    ++layout_;
+  }
+}
+
+bool Simulation::erode() {
+  if (!erosion_.active()) return false;
+  PhaseTimer t{timers_, phase_erosion};
+  newly_failed_.clear();
+  erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), newly_failed_);
+  fail(newly_failed_);
+  return !newly_failed_.empty();
+}
+
+void Simulation::assemble_forces() {
+  PhaseTimer t{timers_, phase_scatter};
+  const Eigen::Vector3d g = gravity_;
+  const bool grav = has_gravity_;
+  // Internal force f_a = -sum_p V_p sigma_p grad N_a(x_p), gathered node by node.
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    double f0 = 0.0, f1 = 0.0, f2 = 0.0;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int e = t_entries_[j];
+      const int p = entry_point_[e];
+      if (failed_[p]) continue;
+      const double* s = &sigma_[9 * p];
+      const double* dn = &dN_[3 * e];
+      const double v = pV_[p];
+      f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
+      f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
+      f2 -= v * (s[6] * dn[0] + s[7] * dn[1] + s[8] * dn[2]);
+    }
+    if (grav) {
+      f0 += nm_[a] * g[0];
+      f1 += nm_[a] * g[1];
+      f2 += nm_[a] * g[2];
+    }
+    nf_[3 * a] = f0;
+    nf_[3 * a + 1] = f1;
+    nf_[3 * a + 2] = f2;
+  }
+}
+
+void Simulation::contact_forces() {
+  if (rigid_.empty()) return;
+  PhaseTimer t{timers_, phase_contact};
+  // Penalty kappa m_a / dt^2: for a node of mass m_a the contact spring has omega dt = sqrt(kappa),
+  // whatever the mesh and material, so the user tunes nothing and the step stays stable.
+  const double dt = dt_next_ > 0.0 ? dt_next_ : 1.0;
+  const double kappa = settings_.contact_penalty;
+  contact_energy_ = 0.0;
+  for (std::size_t r = 0; r < rigid_.size(); ++r) {
+    RigidBody body = rigid_[r];
+    body.point = rigid_x_[r];
+    double fx = 0.0, fy = 0.0, fz = 0.0, energy = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(+ : fx, fy, fz, energy)
+#endif
+    for (int a = 0; a < n_nodes_; ++a) {
+      if (nm_[a] <= mass_floor_) continue;
+      Eigen::Vector3d n;
+      const double depth = body.penetration(vec3(&nx_[3 * a]), n);
+      if (depth <= 0.0) continue;
+      const double k = kappa * nm_[a] / (dt * dt);
+      const Eigen::Vector3d f = k * depth * n;
+      nf_[3 * a] += f[0];
+      nf_[3 * a + 1] += f[1];
+      nf_[3 * a + 2] += f[2];
+      fx += f[0];
+      fy += f[1];
+      fz += f[2];
+      energy += 0.5 * k * depth * depth;
+    }
+    // Exactly what the nodes received, reversed: the rigid body feels the opposite.
+    rigid_force_[r] = -Eigen::Vector3d(fx, fy, fz);
+    contact_energy_ += energy;
+  }
+}
+
+void Simulation::estimate_time_step() {
+  // dt = cfl * min_p h_p lambda_min,p / c_p: the nodal spacing around each point, shrunk by its
+  // smallest principal stretch, over the P-wave speed at its current density.
+  double dt = std::numeric_limits<double>::infinity();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(min : dt)
+#endif
+  for (int p = 0; p < n_points_; ++p) {
+    if (failed_[p]) continue;
+    const Material& m = materials_[pmat_[p]];
+    const double rho = pm_[p] / pV_[p];
+    const double c = std::sqrt(m.p_wave_modulus() / rho);
+    dt = std::min(dt, ph_[p] * stretch_[p] / c);
+  }
+  if (!std::isfinite(dt)) {
+    // Everything has failed: keep the last step.
+    dt = dt_next_ > 0.0 ? dt_next_ / settings_.cfl : 1e-6;
+  }
+  dt_next_ = settings_.cfl * dt;
+}
+
+bool Simulation::check_finite(Instability& error) {
+  int bad = -1;
+  for (int a = 0; a < n_nodes_ && bad < 0; ++a)
+    if (!std::isfinite(nx_[3 * a] + nx_[3 * a + 1] + nx_[3 * a + 2] + nl_[3 * a] + nl_[3 * a + 1] + nl_[3 * a + 2]))
+      bad = a;
+  if (bad >= 0) {
+    error = {true, step_, time_, "NaN or Inf in the nodal positions or momenta (node index given)", bad,
+             vec3(&nX0_[3 * bad])};
+    return false;
+  }
+  return true;
+}
+
+bool Simulation::advance(double t_target, const std::function<bool()>& progress, int every,
+                         Instability& error) {
+  if (!initialised_) {
+    error = {true, step_, time_, "advance() before initialise()", -1, Eigen::Vector3d::Zero()};
+    return false;
+  }
+  const int N = n_nodes_;
+  long since_progress = 0;
+  while (time_ < t_target * (1.0 - 1e-12)) {
+    const double dt = dt_next_;
+    const double dtbar = 0.5 * (dt_prev_ + dt);
+    {
+      PhaseTimer t{timers_, phase_update};
+      // Rigid bodies: the impulse of the contact force at t_k over dtbar, equal and opposite to the
+      // nodes' (the same dtbar multiplies both below).
+      for (std::size_t r = 0; r < rigid_.size(); ++r) {
+        rigid_impulse_[r] += dtbar * rigid_force_[r];
+        if (rigid_[r].is_free()) {
+          Eigen::Vector3d acc = rigid_force_[r] / rigid_[r].mass;
+          if (has_gravity_) acc += gravity_;
+          rigid_[r].velocity += dtbar * acc;
+        } else {
+          // A prescribed motion does work on the deformable bodies through the contact force.
+          prescribed_work_ += (-rigid_force_[r]).dot(rigid_[r].velocity) * dt;
+        }
+        rigid_x_[r] += dt * rigid_[r].velocity;
+      }
+      // Nodes: momentum kick and drift.
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
+      for (int a = 0; a < N; ++a) {
+        const double m = nm_[a];
+        for (int d = 0; d < 3; ++d) {
+          const int i = 3 * a + d;
+          if ((fixed_[a] & (1u << d)) || m <= mass_floor_) {
+            nl_[i] = 0.0;
+            nv_[i] = 0.0;
+            ndx_[i] = 0.0;
+            continue;
+          }
+          nl_[i] += dtbar * nf_[i];
+          nv_[i] = nl_[i] / m;
+          ndx_[i] = dt * nv_[i];
+          nx_[i] += ndx_[i];
+        }
+      }
+      // Material points and tracers: Eq. (8) with the shape functions of configuration k.
+      const int* off = supports_.offsets();
+      const int* idx = supports_.indices();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
+      for (int p = 0; p < n_all_; ++p) {
+        double ux = 0, uy = 0, uz = 0;
+        Eigen::Matrix3d dF = Eigen::Matrix3d::Identity();
+        for (int e = off[p]; e < off[p + 1]; ++e) {
+          const double* u = &ndx_[3 * idx[e]];
+          const double n = N_[e];
+          const double* g = &dN_[3 * e];
+          ux += n * u[0];
+          uy += n * u[1];
+          uz += n * u[2];
+          for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) dF(i, j) += u[i] * g[j];
+        }
+        px_[3 * p] += ux;
+        px_[3 * p + 1] += uy;
+        px_[3 * p + 2] += uz;
+        auto F = mat3(&pF_[9 * p]);
+        const Eigen::Matrix3d Fn = dF * F;
+        F = Fn;
+        if (p < n_points_) pV_[p] *= dF.determinant();
+      }
+    }
+    dt_prev_ = dt;
+    time_ += dt;
+    ++step_;
+    if (!check_finite(error)) return false;
+    {
+      PhaseTimer t{timers_, phase_search};
+      if (supports_.update(nx_.data(), px_.data(), radius_.data(), skin_)) ++layout_;
+    }
+    compute_shape_functions(true, error);
+    if (error.happened) return false;
+    assemble_mass();
+    if (!update_stress(error)) return false;
+    if (erode()) {
+      // The crack cut some supports: the points next to it see only the nodes on their own side now.
+      compute_shape_functions(false, error);
+      if (error.happened) return false;
+      assemble_mass();
+    }
+    assemble_forces();
+    estimate_time_step();
+    contact_forces();
+    dt_min_ = std::min(dt_min_, dt);
+    dt_max_ = std::max(dt_max_, dt);
+
+    const Energies e = energies();
+    energy_scale_ = std::max(energy_scale_, e.largest());
+    const double residual = energy_scale_ > 0.0 ? std::abs(e.total() - energy0_) / energy_scale_ : 0.0;
+    if (!std::isfinite(residual) || residual > settings_.energy_tolerance) {
+      // Name the point with the largest energy density: where a blow-up shows first.
+      int worst = 0;
+      for (int p = 1; p < n_points_; ++p)
+        if (w_[p] > w_[worst]) worst = p;
+      std::ostringstream msg;
+      msg << "energy balance residual " << residual << " exceeds the tolerance " << settings_.energy_tolerance
+          << " (time step too large for the material, or contact too stiff?)";
+      error = {true, step_, time_, msg.str(), worst, vec3(&px_[3 * worst])};
+      return false;
+    }
+    if (progress && ++since_progress >= every) {
+      since_progress = 0;
+      if (!progress()) return true;
+    }
+  }
+  if (progress) progress();
+  return true;
+}
+
+Energies Simulation::energies() const {
+  Energies e;
+  // Velocity at the integer time: the half-step momentum plus half a kick of the current force.
+  const double half = 0.5 * dt_prev_;
+  double ke = 0.0;
+  for (int a = 0; a < n_nodes_; ++a) {
+    if (nm_[a] <= mass_floor_) continue;
+    for (int d = 0; d < 3; ++d) {
+      if (fixed_[a] & (1u << d)) continue;
+      const double l = nl_[3 * a + d] + half * nf_[3 * a + d];
+      ke += 0.5 * l * l / nm_[a];
+    }
+  }
+  e.kinetic = ke;
+  double strain = 0.0;
+  for (int p = 0; p < n_points_; ++p)
+    if (!failed_[p]) strain += pV0_[p] * w_[p];
+  e.strain = strain;
+  e.contact = contact_energy_;
+  e.fracture = fracture_energy_;
+  double work = prescribed_work_;
+  if (has_gravity_) {
+    // Exact work of gravity on the material points (their masses are fixed) and the free rigid bodies.
+    Eigen::Vector3d mass_moment = Eigen::Vector3d::Zero();
+    for (int p = 0; p < n_points_; ++p) mass_moment += pm_[p] * (vec3(&px_[3 * p]) - vec3(&pX0_[3 * p]));
+    work += gravity_.dot(mass_moment);
+  }
+  for (std::size_t r = 0; r < rigid_.size(); ++r) {
+    if (!rigid_[r].is_free()) continue;
+    Eigen::Vector3d v = rigid_[r].velocity + half * (rigid_force_[r] / rigid_[r].mass + (has_gravity_ ? gravity_ : Eigen::Vector3d::Zero()));
+    e.rigid_kinetic += 0.5 * rigid_[r].mass * v.squaredNorm();
+    if (has_gravity_) work += rigid_[r].mass * gravity_.dot(rigid_x_[r] - rigid_x0_[r]);
+  }
+  e.external_work = work;
+  return e;
+}
+
+double Simulation::energy_residual() const {
+  const Energies e = energies();
+  const double scale = std::max(energy_scale_, e.largest());
+  return scale > 0.0 ? std::abs(e.total() - energy0_) / scale : 0.0;
+}
+
+std::vector<double> Simulation::take_impulses() {
+  std::vector<double> out(3 * rigid_.size());
+  for (std::size_t r = 0; r < rigid_.size(); ++r) {
+    for (int d = 0; d < 3; ++d) out[3 * r + d] = rigid_impulse_[r][d];
+    rigid_impulse_[r].setZero();
+  }
+  return out;
+}
+
+double Simulation::mean_support_size() const {
+  const int* off = supports_.offsets();
+  long nonzero = 0;
+  for (int e = 0; e < off[n_all_]; ++e)
+    if (N_[e] > 0.0) ++nonzero;
+  return n_all_ ? double(nonzero) / n_all_ : 0.0;
+}
+
+void Simulation::point_velocity(double* out) const {
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  for (int p = 0; p < n_all_; ++p) {
+    double v[3] = {0, 0, 0};
+    for (int e = off[p]; e < off[p + 1]; ++e)
+      for (int d = 0; d < 3; ++d) v[d] += N_[e] * nv_[3 * idx[e] + d];
+    for (int d = 0; d < 3; ++d) out[3 * p + d] = v[d];
+  }
+}
+
+}  // namespace otm

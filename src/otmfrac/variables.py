@@ -51,6 +51,10 @@ SNAPSHOT_FIELDS: dict[str, Variable] = {
     "stress": Variable(("snapshot_time", "point", "xyz", "xyz2"), "Pa", "Cauchy stress", True),
 }
 
+STATIC: dict[str, Variable] = {
+    "point_x0": Variable(("point", "xyz"), "m", "reference position of each material point", True),
+}
+
 COORDINATES: dict[str, Variable] = {
     "time": Variable(("time",), "s", "simulated time"),
     "snapshot_time": Variable(("snapshot_time",), "s", "simulated time of the field snapshot"),
@@ -59,7 +63,7 @@ COORDINATES: dict[str, Variable] = {
 
 def attrs(name: str) -> dict[str, str]:
     """units and long_name of a registered variable, for xarray attrs."""
-    for table in (TIME_SERIES, SNAPSHOT_FIELDS, COORDINATES):
+    for table in (TIME_SERIES, SNAPSHOT_FIELDS, STATIC, COORDINATES):
         if name in table:
             v = table[name]
             return {"units": v.units, "long_name": v.long_name}

@@ -1,0 +1,37 @@
+#pragma once
+// Eigen-erosion (Pandolfi & Ortiz 2012; Pandolfi, Li & Ortiz 2013; Li, Pandolfi & Ortiz 2015),
+// Eq. (9) of the seed paper: G_p = C eps / m_p sum_{q in B_eps(x_p)} m_q W_q, with m_p the mass of
+// the eps-neighbourhood. W is taken per unit reference volume and the average is mass-weighted, so
+// G_p = C eps <w>_p has units of J/m^2 (the paper's "per unit mass" W needs a density factor for the
+// printed formula to be an energy per area; the mass-weighted mean of w carries it).
+#include <cstdint>
+#include <vector>
+
+#include "otm/neighbours.hpp"
+
+namespace otm {
+
+class EigenErosion {
+ public:
+  // candidates: the points that may fail (fracture material, inside the fracture region).
+  // epsilon, constant, critical: per candidate.
+  void configure(std::vector<int> candidates, std::vector<double> epsilon, std::vector<double> constant,
+                 std::vector<double> critical);
+  bool active() const { return !candidates_.empty(); }
+  // Decides, from the state given (all points judged on the same state, so the outcome does not
+  // depend on their order), which intact candidates fail now. Appends their indices to newly_failed.
+  void evaluate(const double* point_x, const double* point_mass, const double* tensile_energy,
+                const std::int8_t* failed, std::vector<int>& newly_failed);
+  double last_max_release_rate() const { return max_ratio_; }
+
+ private:
+  std::vector<int> candidates_;
+  std::vector<double> epsilon_, constant_, critical_;
+  std::vector<double> xc_;  // candidate positions, gathered
+  CellGrid grid_;
+  std::vector<std::uint8_t> decide_;
+  double max_epsilon_ = 0.0;
+  double max_ratio_ = 0.0;
+};
+
+}  // namespace otm

@@ -1,0 +1,157 @@
+#pragma once
+// The OTM explicit scheme (Li, Habbal & Ortiz 2010) for elastic bodies with eigen-erosion and
+// frictionless contact with rigid bodies. One Simulation holds every deformable body of a scene as
+// one node set and one material-point set (bodies interact only through contact, and the supports of
+// different bodies are kept apart by the caller's blockers or by distance).
+#include <Eigen/Dense>
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "otm/erosion.hpp"
+#include "otm/lme.hpp"
+#include "otm/material.hpp"
+#include "otm/neighbours.hpp"
+#include "otm/rigid.hpp"
+
+namespace otm {
+
+struct SolverSettings {
+  LmeSettings lme;
+  double cfl = 0.3;
+  double skin_fraction = 0.3;     // Verlet skin as a fraction of the smallest nodal spacing
+  double contact_penalty = 0.3;   // contact spring kappa m_a / dt^2; kappa < 1 keeps omega dt < 2
+  double energy_tolerance = 0.2;  // energy residual beyond which the run is declared unstable
+};
+
+struct Instability {
+  bool happened = false;
+  long step = 0;
+  double time = 0.0;
+  std::string cause;
+  int point = -1;  // material point (or node, see cause) where it was worst
+  Eigen::Vector3d where = Eigen::Vector3d::Zero();
+};
+
+struct Energies {
+  double kinetic = 0, rigid_kinetic = 0, strain = 0, contact = 0, fracture = 0, external_work = 0;
+  double total() const { return kinetic + rigid_kinetic + strain + contact + fracture - external_work; }
+  double largest() const;
+};
+
+enum Phase { phase_search, phase_shape, phase_gather, phase_stress, phase_scatter, phase_update,
+             phase_contact, phase_erosion, n_phases };
+extern const char* const phase_names[n_phases];
+
+class Simulation {
+ public:
+  Simulation(const double* node_x, const double* node_h, int n_nodes, const double* point_x,
+             const double* point_volume, const double* point_h, const int* point_material, int n_points,
+             std::vector<Material> materials, SolverSettings settings);
+
+  // Set-up, before initialise().
+  void set_node_velocity(const double* v);
+  void set_fixed(const std::uint8_t* flags);  // bit 0 x, bit 1 y, bit 2 z
+  void set_gravity(const Eigen::Vector3d& g) { gravity_ = g; has_gravity_ = g.squaredNorm() > 0.0; }
+  int add_rigid(const RigidBody& body);
+  void set_blockers(std::vector<Rect> rects) { blockers_ = std::move(rects); }
+  void set_fracture_region(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
+  int add_tracer(const Eigen::Vector3d& x);
+  bool initialise(Instability& error);
+
+  // Steps until time() >= t_target. `progress` is called every `every` steps and at the end; it
+  // returns false to stop early (Ctrl-C). Returns false on instability (error filled in).
+  bool advance(double t_target, const std::function<bool()>& progress, int every, Instability& error);
+
+  // State and diagnostics.
+  double time() const { return time_; }
+  long step() const { return step_; }
+  double dt() const { return dt_prev_; }
+  double dt_next() const { return dt_next_; }
+  double dt_min() const { return dt_min_; }
+  double dt_max() const { return dt_max_; }
+  int n_nodes() const { return n_nodes_; }
+  int n_points() const { return n_points_; }
+  int n_tracers() const { return n_all_ - n_points_; }
+  int n_rigid() const { return static_cast<int>(rigid_.size()); }
+  int n_failed() const { return n_failed_; }
+  Energies energies() const;
+  double energy_residual() const;
+  std::vector<double> take_impulses();  // 3 per rigid body, N s, since the last call
+  const std::vector<RigidBody>& rigid() const { return rigid_; }
+  const std::vector<Eigen::Vector3d>& rigid_position() const { return rigid_x_; }
+  std::array<double, n_phases> timers() const { return timers_; }
+  double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
+  long support_rebuilds() const { return supports_.rebuilds(); }
+  double mean_support_size() const;
+
+  // Flat row-major state arrays (sizes: nodes 3N, points 3M or 9M; tracers follow the points in the
+  // point-indexed arrays x, F; only the first M are material points).
+  double* node_x() { return nx_.data(); }
+  double* node_v() { return nv_.data(); }
+  double* point_x() { return px_.data(); }
+  double* point_F() { return pF_.data(); }
+  std::int8_t* point_failed() { return failed_.data(); }
+  double* point_volume() { return pV_.data(); }
+  const double* point_stress() const { return sigma_.data(); }
+  const double* point_energy_density() const { return w_.data(); }
+  void point_velocity(double* out) const;
+
+ private:
+  void compute_shape_functions(bool count_newton, Instability& error);
+  void assemble_mass();
+  bool update_stress(Instability& error);
+  bool erode();  // true when points failed
+  void assemble_forces();
+  void contact_forces();
+  void estimate_time_step();
+  void build_transpose();
+  bool check_finite(Instability& error);
+  void fail(const std::vector<int>& pts);
+
+  int n_nodes_, n_points_, n_all_ = 0;
+  std::vector<Material> materials_;
+  SolverSettings settings_;
+  // nodes
+  std::vector<double> nX0_, nx_, nh_, nv_, nl_, nm_, nf_, ndx_;
+  std::vector<std::uint8_t> fixed_;
+  // material points (then tracers)
+  std::vector<double> pX0_, px_, pF_, pV_, pV0_, pm_, ph_, lambda_, sigma_, w_, wt_, stretch_;
+  std::vector<int> pmat_;
+  std::vector<std::int8_t> failed_;
+  // shape functions on the candidate lists (CSR from supports_)
+  SupportLists supports_;
+  std::vector<double> N_, dN_;
+  std::vector<int> t_offsets_, t_entries_, entry_point_;
+  long transpose_built_for_ = -1;
+  long layout_ = 0;  // bumped whenever the candidate lists change
+  std::vector<double> radius_;
+  std::vector<Rect> blockers_;
+  double skin_ = 0.0;
+  // rigid bodies
+  std::vector<RigidBody> rigid_;
+  std::vector<Eigen::Vector3d> rigid_x_, rigid_x0_, rigid_force_, rigid_impulse_;
+  double prescribed_work_ = 0.0;
+  double contact_energy_ = 0.0;
+  // fracture
+  EigenErosion erosion_;
+  bool has_region_ = false;
+  Eigen::Vector3d region_lo_, region_hi_;
+  double fracture_energy_ = 0.0;
+  int n_failed_ = 0;
+  std::vector<int> newly_failed_;
+  // time
+  Eigen::Vector3d gravity_ = Eigen::Vector3d::Zero();
+  bool has_gravity_ = false;
+  double time_ = 0.0, dt_prev_ = 0.0, dt_next_ = 0.0, dt_min_ = 1e300, dt_max_ = 0.0;
+  long step_ = 0;
+  double energy0_ = 0.0, energy_scale_ = 0.0;
+  bool initialised_ = false;
+  std::array<double, n_phases> timers_{};
+  long newton_sum_ = 0, newton_count_ = 0;
+  double mass_floor_ = 0.0;
+};
+
+}  // namespace otm

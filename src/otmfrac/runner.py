@@ -1,0 +1,334 @@
+"""From a validated Scene to a finished result Dataset: discretise, build the kernel, step, sample.
+
+Only what the scene declares is built: no rigid bodies means no contact search, no `fracture` key
+means no erosion work, no gravity means no body force, and only the snapshot fields asked for are
+stored.
+"""
+from __future__ import annotations
+
+import os
+import socket
+import time as wallclock
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+
+from . import variables
+from .discretise import discretise, fixed_flags
+from .errors import InstabilityError, SceneError
+from .scene import GRAVITY_ACCELERATION, Scene
+
+#: Half-width of the band around the notch plane x = 0, in units of the mesh spacing h, in which a
+#: failed point counts as the crack front (the paper's "highest eroded material point").
+CRACK_BAND_OVER_H = 2.0
+#: Energy residual past which the kernel stops the run as unstable (see docs/stability.md).
+ENERGY_TOLERANCE = 0.2
+#: Verlet skin of the support lists, as a fraction of the smallest nodal spacing.
+SKIN_FRACTION = 0.3
+#: Steps between progress callbacks (also where Ctrl-C is noticed).
+CALLBACK_EVERY = 20
+
+
+@dataclass
+class Model:
+    """The kernel object and what the runner needs to read it back."""
+
+    sim: object
+    scene: Scene
+    disc: object
+    body_name: str
+    rigid_names: list[str]
+    gauge_names: list[str]
+    gauge_directions: np.ndarray
+    midspan_tracer: int | None
+    crack_band: tuple[float, float] | None
+    info: dict = field(default_factory=dict)
+
+
+def _core():
+    from . import _core as core
+    if not hasattr(core, "Simulation"):
+        raise RuntimeError("otmfrac._core is an old build without Simulation: reinstall otmfrac")
+    return core
+
+
+def build_model(scene: Scene) -> Model:
+    """Discretise the scene and set up the kernel (no time step taken)."""
+    core = _core()
+    if len(scene.bodies) != 1:
+        raise SceneError(f"bodies: {len(scene.bodies)} deformable bodies given; this version simulates "
+                         f"exactly one deformable body (contact between deformable bodies is not built yet)",
+                         key="bodies")
+    body_name, body = next(iter(scene.bodies.items()))
+    disc = discretise(body)
+    material_names = list(scene.materials)
+    materials = []
+    for name in material_names:
+        mat = scene.materials[name]
+        frac = mat.fracture
+        kwargs = {}
+        if frac is not None:
+            eps = frac.epsilon if frac.epsilon is not None else frac.epsilon_over_h * body.mesh.h
+            kwargs = dict(fracture=True, fracture_energy=frac.energy, epsilon=eps, erosion_constant=frac.constant)
+        materials.append(core.Material(mat.density, mat.youngs_modulus, mat.poisson_ratio, **kwargs))
+    point_material = np.full(disc.n_points, material_names.index(body.material), dtype=np.int32)
+
+    sim = core.Simulation(disc.node_x, disc.node_h, disc.point_x, disc.point_volume, disc.point_h,
+                          point_material, materials, scene.lme.gamma, scene.lme.support_tolerance, scene.cfl,
+                          scene.contact.penalty, ENERGY_TOLERANCE, SKIN_FRACTION)
+    sim.set_node_velocity(np.tile(np.asarray(body.velocity, dtype=float), (disc.n_nodes, 1)))
+    if body.fixed:
+        sim.set_fixed(fixed_flags(disc.node_x, body.fixed, key=f"bodies.{body_name}.fixed"))
+    if scene.gravity:
+        sim.set_gravity(np.array([0.0, 0.0, -GRAVITY_ACCELERATION]))
+    if len(disc.blockers):
+        sim.set_blockers(disc.blockers)
+    frac = scene.materials[body.material].fracture
+    if frac is not None and frac.region is not None:
+        sim.set_fracture_region(np.asarray(frac.region.min, float), np.asarray(frac.region.max, float))
+
+    rigid_names = []
+    for name, rigid in scene.rigid.items():
+        shape = rigid.shape
+        velocity = np.asarray(rigid.velocity if rigid.velocity is not None else [0.0, 0.0, 0.0], float)
+        mass = rigid.mass if rigid.mass is not None else 0.0
+        if shape.type == "cylinder":
+            body_r = core.RigidBody(name, "cylinder", np.asarray(shape.center, float), np.asarray(shape.axis, float),
+                                    shape.radius, shape.length, mass, velocity)
+        else:
+            body_r = core.RigidBody(name, "plane", np.asarray(shape.point, float), np.asarray(shape.normal, float),
+                                    0.0, 0.0, mass, velocity)
+        sim.add_rigid(body_r)
+        rigid_names.append(name)
+
+    gauge_names, directions = [], []
+    for gauge in scene.gauges:
+        sim.add_tracer(np.asarray(gauge.position, float))
+        d = np.asarray(gauge.direction, float)
+        directions.append(d / np.linalg.norm(d))
+        gauge_names.append(gauge.name)
+    midspan = None
+    crack_band = None
+    geometry = body.geometry
+    if geometry.type == "notched_beam":
+        # Top face at mid-span, a quarter spacing inside so that it sits within the nodes' hull.
+        midspan = sim.add_tracer(np.array([0.0, 0.0, geometry.depth - 0.25 * body.mesh.h])) 
+        half = 0.5 * geometry.notch_width + CRACK_BAND_OVER_H * body.mesh.h
+        crack_band = (-half, half)
+    return Model(sim, scene, disc, body_name, rigid_names, gauge_names,
+                 np.array(directions).reshape(-1, 3), midspan, crack_band, info=dict(disc.info))
+
+
+def _sample_times(scene: Scene) -> np.ndarray:
+    interval = scene.output.interval
+    n = int(np.ceil(scene.end_time / interval - 1e-9))
+    times = np.minimum(np.arange(n + 1) * interval, scene.end_time)
+    return times
+
+
+def _snapshot_times(scene: Scene) -> np.ndarray:
+    n = scene.output.snapshots
+    if n <= 0:
+        return np.zeros(0)
+    if n == 1:
+        return np.array([scene.end_time])
+    return np.linspace(0.0, scene.end_time, n)
+
+
+class _Recorder:
+    """Collects the time series at the sample times and the snapshot fields."""
+
+    def __init__(self, model: Model):
+        self.m = model
+        self.rows: dict[str, list] = {k: [] for k in (
+            "time", "contact_force", "rigid_position", "rigid_velocity", "kinetic_energy", "rigid_kinetic_energy",
+            "strain_energy", "contact_energy", "fracture_energy", "external_work", "n_failed",
+            "crack_tip_height", "gauge_strain", "midspan_z", "time_step")}
+        self.snap_times: list[float] = []
+        self.snap: dict[str, list] = {f: [] for f in model.scene.output.fields}
+        self.last_time = 0.0
+        self.x0 = model.disc.point_x.copy()
+        self.has_fracture = any(m.fracture is not None for m in model.scene.materials.values())
+        if model.crack_band is not None:
+            lo, hi = model.crack_band
+            self.crack_points = np.flatnonzero((self.x0[:, 0] >= lo) & (self.x0[:, 0] <= hi))
+        else:
+            self.crack_points = np.arange(len(self.x0))
+
+    def sample(self) -> None:
+        sim = self.m.sim
+        t = sim.time
+        interval = t - self.last_time
+        impulses = sim.take_impulses()
+        force = impulses / interval if interval > 0 else np.zeros_like(impulses)
+        self.last_time = t
+        e = sim.energies()
+        r = self.rows
+        r["time"].append(t)
+        r["contact_force"].append(force)
+        r["rigid_position"].append(sim.rigid_position())
+        r["rigid_velocity"].append(sim.rigid_velocity())
+        r["kinetic_energy"].append(e["kinetic"])
+        r["rigid_kinetic_energy"].append(e["rigid_kinetic"])
+        r["strain_energy"].append(e["strain"])
+        r["contact_energy"].append(e["contact"])
+        r["fracture_energy"].append(e["fracture"])
+        r["external_work"].append(e["external_work"])
+        r["n_failed"].append(sim.n_failed)
+        r["time_step"].append(sim.dt_next)
+        if self.has_fracture:
+            failed = sim.point_failed[self.crack_points] != 0
+            r["crack_tip_height"].append(float(self.x0[self.crack_points[failed], 2].max()) if failed.any() else np.nan)
+        if sim.n_tracers:
+            F = sim.tracer_F().reshape(-1, 3, 3)
+            ng = len(self.m.gauge_names)
+            if ng:
+                # Engineering strain of a fibre along the gauge: |F d| - 1.
+                stretched = np.einsum("gij,gj->gi", F[:ng], self.m.gauge_directions)
+                r["gauge_strain"].append(np.linalg.norm(stretched, axis=1) - 1.0)
+            if self.m.midspan_tracer is not None:
+                r["midspan_z"].append(sim.tracer_x()[self.m.midspan_tracer, 2])
+
+    def snapshot(self) -> None:
+        sim = self.m.sim
+        self.snap_times.append(sim.time)
+        for name in self.snap:
+            if name == "position":
+                value = sim.point_x.copy()
+            elif name == "displacement":
+                value = sim.point_x - self.x0
+            elif name == "velocity":
+                value = sim.point_velocity()
+            elif name == "failed":
+                value = sim.point_failed.astype(np.int8).copy()
+            elif name == "strain_energy_density":
+                value = sim.point_energy_density().copy()
+            elif name == "stress":
+                value = sim.point_stress().reshape(-1, 3, 3).copy()
+            else:  # the scene validator admits only registered fields
+                raise SceneError(f"output.fields: {name!r} is not a snapshot field")
+            self.snap[name].append(value)
+
+    def dataset(self) -> xr.Dataset:
+        m, r = self.m, self.rows
+        time = np.asarray(r["time"])
+        data = {}
+
+        def put(name, dims, values):
+            data[name] = xr.Variable(dims, np.asarray(values), attrs=variables.attrs(name))
+
+        R = len(m.rigid_names)
+        if R:
+            put("contact_force", ("time", "rigid", "xyz"), np.asarray(r["contact_force"]).reshape(-1, R, 3))
+            put("rigid_position", ("time", "rigid", "xyz"), np.asarray(r["rigid_position"]).reshape(-1, R, 3))
+            put("rigid_velocity", ("time", "rigid", "xyz"), np.asarray(r["rigid_velocity"]).reshape(-1, R, 3))
+        for name in ("kinetic_energy", "rigid_kinetic_energy", "strain_energy", "contact_energy",
+                     "fracture_energy", "external_work", "time_step"):
+            put(name, ("time",), r[name])
+        total = (np.asarray(r["kinetic_energy"]) + np.asarray(r["rigid_kinetic_energy"]) + np.asarray(r["strain_energy"])
+                 + np.asarray(r["contact_energy"]) + np.asarray(r["fracture_energy"]) - np.asarray(r["external_work"]))
+        terms = np.abs(np.stack([r[k] for k in ("kinetic_energy", "rigid_kinetic_energy", "strain_energy",
+                                                 "contact_energy", "fracture_energy", "external_work")]))
+        scale = np.maximum.accumulate(terms.max(axis=0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            err = np.where(scale > 0, np.abs(total - total[0]) / scale, 0.0)
+        put("energy_error", ("time",), err)
+        if self.has_fracture:
+            put("n_failed", ("time",), np.asarray(r["n_failed"], dtype=np.int32))
+            put("crack_tip_height", ("time",), r["crack_tip_height"])
+        if m.gauge_names:
+            put("gauge_strain", ("time", "gauge"), np.asarray(r["gauge_strain"]).reshape(-1, len(m.gauge_names)))
+        if "hammer" in m.rigid_names:
+            h = m.rigid_names.index("hammer")
+            fz = np.asarray(r["contact_force"]).reshape(-1, R, 3)[:, h, 2]
+            put("impact_force", ("time",), fz)
+            z = np.asarray(r["rigid_position"]).reshape(-1, R, 3)[:, h, 2]
+            touched = np.flatnonzero(fz != 0.0)
+            lld = np.zeros_like(z)
+            if len(touched):
+                # The contact force recorded at sample i acted during (t_{i-1}, t_i]: the hammer was
+                # still free at sample i-1, whose position is the reference.
+                ref = max(touched[0] - 1, 0)
+                lld[ref:] = z[ref] - z[ref:]
+            put("load_line_displacement", ("time",), lld)
+        supports = [i for i, n in enumerate(m.rigid_names) if n.startswith("support")]
+        if supports:
+            fz = np.asarray(r["contact_force"]).reshape(-1, R, 3)[:, supports, 2]
+            put("reaction_force", ("time",), -fz.sum(axis=1))
+        if m.midspan_tracer is not None:
+            z = np.asarray(r["midspan_z"])
+            put("midspan_deflection", ("time",), z[0] - z)
+        coords = {"time": ("time", time, variables.attrs("time"))}
+        if R:
+            coords["rigid"] = ("rigid", np.array(m.rigid_names, dtype=object))
+        if m.gauge_names:
+            coords["gauge"] = ("gauge", np.array(m.gauge_names, dtype=object))
+        coords["xyz"] = ("xyz", np.array(["x", "y", "z"], dtype=object))
+        if self.snap_times:
+            coords["snapshot_time"] = ("snapshot_time", np.asarray(self.snap_times), variables.attrs("snapshot_time"))
+            for name, values in self.snap.items():
+                dims = variables.SNAPSHOT_FIELDS[name].dims
+                put(name, dims, np.asarray(values))
+            put("point_x0", ("point", "xyz"), self.x0)
+            if "stress" in self.snap:
+                coords["xyz2"] = ("xyz2", np.array(["x", "y", "z"], dtype=object))
+        return xr.Dataset(data, coords=coords)
+
+
+def run(scene: Scene, *, progress: bool | None = None, threads: int | None = None,
+        log_interval_s: float = 10.0) -> xr.Dataset:
+    """Run one scene and return the dataset the CLI writes (see SPEC "Result files")."""
+    from .progress import make_progress
+
+    core = _core()
+    if threads:
+        core.set_num_threads(int(threads))
+    used_threads = core.get_max_threads()
+    start = wallclock.perf_counter()
+    model = build_model(scene)
+    sim = model.sim
+    try:
+        sim.initialise()
+    except core.InstabilityError as exc:
+        raise _instability(exc) from None
+    rec = _Recorder(model)
+    rec.sample()
+    snap_times = list(_snapshot_times(scene))
+    while snap_times and snap_times[0] <= sim.time:
+        rec.snapshot()
+        snap_times.pop(0)
+    with make_progress(scene.end_time, enabled=progress, log_interval_s=log_interval_s) as bar:
+        def callback():
+            bar.update(sim.time, sim.step, sim.dt)
+            return True
+
+        for t in _sample_times(scene)[1:]:
+            try:
+                sim.advance(float(t), callback, CALLBACK_EVERY)
+            except core.InstabilityError as exc:
+                raise _instability(exc) from None
+            rec.sample()
+            while snap_times and snap_times[0] <= sim.time * (1 + 1e-12):
+                rec.snapshot()
+                snap_times.pop(0)
+    ds = rec.dataset()
+    wall = wallclock.perf_counter() - start
+    from .io import attach_metadata
+    timers = sim.timers()
+    extra = dict(n_nodes=sim.n_nodes, n_points=sim.n_points, n_steps=int(sim.step),
+                 time_step_min=float(sim.dt_min), time_step_max=float(sim.dt_max), wall_time=wall,
+                 threads=int(used_threads), host=socket.gethostname(), newton_mean=float(sim.newton_mean),
+                 support_rebuilds=int(sim.support_rebuilds), mean_support_size=float(sim.mean_support_size()),
+                 **{f"timer_{k}": float(v) for k, v in timers.items()})
+    for key in ("quality_min", "quality_median"):
+        if key in model.info:
+            extra[f"mesh_{key}"] = float(model.info[key])
+    return attach_metadata(ds, scene, extra)
+
+
+def _instability(exc) -> InstabilityError:
+    where = getattr(exc, "where", None)
+    return InstabilityError(f"numerically unstable: {exc}", step=getattr(exc, "step", None),
+                            time=getattr(exc, "time", None), cause=getattr(exc, "cause", None),
+                            point=tuple(where) if where is not None else None)
