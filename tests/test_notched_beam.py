@@ -209,3 +209,23 @@ def test_pydantic_models_work(tmp_path):
 
     d = mesh_notched_beam(Geometry(**vars(GEOMETRY)), Mesh(**vars(GRADED)), cache_dir=tmp_path)
     assert d.n_points > 0 and d.info["cache_hit"] is False
+
+
+def test_callers_gmsh_session_is_left_alone(tmp_path):
+    # When the caller already has gmsh open, the mesher must neither finalize it nor leave its
+    # own model behind or current: the caller's model is current again afterwards.
+    import gmsh
+
+    if gmsh.isInitialized():
+        pytest.skip("another gmsh session is open in this process")
+    gmsh.initialize(readConfigFiles=False, interruptible=False)
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add("callers_model")
+        d = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path)
+        assert d.info["cache_hit"] is False and d.n_points > 0
+        assert gmsh.isInitialized()
+        assert gmsh.model.getCurrent() == "callers_model"
+        assert gmsh.model.list() == ["callers_model"]
+    finally:
+        gmsh.finalize()

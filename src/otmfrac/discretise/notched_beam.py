@@ -17,6 +17,7 @@ import json
 import math
 import os
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -39,6 +40,9 @@ QUALITY_MEASURE = "minSICN"
 
 _GEOMETRY_KEYS = ("length", "depth", "width", "notch_depth", "notch_width")
 _MESH_KEYS = ("h", "h_far", "refine_halfwidth")
+# gmsh keeps one global state per process: two threads meshing at once would corrupt each other.
+_GMSH_LOCK = threading.Lock()
+
 _ARRAY_KEYS = ("node_x", "node_h", "point_x", "point_volume", "point_h", "cells", "blockers")
 
 
@@ -74,7 +78,8 @@ def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | N
         return cached
 
     start = time.perf_counter()
-    node_x, cells, quality = _run_gmsh(params)
+    with _GMSH_LOCK:
+        node_x, cells, quality = _run_gmsh(params)
     disc = _assemble(params, node_x, cells)
     disc.info.update(quality)
     disc.info["mesh_seconds"] = time.perf_counter() - start
@@ -216,10 +221,13 @@ def _run_gmsh(p: dict[str, float]) -> tuple[np.ndarray, np.ndarray, dict[str, fl
     # Share a session the caller already opened (gmsh holds global state); otherwise own one
     # and always close it, also on errors, so a failed mesh leaves no half-initialised gmsh.
     owns_session = not gmsh.isInitialized()
+    callers_model = None
     if owns_session:
         # interruptible=False: gmsh would otherwise install a SIGINT handler, which fails
         # outside the main thread (Snakemake, thread pools).
         gmsh.initialize(readConfigFiles=False, interruptible=False)
+    else:
+        callers_model = gmsh.model.getCurrent()
     model_name = "otmfrac_notched_beam"
     try:
         gmsh.option.setNumber("General.Terminal", 0)
@@ -242,8 +250,13 @@ def _run_gmsh(p: dict[str, float]) -> tuple[np.ndarray, np.ndarray, dict[str, fl
         if owns_session:
             gmsh.finalize()
         else:
-            gmsh.model.setCurrent(model_name)
-            gmsh.model.remove()
+            try:
+                gmsh.model.setCurrent(model_name)
+                gmsh.model.remove()
+                if callers_model:
+                    gmsh.model.setCurrent(callers_model)
+            except Exception:
+                pass  # the model was never added; nothing of ours to clean up
     return node_x, cells, quality
 
 
