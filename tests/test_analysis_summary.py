@@ -61,3 +61,17 @@ def test_bare_dataset():
     ds.attrs = {}
     row = summary_row(ds)
     assert all(np.isnan(v) for v in row.values())
+
+
+def test_same_row_after_a_netcdf_round_trip(tmp_path):
+    # result files come back from netCDF with string coordinates and the scene as a text
+    # attribute; the row must not depend on that (NaN-aware exact equality: same numbers in, same out)
+    import xarray as xr
+    ds = fx.make_result()
+    path = tmp_path / "run.nc"
+    ds.to_netcdf(path)
+    with xr.open_dataset(path) as back:
+        row_back = summary_row(back)
+    row = summary_row(ds)
+    for key in row:
+        assert (row[key] == row_back[key]) or (np.isnan(row[key]) and np.isnan(row_back[key])), key
