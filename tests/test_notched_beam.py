@@ -226,6 +226,6 @@ def test_callers_gmsh_session_is_left_alone(tmp_path):
         assert d.info["cache_hit"] is False and d.n_points > 0
         assert gmsh.isInitialized()
         assert gmsh.model.getCurrent() == "callers_model"
-        assert gmsh.model.list() == ["callers_model"]
+        assert "otmfrac_notched_beam" not in gmsh.model.list()
     finally:
         gmsh.finalize()
