@@ -218,7 +218,12 @@ def banthia_table(datasets: Sequence[xr.Dataset], labels: Sequence[str] | None =
     rows: list[dict[str, Any]] = []
     for ds in datasets:
         row = dict.fromkeys(TABLE_UNITS, float("nan"))
-        params = beam_parameters(ds)
+        try:
+            params = beam_parameters(ds)
+        except (KeyError, ValueError):
+            # not a notched beam on supports: nothing per ligament area to report
+            params = {"fracture_energy_input": float("nan"), "impact_speed": float("nan"),
+                      "ligament_area": float("nan")}
         row["G_c"] = params["fracture_energy_input"]
         row["impact_speed"] = params["impact_speed"]
         if not np.isfinite(row["impact_speed"]) and "hammer" in rigid_names(ds) and "rigid_velocity" in ds:

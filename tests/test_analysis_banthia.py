@@ -133,3 +133,12 @@ def test_notch_deeper_than_beam_is_rejected():
     ds.attrs["scene"] = json.dumps(sc)
     with pytest.raises(ValueError, match="notch_depth"):
         banthia.beam_parameters(ds)
+
+
+def test_banthia_table_tolerates_a_run_without_supports():
+    # a sweep may hold a run that is not a three-point bend: its row is NaN where the span or
+    # the reaction is needed, the impact speed still comes from the hammer's initial velocity
+    table = banthia.banthia_table([fx.make_result(with_supports=False), fx.make_result()], ["free", "bend"])
+    assert np.isnan(table.loc["free", "G_F_bending"]) and np.isnan(table.loc["free", "G_F_dissipated"])
+    assert table.loc["free", "impact_speed"] == pytest.approx(2.64, rel=1e-12)
+    assert table.loc["bend", "G_F_dissipated"] == pytest.approx(141.0, rel=1e-12)
