@@ -2,7 +2,7 @@
 
 Every default lives in this module (as a model default or a module-level constant below), and
 docs/scene-reference.md is generated from the models (`python -m otmfrac.scene > docs/scene-reference.md`),
-so the reference cannot drift from the code.
+so the reference cannot drift from the code (tests/test_scene.py compares the two).
 
 Validation happens in two passes, both before anything is computed:
 1. pydantic: types, unknown keys, per-value ranges (positive density, nu in (-1, 0.5), ...);
@@ -809,8 +809,8 @@ def _walk_models() -> list[tuple[str, type[BaseModel]]]:
 def reference_markdown() -> str:
     """docs/scene-reference.md: every key, its type, unit, default and meaning, from the models."""
     out = ["# Scene reference", "",
-           "Generated from `src/otmfrac/scene.py` by `python -m otmfrac.scene > docs/scene-reference.md`;",
-           "do not edit by hand. Units are SI and given in parentheses in each description; (1) means",
+           "Generated from `src/otmfrac/scene.py` by `python -m otmfrac.scene > docs/scene-reference.md`",
+           "(do not edit by hand). Units are SI and given in parentheses in each description; (1) means",
            "dimensionless. Unknown keys are errors. NAME stands for a name of your choice (letters, digits,",
            "`_`, `-`, `.`; starting with a letter or digit).", ""]
     for prefix, model in _walk_models():
