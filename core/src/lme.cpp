@@ -1,1 +1,319 @@
-// placeholder
+// Local max-ent shape functions: Newton on the convex dual log Z(lambda), in units of h.
+//
+// Everything inside works with y_a = (x - x_a) / h and mu = lambda * h, so the exponent is
+// -gamma |y_a|^2 + mu . y_a and all tolerances are independent of the length scale.
+#include "otm/lme.hpp"
+
+#include <Eigen/Core>
+
+#include <cmath>
+#include <limits>
+
+namespace otm {
+
+namespace {
+
+using ArrayMap = Eigen::Map<Eigen::ArrayXd, Eigen::Aligned64>;
+using ConstArrayMap = Eigen::Map<const Eigen::ArrayXd, Eigen::Aligned64>;
+
+// The supporting nodes, compacted, in structure-of-arrays form so that the exponent,
+// the exp and the moment sums run as packet (SIMD) loops.
+struct Support {
+  alignas(64) double yx[lme_max_support];
+  alignas(64) double yy[lme_max_support];
+  alignas(64) double yz[lme_max_support];
+  alignas(64) double base[lme_max_support];  // -gamma |y|^2
+  int index[lme_max_support];                // position in the caller's candidate list
+  int n = 0;
+};
+
+// log Z, the normalised weights N (written into w), r = E_N[y] and J = Cov_N[y]
+// (upper triangle: xx, xy, xz, yy, yz, zz) at one mu.
+struct State {
+  double mu[3];
+  double log_z;
+  double r[3];
+  double J[6];
+  double residual;  // |r|
+};
+
+void evaluate_state(const Support& sp, const double mu[3], double* w, State& st) {
+  const Eigen::Index n = sp.n;
+  ConstArrayMap X(sp.yx, n), Y(sp.yy, n), Zc(sp.yz, n), B(sp.base, n);
+  ArrayMap W(w, n);
+  W = B + mu[0] * X + mu[1] * Y + mu[2] * Zc;
+  // Shifting by the largest exponent keeps every exp in (0, 1]: no overflow whatever mu is,
+  // and the largest weight is exactly 1, so the sum is >= 1 and log Z is well defined.
+  const double shift = W.maxCoeff();
+  W = (W - shift).exp();
+  const double sum = W.sum();
+  W *= 1.0 / sum;
+  st.mu[0] = mu[0];
+  st.mu[1] = mu[1];
+  st.mu[2] = mu[2];
+  st.log_z = shift + std::log(sum);
+  const double rx = (W * X).sum();
+  const double ry = (W * Y).sum();
+  const double rz = (W * Zc).sum();
+  st.r[0] = rx;
+  st.r[1] = ry;
+  st.r[2] = rz;
+  // Near convergence r -> 0, so subtracting r r^T loses nothing; far from it the
+  // second moments are O(|y|^2) and the covariance keeps ~14 digits, enough for a search direction.
+  st.J[0] = (W * X * X).sum() - rx * rx;
+  st.J[1] = (W * X * Y).sum() - rx * ry;
+  st.J[2] = (W * X * Zc).sum() - rx * rz;
+  st.J[3] = (W * Y * Y).sum() - ry * ry;
+  st.J[4] = (W * Y * Zc).sum() - ry * rz;
+  st.J[5] = (W * Zc * Zc).sum() - rz * rz;
+  st.residual = std::sqrt(rx * rx + ry * ry + rz * rz);
+}
+
+// Cholesky of J + nu I (3x3, upper-triangle input). L is lower: l00, l10, l11, l20, l21, l22.
+// Fails when a pivot is below `floor`, i.e. when J + nu I is not safely positive definite.
+bool cholesky3(const double J[6], double nu, double floor, double L[6]) {
+  const double d0 = J[0] + nu;
+  if (!(d0 > floor)) return false;
+  const double l00 = std::sqrt(d0);
+  const double l10 = J[1] / l00;
+  const double l20 = J[2] / l00;
+  const double d1 = J[3] + nu - l10 * l10;
+  if (!(d1 > floor)) return false;
+  const double l11 = std::sqrt(d1);
+  const double l21 = (J[4] - l20 * l10) / l11;
+  const double d2 = J[5] + nu - l20 * l20 - l21 * l21;
+  if (!(d2 > floor)) return false;
+  L[0] = l00;
+  L[1] = l10;
+  L[2] = l11;
+  L[3] = l20;
+  L[4] = l21;
+  L[5] = std::sqrt(d2);
+  return true;
+}
+
+// Solves L L^T x = b.
+void cholesky3_solve(const double L[6], const double b[3], double x[3]) {
+  const double z0 = b[0] / L[0];
+  const double z1 = (b[1] - L[1] * z0) / L[2];
+  const double z2 = (b[2] - L[3] * z0 - L[4] * z1) / L[5];
+  x[2] = z2 / L[5];
+  x[1] = (z1 - L[4] * x[2]) / L[2];
+  x[0] = (z0 - L[1] * x[1] - L[3] * x[2]) / L[0];
+}
+
+// Pivots below this fraction of trace(J) mean cond(J) > ~1e10: the Newton step and the
+// gradient J^-1 (x - x_a) would carry few correct digits, so the step is regularised and
+// the point is not reported converged.
+constexpr double kPivotFraction = 1e-10;
+// Levenberg shift, first try, as a fraction of trace(J); grown x100 until J + nu I factors.
+constexpr double kLevenbergFraction = 1e-8;
+// Trust radius on the Newton step in mu (units of 1/h). Converged multipliers of points
+// inside the hull stay well below this; outside the hull log Z has no minimiser and the cap
+// keeps the escaping iterates finite.
+constexpr double kMaxStep = 50.0;
+// Beyond this |mu| the iterate is escaping to infinity (no minimiser): stop.
+constexpr double kMaxMu = 1e5;
+constexpr double kArmijo = 1e-4;
+constexpr int kMaxHalvings = 40;
+
+// Factor J + nu I with the smallest nu >= 0 of the sequence 0, f tr, 100 f tr, ...
+// Returns the nu used (0 means J itself is safely positive definite).
+double regularised_cholesky(const double J[6], double L[6]) {
+  const double trace = J[0] + J[3] + J[5];
+  const double scale = trace > 0.0 ? trace : 1.0;
+  const double floor = kPivotFraction * scale;
+  if (cholesky3(J, 0.0, floor, L)) return 0.0;
+  double nu = kLevenbergFraction * scale;
+  for (int k = 0; k < 12; ++k, nu *= 100.0) {
+    if (cholesky3(J, nu, floor, L)) return nu;
+  }
+  // J is not finite; a multiple of the identity keeps the output finite.
+  L[0] = L[2] = L[5] = 1.0;
+  L[1] = L[3] = L[4] = 0.0;
+  return std::numeric_limits<double>::infinity();
+}
+
+LmeResult fail(LmeStatus status, int K, double* N, double* dN, int support_count) {
+  if (K > 0 && N != nullptr && dN != nullptr) {
+    for (int a = 0; a < K; ++a) N[a] = 0.0;
+    for (int a = 0; a < 3 * K; ++a) dN[a] = 0.0;
+  }
+  LmeResult res;
+  res.iterations = 0;
+  res.converged = false;
+  res.residual = std::numeric_limits<double>::infinity();
+  res.support_count = support_count;
+  res.status = status;
+  return res;
+}
+
+}  // namespace
+
+double lme_support_radius(double beta, double support_tolerance) {
+  if (!(beta > 0.0) || !std::isfinite(beta) || !(support_tolerance > 0.0) ||
+      !(support_tolerance < 1.0)) {
+    return std::numeric_limits<double>::quiet_NaN();
+  }
+  return std::sqrt(-std::log(support_tolerance) / beta);
+}
+
+const char* lme_status_name(LmeStatus status) {
+  switch (status) {
+    case LmeStatus::converged: return "converged";
+    case LmeStatus::not_converged: return "not converged (point outside the hull of its support?)";
+    case LmeStatus::singular: return "singular J (coplanar support nodes)";
+    case LmeStatus::no_support: return "no node within the support radius";
+    case LmeStatus::too_many_nodes: return "more nodes within the support radius than lme_max_support";
+    case LmeStatus::bad_input: return "bad input (K, h or LME settings)";
+  }
+  return "unknown";
+}
+
+LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
+                       double* lambda, double* N, double* dN) {
+  if (K < 0 || lambda == nullptr || (K > 0 && (dx == nullptr || N == nullptr || dN == nullptr)) ||
+      !(h > 0.0) || !std::isfinite(h) || !(s.gamma > 0.0) || !std::isfinite(s.gamma) ||
+      !(s.support_tolerance > 0.0) || !(s.support_tolerance < 1.0) ||
+      !(s.newton_tolerance > 0.0) || s.max_iterations < 0) {
+    return fail(LmeStatus::bad_input, K, N, dN, 0);
+  }
+
+  // Gather the candidates inside the support radius (in units of h).
+  Support sp;
+  const double inv_h = 1.0 / h;
+  const double radius2 = -std::log(s.support_tolerance) / s.gamma;
+  double y_max2 = 0.0;
+  int inside = 0;
+  for (int a = 0; a < K; ++a) {
+    const double yx = dx[3 * a] * inv_h;
+    const double yy = dx[3 * a + 1] * inv_h;
+    const double yz = dx[3 * a + 2] * inv_h;
+    const double r2 = yx * yx + yy * yy + yz * yz;
+    if (!std::isfinite(r2)) return fail(LmeStatus::bad_input, K, N, dN, 0);
+    if (r2 > radius2) continue;
+    if (inside < lme_max_support) {
+      sp.yx[inside] = yx;
+      sp.yy[inside] = yy;
+      sp.yz[inside] = yz;
+      sp.base[inside] = -s.gamma * r2;
+      sp.index[inside] = a;
+      if (r2 > y_max2) y_max2 = r2;
+    }
+    ++inside;
+  }
+  if (inside == 0) return fail(LmeStatus::no_support, K, N, dN, 0);
+  if (inside > lme_max_support) return fail(LmeStatus::too_many_nodes, K, N, dN, inside);
+  sp.n = inside;
+
+  alignas(64) double w_a[lme_max_support];
+  alignas(64) double w_b[lme_max_support];
+  double* w = w_a;      // weights of the current iterate
+  double* w_try = w_b;  // weights of the line-search trial
+
+  double mu0[3] = {lambda[0] * h, lambda[1] * h, lambda[2] * h};
+  if (!std::isfinite(mu0[0]) || !std::isfinite(mu0[1]) || !std::isfinite(mu0[2])) {
+    mu0[0] = mu0[1] = mu0[2] = 0.0;
+  }
+  State cur;
+  State trial;
+  evaluate_state(sp, mu0, w, cur);
+
+  // log Z is evaluated with an absolute rounding error of a few ulp of its largest term;
+  // near the solution the decrease of a Newton step (~|r|^2) is below that, so the Armijo
+  // test allows that much slack instead of stalling at |r| ~ 1e-8.
+  const double y_max = std::sqrt(y_max2);
+  LmeStatus status = LmeStatus::not_converged;
+  int iterations = 0;
+  double L[6];
+  double nu = 0.0;
+  for (;;) {
+    nu = regularised_cholesky(cur.J, L);
+    if (cur.residual < s.newton_tolerance) {
+      status = (nu == 0.0) ? LmeStatus::converged : LmeStatus::singular;
+      break;
+    }
+    if (iterations >= s.max_iterations || !std::isfinite(nu)) break;
+
+    double step[3];
+    const double minus_r[3] = {-cur.r[0], -cur.r[1], -cur.r[2]};
+    cholesky3_solve(L, minus_r, step);
+    const double step_norm =
+        std::sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2]);
+    if (step_norm > kMaxStep) {
+      const double c = kMaxStep / step_norm;
+      step[0] *= c;
+      step[1] *= c;
+      step[2] *= c;
+    }
+    const double slope = cur.r[0] * step[0] + cur.r[1] * step[1] + cur.r[2] * step[2];
+    const double mu_abs = std::fabs(cur.mu[0]) + std::fabs(cur.mu[1]) + std::fabs(cur.mu[2]);
+    const double slack = 1e-14 * (1.0 + s.gamma * radius2 + mu_abs * y_max);
+
+    bool accepted = false;
+    double t = 1.0;
+    for (int k = 0; k < kMaxHalvings; ++k, t *= 0.5) {
+      const double mu_t[3] = {cur.mu[0] + t * step[0], cur.mu[1] + t * step[1],
+                              cur.mu[2] + t * step[2]};
+      evaluate_state(sp, mu_t, w_try, trial);
+      if (trial.log_z <= cur.log_z + kArmijo * t * slope + slack) {
+        accepted = true;
+        break;
+      }
+    }
+    if (!accepted) break;  // no descent left along the step: stalled
+    cur = trial;
+    double* tmp = w;
+    w = w_try;
+    w_try = tmp;
+    ++iterations;
+    if (std::fabs(cur.mu[0]) + std::fabs(cur.mu[1]) + std::fabs(cur.mu[2]) > kMaxMu) {
+      nu = regularised_cholesky(cur.J, L);
+      break;  // escaping to infinity: log Z has no minimiser (x outside the hull)
+    }
+  }
+
+  // Gradient: grad N_a = -N_a J^-1 y_a / h (in physical units J_phys = h^2 J, dx = h y).
+  // J^-1 from the factor of the final iterate (regularised if J was not safely definite).
+  double G[6];
+  {
+    const double e0[3] = {1.0, 0.0, 0.0};
+    const double e1[3] = {0.0, 1.0, 0.0};
+    const double e2[3] = {0.0, 0.0, 1.0};
+    double c0[3], c1[3], c2[3];
+    cholesky3_solve(L, e0, c0);
+    cholesky3_solve(L, e1, c1);
+    cholesky3_solve(L, e2, c2);
+    // Symmetrise: the three solves agree to rounding.
+    G[0] = c0[0];
+    G[1] = 0.5 * (c0[1] + c1[0]);
+    G[2] = 0.5 * (c0[2] + c2[0]);
+    G[3] = c1[1];
+    G[4] = 0.5 * (c1[2] + c2[1]);
+    G[5] = c2[2];
+  }
+  for (int a = 0; a < K; ++a) N[a] = 0.0;
+  for (int a = 0; a < 3 * K; ++a) dN[a] = 0.0;
+  for (int i = 0; i < sp.n; ++i) {
+    const double yx = sp.yx[i], yy = sp.yy[i], yz = sp.yz[i];
+    const double c = -w[i] * inv_h;
+    const int a = sp.index[i];
+    N[a] = w[i];
+    dN[3 * a] = c * (G[0] * yx + G[1] * yy + G[2] * yz);
+    dN[3 * a + 1] = c * (G[1] * yx + G[3] * yy + G[4] * yz);
+    dN[3 * a + 2] = c * (G[2] * yx + G[4] * yy + G[5] * yz);
+  }
+  lambda[0] = cur.mu[0] * inv_h;
+  lambda[1] = cur.mu[1] * inv_h;
+  lambda[2] = cur.mu[2] * inv_h;
+
+  LmeResult res;
+  res.iterations = iterations;
+  res.converged = (status == LmeStatus::converged);
+  res.residual = cur.residual;
+  res.support_count = sp.n;
+  res.status = status;
+  return res;
+}
+
+}  // namespace otm

@@ -1,1 +1,503 @@
-// placeholder
+// Cell list and support lists (Verlet skin, visibility blockers).
+#include "otm/neighbours.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+#ifdef OTM_HAVE_OPENMP
+#include <omp.h>
+#endif
+
+namespace otm {
+
+namespace {
+
+[[noreturn]] void throw_invalid(const std::string& what) { throw std::invalid_argument(what); }
+
+std::string vec3(const double* v) {
+  std::ostringstream os;
+  os.precision(17);
+  os << "(" << v[0] << ", " << v[1] << ", " << v[2] << ")";
+  return os.str();
+}
+
+double dot3(const double* a, const double* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+int max_threads() {
+#ifdef OTM_HAVE_OPENMP
+  return omp_get_max_threads();
+#else
+  return 1;
+#endif
+}
+
+// Contiguous block [begin, end) of n items for thread t of T: the same split every time,
+// so the order of the concatenated per-thread results is the order of the items.
+void block_range(int n, int t, int T, int& begin, int& end) {
+  const long chunk = (static_cast<long>(n) + T - 1) / T;
+  begin = static_cast<int>(std::min<long>(n, chunk * t));
+  end = static_cast<int>(std::min<long>(n, chunk * (t + 1)));
+}
+
+}  // namespace
+
+bool segment_crosses_rect(const double* a, const double* b, const Rect& rect) {
+  const double* c = rect.centre;
+  const double* e1 = rect.half_edge1;
+  const double* e2 = rect.half_edge2;
+  const double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                       e1[0] * e2[1] - e1[1] * e2[0]};
+  const double ac[3] = {a[0] - c[0], a[1] - c[1], a[2] - c[2]};
+  const double bc[3] = {b[0] - c[0], b[1] - c[1], b[2] - c[2]};
+  const double sa = dot3(n, ac);
+  const double sb = dot3(n, bc);
+  if (!((sa > 0.0 && sb < 0.0) || (sa < 0.0 && sb > 0.0))) return false;
+  const double t = sa / (sa - sb);
+  const double d[3] = {ac[0] + t * (bc[0] - ac[0]), ac[1] + t * (bc[1] - ac[1]),
+                       ac[2] + t * (bc[2] - ac[2])};
+  // Coordinates of the crossing point in the (possibly non-orthogonal) edge basis.
+  const double g11 = dot3(e1, e1), g12 = dot3(e1, e2), g22 = dot3(e2, e2);
+  const double b1 = dot3(d, e1), b2 = dot3(d, e2);
+  const double det = g11 * g22 - g12 * g12;
+  const double u = (b1 * g22 - b2 * g12) / det;
+  const double v = (g11 * b2 - g12 * b1) / det;
+  return std::fabs(u) <= 1.0 && std::fabs(v) <= 1.0;
+}
+
+double segment_point_distance2(const double* a, const double* b, const double* c) {
+  const double d[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+  const double ca[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+  const double dd = dot3(d, d);
+  double t = dd > 0.0 ? dot3(ca, d) / dd : 0.0;
+  t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+  const double e[3] = {ca[0] - t * d[0], ca[1] - t * d[1], ca[2] - t * d[2]};
+  return dot3(e, e);
+}
+
+// ---------------------------------------------------------------------------------------
+// CellGrid
+
+void CellGrid::build(const double* x, int n, double cell_size) {
+  if (n < 0) throw_invalid("CellGrid::build: n = " + std::to_string(n) + ", expected >= 0");
+  if (!(cell_size > 0.0) || !std::isfinite(cell_size)) {
+    throw_invalid("CellGrid::build: cell_size = " + std::to_string(cell_size) +
+                  ", expected a finite value > 0");
+  }
+  n_ = n;
+  item_.resize(n);
+  pos_.resize(3 * static_cast<size_t>(n));
+  cell_of_.resize(n);
+  if (n == 0) {
+    dims_[0] = dims_[1] = dims_[2] = 0;
+    start_.assign(1, 0);
+    inv_cell_ = 1.0 / cell_size;
+    return;
+  }
+  double lo[3], hi[3];
+  for (int k = 0; k < 3; ++k) lo[k] = hi[k] = x[k];
+  for (int i = 0; i < n; ++i) {
+    const double* p = x + 3 * static_cast<size_t>(i);
+    if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
+      throw_invalid("CellGrid::build: point " + std::to_string(i) + " has a non-finite position " +
+                    vec3(p));
+    }
+    for (int k = 0; k < 3; ++k) {
+      lo[k] = std::min(lo[k], p[k]);
+      hi[k] = std::max(hi[k], p[k]);
+    }
+  }
+  // Bound the number of cells by a few per point, so a tiny cell_size over a large box
+  // cannot blow up memory or the O(cells) sweep.
+  const double cap = std::max(64.0, 4.0 * n);
+  double cs = cell_size;
+  long cells = 0;
+  for (;;) {
+    for (int k = 0; k < 3; ++k) {
+      dims_[k] = static_cast<int>(std::min(1e9, std::floor((hi[k] - lo[k]) / cs))) + 1;
+    }
+    const double total = static_cast<double>(dims_[0]) * dims_[1] * dims_[2];
+    if (total <= cap) {
+      cells = static_cast<long>(total);
+      break;
+    }
+    cs *= std::max(1.01, std::cbrt(total / cap));
+  }
+  for (int k = 0; k < 3; ++k) origin_[k] = lo[k];
+  inv_cell_ = 1.0 / cs;
+
+  start_.assign(cells + 1, 0);
+  for (int i = 0; i < n; ++i) {
+    const double* p = x + 3 * static_cast<size_t>(i);
+    int c[3];
+    for (int k = 0; k < 3; ++k) {
+      const int ck = static_cast<int>((p[k] - origin_[k]) * inv_cell_);
+      c[k] = ck < 0 ? 0 : (ck >= dims_[k] ? dims_[k] - 1 : ck);
+    }
+    const int id = (c[0] * dims_[1] + c[1]) * dims_[2] + c[2];
+    cell_of_[i] = id;
+    ++start_[id + 1];
+  }
+  for (long c = 0; c < cells; ++c) start_[c + 1] += start_[c];
+  // Counting sort, stable in i; start_[c] advances to the end of cell c while filling and is
+  // shifted back afterwards.
+  for (int i = 0; i < n; ++i) {
+    const int slot = start_[cell_of_[i]]++;
+    item_[slot] = i;
+    const double* p = x + 3 * static_cast<size_t>(i);
+    pos_[3 * static_cast<size_t>(slot)] = p[0];
+    pos_[3 * static_cast<size_t>(slot) + 1] = p[1];
+    pos_[3 * static_cast<size_t>(slot) + 2] = p[2];
+  }
+  for (long c = cells; c > 0; --c) start_[c] = start_[c - 1];
+  start_[0] = 0;
+}
+
+// ---------------------------------------------------------------------------------------
+// SupportLists
+
+void SupportLists::set_reference(const double* node_X0, int n_nodes, const double* point_X0,
+                                 int n_points) {
+  if (n_nodes < 0 || n_points < 0) {
+    throw_invalid("SupportLists::set_reference: n_nodes = " + std::to_string(n_nodes) +
+                  ", n_points = " + std::to_string(n_points) + ", expected >= 0");
+  }
+  for (int i = 0; i < n_nodes; ++i) {
+    const double* p = node_X0 + 3 * static_cast<size_t>(i);
+    if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
+      throw_invalid("SupportLists::set_reference: node " + std::to_string(i) +
+                    " has a non-finite reference position " + vec3(p));
+    }
+  }
+  for (int i = 0; i < n_points; ++i) {
+    const double* p = point_X0 + 3 * static_cast<size_t>(i);
+    if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
+      throw_invalid("SupportLists::set_reference: point " + std::to_string(i) +
+                    " has a non-finite reference position " + vec3(p));
+    }
+  }
+  n_nodes_ = n_nodes;
+  n_points_ = n_points;
+  node_X0_.assign(node_X0, node_X0 + 3 * static_cast<size_t>(n_nodes));
+  point_X0_.assign(point_X0, point_X0 + 3 * static_cast<size_t>(n_points));
+  offsets_.assign(n_points + 1, 0);
+  indices_.clear();
+  max_count_ = 0;
+  reference_set_ = true;
+  dirty_ = true;
+}
+
+void SupportLists::set_blockers(std::vector<Rect> rects) {
+  rect_reach_.clear();
+  for (size_t i = 0; i < rects.size(); ++i) {
+    const Rect& r = rects[i];
+    const double g11 = dot3(r.half_edge1, r.half_edge1);
+    const double g22 = dot3(r.half_edge2, r.half_edge2);
+    const double g12 = dot3(r.half_edge1, r.half_edge2);
+    const double det = g11 * g22 - g12 * g12;
+    bool finite = true;
+    for (int k = 0; k < 3; ++k) {
+      finite = finite && std::isfinite(r.centre[k]) && std::isfinite(r.half_edge1[k]) &&
+               std::isfinite(r.half_edge2[k]);
+    }
+    if (!finite || !(det > 1e-12 * g11 * g22) || !(g11 > 0.0) || !(g22 > 0.0)) {
+      throw_invalid("SupportLists::set_blockers: rect " + std::to_string(i) + " (centre " +
+                    vec3(r.centre) + ", half_edge1 " + vec3(r.half_edge1) + ", half_edge2 " +
+                    vec3(r.half_edge2) +
+                    ") is degenerate or not finite; expected two finite, non-parallel, "
+                    "non-zero half edges");
+    }
+    rect_reach_.push_back(std::sqrt(g11) + std::sqrt(g22));
+  }
+  rects_ = std::move(rects);
+  dirty_ = true;
+}
+
+void SupportLists::add_sphere_blockers(const double* centres_X0, const double* radii, int n) {
+  if (n < 0) {
+    throw_invalid("SupportLists::add_sphere_blockers: n = " + std::to_string(n) +
+                  ", expected >= 0");
+  }
+  if (n == 0) return;
+  double new_max = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const double* c = centres_X0 + 3 * static_cast<size_t>(i);
+    if (!(radii[i] > 0.0) || !std::isfinite(radii[i])) {
+      throw_invalid("SupportLists::add_sphere_blockers: radius[" + std::to_string(i) +
+                    "] = " + std::to_string(radii[i]) + ", expected a finite value > 0");
+    }
+    if (!std::isfinite(c[0]) || !std::isfinite(c[1]) || !std::isfinite(c[2])) {
+      throw_invalid("SupportLists::add_sphere_blockers: centre " + std::to_string(i) + " " +
+                    vec3(c) + " is not finite");
+    }
+    new_max = std::max(new_max, radii[i]);
+  }
+  const int first = n_spheres();
+  sphere_centre_.insert(sphere_centre_.end(), centres_X0, centres_X0 + 3 * static_cast<size_t>(n));
+  sphere_radius_.insert(sphere_radius_.end(), radii, radii + n);
+  sphere_radius_max_ = std::max(sphere_radius_max_, new_max);
+  sphere_grid_.build(sphere_centre_.data(), n_spheres(), 2.0 * sphere_radius_max_);
+  if (!dirty_ && reference_set_) prune_spheres(first);
+}
+
+bool SupportLists::blocked_by_rects(const double* node_X0, const double* point_X0,
+                                    const int* rect_ids, int n_rects) const {
+  for (int k = 0; k < n_rects; ++k) {
+    if (segment_crosses_rect(node_X0, point_X0, rects_[rect_ids[k]])) return true;
+  }
+  return false;
+}
+
+void SupportLists::prune_spheres(int first_sphere) {
+  const int n_new = n_spheres() - first_sphere;
+  if (n_new <= 0 || n_points_ == 0) return;
+  CellGrid fresh;
+  double fresh_max = 0.0;
+  for (int s = first_sphere; s < n_spheres(); ++s) fresh_max = std::max(fresh_max, sphere_radius_[s]);
+  fresh.build(sphere_centre_.data() + 3 * static_cast<size_t>(first_sphere), n_new,
+              2.0 * fresh_max);
+  // Mark blocked pairs with -1 in place, then compact.
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel
+#endif
+  {
+    std::vector<int> near;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static)
+#endif
+    for (int p = 0; p < n_points_; ++p) {
+      const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
+      const int b = offsets_[p], e = offsets_[p + 1];
+      double lmax2 = 0.0;
+      for (int s = b; s < e; ++s) {
+        const double* Xj = &node_X0_[3 * static_cast<size_t>(indices_[s])];
+        const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
+        lmax2 = std::max(lmax2, dot3(d, d));
+      }
+      near.clear();
+      fresh.for_each_within(Xp, std::sqrt(lmax2) + fresh_max,
+                            [&](int s, double) { near.push_back(s + first_sphere); });
+      if (near.empty()) continue;
+      for (int s = b; s < e; ++s) {
+        const double* Xj = &node_X0_[3 * static_cast<size_t>(indices_[s])];
+        for (int q : near) {
+          const double r = sphere_radius_[q];
+          if (segment_point_distance2(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(q)]) <
+              r * r) {
+            indices_[s] = -1;
+            break;
+          }
+        }
+      }
+    }
+  }
+  int out = 0;
+  int max_count = 0;
+  int begin = offsets_[0];
+  for (int p = 0; p < n_points_; ++p) {
+    const int end = offsets_[p + 1];
+    const int start_out = out;
+    for (int s = begin; s < end; ++s) {
+      if (indices_[s] >= 0) indices_[out++] = indices_[s];
+    }
+    begin = end;
+    offsets_[p + 1] = out;
+    max_count = std::max(max_count, out - start_out);
+  }
+  indices_.resize(out);
+  max_count_ = max_count;
+}
+
+bool SupportLists::update(const double* node_x, const double* point_x, const double* radius,
+                          double skin, bool force) {
+  if (!reference_set_) throw_invalid("SupportLists::update: set_reference was not called");
+  if (!(skin >= 0.0) || !std::isfinite(skin)) {
+    throw_invalid("SupportLists::update: skin = " + std::to_string(skin) +
+                  ", expected a finite value >= 0");
+  }
+  for (int p = 0; p < n_points_; ++p) {
+    if (!(radius[p] >= 0.0) || !std::isfinite(radius[p])) {
+      throw_invalid("SupportLists::update: radius[" + std::to_string(p) + "] = " +
+                    std::to_string(radius[p]) + ", expected a finite value >= 0");
+    }
+  }
+  bool need = force || dirty_;
+  if (!need) {
+    double dn2 = 0.0, dp2 = 0.0, growth = 0.0;
+    int bad = 0;
+    const int nn = n_nodes_, np = n_points_;
+    const double* xb = node_x_build_.data();
+    const double* pb = point_x_build_.data();
+    const double* rb = radius_build_.data();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : dn2) reduction(| : bad)
+#endif
+    for (int i = 0; i < nn; ++i) {
+      const double d0 = node_x[3 * i] - xb[3 * i], d1 = node_x[3 * i + 1] - xb[3 * i + 1],
+                   d2 = node_x[3 * i + 2] - xb[3 * i + 2];
+      const double dd = d0 * d0 + d1 * d1 + d2 * d2;
+      if (!std::isfinite(dd)) bad |= 1;
+      if (dd > dn2) dn2 = dd;
+    }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : dp2, growth) reduction(| : bad)
+#endif
+    for (int p = 0; p < np; ++p) {
+      const double d0 = point_x[3 * p] - pb[3 * p], d1 = point_x[3 * p + 1] - pb[3 * p + 1],
+                   d2 = point_x[3 * p + 2] - pb[3 * p + 2];
+      const double dd = d0 * d0 + d1 * d1 + d2 * d2;
+      if (!std::isfinite(dd)) bad |= 1;
+      if (dd > dp2) dp2 = dd;
+      const double g = radius[p] - rb[p];
+      if (g > growth) growth = g;
+    }
+    // Non-finite positions: fall through to the rebuild, whose grid names the culprit.
+    last_motion_ = std::sqrt(dn2) + std::sqrt(dp2) + growth;
+    need = bad != 0 || !(last_motion_ <= skin_build_);
+  } else {
+    last_motion_ = 0.0;
+  }
+  if (!need) return false;
+  rebuild(node_x, point_x, radius, skin);
+  return true;
+}
+
+void SupportLists::rebuild(const double* node_x, const double* point_x, const double* radius,
+                           double skin) {
+  for (int p = 0; p < n_points_; ++p) {
+    const double* q = point_x + 3 * static_cast<size_t>(p);
+    if (!std::isfinite(q[0]) || !std::isfinite(q[1]) || !std::isfinite(q[2])) {
+      throw_invalid("SupportLists::update: point " + std::to_string(p) +
+                    " has a non-finite current position " + vec3(q));
+    }
+  }
+  double mean_reach = 0.0;
+  for (int p = 0; p < n_points_; ++p) mean_reach += radius[p] + skin;
+  mean_reach = n_points_ > 0 ? mean_reach / n_points_ : 1.0;
+  if (!(mean_reach > 0.0)) mean_reach = 1.0;
+  // Cells of half the typical search radius: a query scans ~5^3 cells, ~3.7x the sphere's
+  // volume (27 cells of the full radius would scan ~6.4x).
+  try {
+    node_grid_.build(node_x, n_nodes_, 0.5 * mean_reach);
+  } catch (const std::invalid_argument& e) {
+    throw_invalid(std::string("SupportLists::update: ") + e.what() + " (node positions)");
+  }
+
+  const int T = max_threads();
+  thread_indices_.resize(T);
+  thread_counts_.resize(T);
+  const bool have_rects = !rects_.empty();
+  const bool have_spheres = !sphere_radius_.empty();
+  int used_threads = 1;
+
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel num_threads(T)
+#endif
+  {
+#ifdef OTM_HAVE_OPENMP
+    const int t = omp_get_thread_num();
+    const int nt = omp_get_num_threads();
+#pragma omp single
+    used_threads = nt;
+#else
+    const int t = 0;
+    const int nt = 1;
+#endif
+    int begin, end;
+    block_range(n_points_, t, nt, begin, end);
+    std::vector<int>& out = thread_indices_[t];
+    std::vector<int>& counts = thread_counts_[t];
+    out.clear();
+    counts.assign(end - begin, 0);
+    std::vector<int> cand, near_rects, near_spheres;
+    for (int p = begin; p < end; ++p) {
+      cand.clear();
+      const double reach = radius[p] + skin;
+      node_grid_.for_each_within(point_x + 3 * static_cast<size_t>(p), reach,
+                                 [&](int j, double) { cand.push_back(j); });
+      if ((have_rects || have_spheres) && !cand.empty()) {
+        const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
+        double lmax2 = 0.0;
+        for (int j : cand) {
+          const double* Xj = &node_X0_[3 * static_cast<size_t>(j)];
+          const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
+          lmax2 = std::max(lmax2, dot3(d, d));
+        }
+        const double lmax = std::sqrt(lmax2);
+        // Only blockers that can meet a segment of length <= lmax from Xp are tested.
+        near_rects.clear();
+        for (size_t k = 0; k < rects_.size(); ++k) {
+          const double* c = rects_[k].centre;
+          const double d[3] = {c[0] - Xp[0], c[1] - Xp[1], c[2] - Xp[2]};
+          const double reach_k = lmax + rect_reach_[k];
+          if (dot3(d, d) <= reach_k * reach_k) near_rects.push_back(static_cast<int>(k));
+        }
+        near_spheres.clear();
+        if (have_spheres) {
+          sphere_grid_.for_each_within(Xp, lmax + sphere_radius_max_,
+                                       [&](int s, double) { near_spheres.push_back(s); });
+        }
+        if (!near_rects.empty() || !near_spheres.empty()) {
+          size_t keep = 0;
+          for (size_t c = 0; c < cand.size(); ++c) {
+            const int j = cand[c];
+            const double* Xj = &node_X0_[3 * static_cast<size_t>(j)];
+            bool blocked = blocked_by_rects(Xj, Xp, near_rects.data(),
+                                            static_cast<int>(near_rects.size()));
+            for (size_t k = 0; !blocked && k < near_spheres.size(); ++k) {
+              const int s = near_spheres[k];
+              const double r = sphere_radius_[s];
+              blocked = segment_point_distance2(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(s)]) <
+                        r * r;
+            }
+            if (!blocked) cand[keep++] = j;
+          }
+          cand.resize(keep);
+        }
+      }
+      std::sort(cand.begin(), cand.end());
+      counts[p - begin] = static_cast<int>(cand.size());
+      out.insert(out.end(), cand.begin(), cand.end());
+    }
+  }
+
+  // Concatenate in thread (= point) order.
+  offsets_.assign(n_points_ + 1, 0);
+  long total = 0;
+  int max_count = 0;
+  for (int t = 0; t < used_threads; ++t) {
+    int begin, end;
+    block_range(n_points_, t, used_threads, begin, end);
+    for (int p = begin; p < end; ++p) {
+      const int c = thread_counts_[t][p - begin];
+      max_count = std::max(max_count, c);
+      total += c;
+      if (total > std::numeric_limits<int>::max()) {
+        throw std::length_error("SupportLists::update: more than " + std::to_string(total - 1) +
+                                " support pairs overflow the int offsets");
+      }
+      offsets_[p + 1] = static_cast<int>(total);
+    }
+  }
+  indices_.resize(total);
+  for (int t = 0; t < used_threads; ++t) {
+    int begin, end;
+    block_range(n_points_, t, used_threads, begin, end);
+    if (begin < end) {
+      std::copy(thread_indices_[t].begin(), thread_indices_[t].end(),
+                indices_.begin() + offsets_[begin]);
+    }
+  }
+  max_count_ = max_count;
+  node_x_build_.assign(node_x, node_x + 3 * static_cast<size_t>(n_nodes_));
+  point_x_build_.assign(point_x, point_x + 3 * static_cast<size_t>(n_points_));
+  radius_build_.assign(radius, radius + n_points_);
+  skin_build_ = skin;
+  dirty_ = false;
+  ++rebuilds_;
+}
+
+}  // namespace otm

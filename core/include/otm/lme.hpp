@@ -1,0 +1,57 @@
+// Local maximum-entropy (LME) shape functions, Arroyo & Ortiz (2006):
+//   N_a(x) = exp(-beta |x - x_a|^2 + lambda* . (x - x_a)) / Z(x, lambda*),
+//   lambda* = argmin log Z,   beta = gamma / h^2,
+//   grad N_a = -N_a J^-1 (x - x_a),   J = d r / d lambda,   r = sum_a N_a (x - x_a).
+// See docs/lme.md for the method, the safeguards and the measured cost.
+#pragma once
+
+#include <cstdint>
+
+namespace otm {
+
+// Most nodes one point may have inside its support radius. The solver keeps its
+// work arrays on the stack (no heap allocation per call); a point with more
+// supporting nodes fails with LmeStatus::too_many_nodes. 512 covers gamma = 0.8
+// with support_tolerance = 1e-6 on a cubic lattice (about 300 nodes).
+constexpr int lme_max_support = 512;
+
+struct LmeSettings {
+  double gamma = 1.8;               // beta = gamma / h^2
+  double support_tolerance = 1e-6;  // support truncated where exp(-beta r^2) < tolerance
+  double newton_tolerance = 1e-12;  // on |r| / h, r = sum_a N_a (x - x_a)
+  int max_iterations = 50;
+};
+
+// Radius beyond which exp(-beta r^2) < support_tolerance: sqrt(-ln(tol) / beta).
+// Returns NaN when beta <= 0 or the tolerance is not in (0, 1).
+double lme_support_radius(double beta, double support_tolerance);
+
+enum class LmeStatus : std::int8_t {
+  converged = 0,       // |r| / h < newton_tolerance and J positive definite
+  not_converged = 1,   // max_iterations reached, or the line search stalled (e.g. x outside the hull)
+  singular = 2,        // |r| small but J (numerically) singular: the support nodes are coplanar
+  no_support = 3,      // no candidate node within the support radius
+  too_many_nodes = 4,  // more than lme_max_support nodes within the support radius
+  bad_input = 5,       // K < 0, h not finite and > 0, or settings out of range
+};
+
+const char* lme_status_name(LmeStatus status);
+
+struct LmeResult {
+  int iterations = 0;       // Newton steps taken
+  bool converged = false;
+  double residual = 0.0;    // |r| / h at the returned lambda (finite; +inf only for bad_input/no_support)
+  int support_count = 0;    // candidates inside the support radius (those with N_a computed)
+  LmeStatus status = LmeStatus::bad_input;
+};
+
+// dx: K rows (x - x_a) row-major for K candidate nodes; h: the nodal spacing at x (beta = gamma/h^2);
+// lambda[3]: in = warm start, out = solution (1/m). Writes N[K] and dN[3K] (row-major, grad N_a).
+// Candidates outside the support radius get N = dN = 0. Never returns converged = true unless
+// |r|/h < newton_tolerance; a point outside the convex hull of its support gives converged = false
+// with finite N, dN and lambda (the last iterate; dN then uses the regularised J).
+// Thread-safe, no heap allocation, no exceptions.
+LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
+                       double* lambda, double* N, double* dN);
+
+}  // namespace otm

@@ -1,0 +1,141 @@
+// Neighbour search for the OTM kernel: a uniform cell list and the per-point candidate
+// (support) lists with a Verlet skin and visibility blockers. See docs/lme.md.
+#pragma once
+
+#include <vector>
+
+namespace otm {
+
+// Planar rectangle (or parallelogram): centre + s half_edge1 + t half_edge2, |s|, |t| <= 1.
+struct Rect {
+  double centre[3];
+  double half_edge1[3];
+  double half_edge2[3];
+};
+
+// True when the segment a-b crosses the rectangle: a and b strictly on opposite sides of its
+// plane and the crossing point inside (edges included). A segment touching the plane at an
+// end point does not cross.
+bool segment_crosses_rect(const double* a, const double* b, const Rect& rect);
+
+// Squared distance from c to the segment a-b.
+double segment_point_distance2(const double* a, const double* b, const double* c);
+
+// Uniform cell list over n points, rebuilt in O(n + cells). The cell count is capped at a
+// few per point (the cell size is enlarged if the box is large compared with cell_size).
+class CellGrid {
+ public:
+  // Copies the positions; throws std::invalid_argument on n < 0, cell_size not finite and
+  // > 0, or a non-finite coordinate (naming the point).
+  void build(const double* x, int n, double cell_size);
+
+  // Calls f(j, d2) for every point j with d2 = |x_j - q|^2 <= r^2, in cell order.
+  template <class F>
+  void for_each_within(const double* q, double r, F&& f) const {
+    if (n_ == 0 || !(r >= 0.0)) return;
+    int lo[3], hi[3];
+    for (int k = 0; k < 3; ++k) {
+      // Widened by 1e-9 cell so that rounding can never drop a point at distance ~r.
+      const double a = (q[k] - r - origin_[k]) * inv_cell_ - 1e-9;
+      const double b = (q[k] + r - origin_[k]) * inv_cell_ + 1e-9;
+      if (!(b >= 0.0) || !(a < static_cast<double>(dims_[k]))) return;  // also catches NaN
+      lo[k] = a <= 0.0 ? 0 : static_cast<int>(a);
+      hi[k] = b >= static_cast<double>(dims_[k] - 1) ? dims_[k] - 1 : static_cast<int>(b);
+    }
+    const double r2 = r * r;
+    for (int i = lo[0]; i <= hi[0]; ++i) {
+      for (int j = lo[1]; j <= hi[1]; ++j) {
+        const long row = (static_cast<long>(i) * dims_[1] + j) * dims_[2];
+        const int begin = start_[row + lo[2]];
+        const int end = start_[row + hi[2] + 1];
+        for (int s = begin; s < end; ++s) {
+          const double* p = &pos_[3 * static_cast<long>(s)];
+          const double d0 = p[0] - q[0], d1 = p[1] - q[1], d2 = p[2] - q[2];
+          const double dd = d0 * d0 + d1 * d1 + d2 * d2;
+          if (dd <= r2) f(item_[s], dd);
+        }
+      }
+    }
+  }
+
+  int size() const { return n_; }
+  double cell_size() const { return inv_cell_ > 0.0 ? 1.0 / inv_cell_ : 0.0; }
+
+ private:
+  int n_ = 0;
+  double origin_[3] = {0.0, 0.0, 0.0};
+  double inv_cell_ = 0.0;
+  int dims_[3] = {0, 0, 0};
+  std::vector<int> start_;    // cells + 1 offsets into item_/pos_ (cells in x-major order)
+  std::vector<int> item_;     // original point indices, grouped by cell
+  std::vector<double> pos_;   // their positions, same order (contiguous scans)
+  std::vector<int> cell_of_;  // scratch: cell of each point
+};
+
+// For each material point, the candidate nodes that may support it: every node within
+// radius[p] + skin of the point in the current configuration at the last rebuild. The lists
+// stay valid (contain every node within radius[p]) until the motion since that rebuild could
+// have brought an outside node inside: update() rebuilds when
+//   max|dx_node| + max|dx_point| + max(radius[p] - radius_at_build[p]) > skin.
+// Visibility: a node never supports a point when the segment between their REFERENCE
+// positions crosses a Rect blocker, or passes strictly within a sphere blocker's radius of its
+// centre. Lists are CSR, each point's indices sorted ascending (independent of thread count).
+class SupportLists {
+ public:
+  // Copies the reference positions and invalidates the lists. Throws std::invalid_argument
+  // on negative counts or non-finite coordinates.
+  void set_reference(const double* node_X0, int n_nodes, const double* point_X0, int n_points);
+  // Replaces the planar blockers (reference configuration); the next update() rebuilds.
+  // Throws std::invalid_argument for a degenerate (zero-area or non-finite) rectangle.
+  void set_blockers(std::vector<Rect> rects);
+  // Adds sphere blockers (reference centres, radii > 0) and removes the pairs they block
+  // from the current lists at once (no rebuild needed). Throws on radius <= 0 or non-finite.
+  void add_sphere_blockers(const double* centres_X0, const double* radii, int n);
+  // Rebuilds if needed (or if force) and returns whether it did. node_x (n_nodes x 3),
+  // point_x (n_points x 3), radius (n_points) in the current configuration, skin >= 0.
+  // Throws std::invalid_argument on bad input (negative/non-finite radius or skin, NaN
+  // positions, set_reference not called).
+  bool update(const double* node_x, const double* point_x, const double* radius, double skin,
+              bool force = false);
+
+  const int* offsets() const { return offsets_.data(); }  // n_points + 1 entries
+  const int* indices() const { return indices_.data(); }
+  int count(int p) const { return offsets_[p + 1] - offsets_[p]; }
+  int max_count() const { return max_count_; }
+  long rebuilds() const { return rebuilds_; }
+  int n_nodes() const { return n_nodes_; }
+  int n_points() const { return n_points_; }
+  int n_spheres() const { return static_cast<int>(sphere_radius_.size()); }
+  long total_pairs() const { return offsets_.empty() ? 0 : offsets_.back(); }
+  // Motion measure max|dx_node| + max|dx_point| + radius growth at the last update().
+  double last_motion() const { return last_motion_; }
+
+ private:
+  void rebuild(const double* node_x, const double* point_x, const double* radius, double skin);
+  bool blocked_by_rects(const double* node_X0, const double* point_X0, const int* rect_ids,
+                        int n_rects) const;
+  void prune_spheres(int first_sphere);
+
+  int n_nodes_ = 0;
+  int n_points_ = 0;
+  bool reference_set_ = false;
+  bool dirty_ = true;
+  std::vector<double> node_X0_, point_X0_;
+  std::vector<Rect> rects_;
+  std::vector<double> rect_reach_;  // |half_edge1| + |half_edge2|: bounding-sphere radius
+  std::vector<double> sphere_centre_, sphere_radius_;
+  double sphere_radius_max_ = 0.0;
+  CellGrid sphere_grid_;
+  CellGrid node_grid_;
+  std::vector<double> node_x_build_, point_x_build_, radius_build_;
+  std::vector<int> offsets_{0};
+  std::vector<int> indices_;
+  int max_count_ = 0;
+  long rebuilds_ = 0;
+  double last_motion_ = 0.0;
+  double skin_build_ = 0.0;
+  std::vector<std::vector<int>> thread_indices_;  // per-thread scratch, reused across rebuilds
+  std::vector<std::vector<int>> thread_counts_;
+};
+
+}  // namespace otm

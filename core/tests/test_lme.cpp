@@ -1,0 +1,377 @@
+// Tests of the local max-ent shape functions (otm/lme.hpp).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "otm/lme.hpp"
+
+namespace {
+
+constexpr double kH = 0.01;  // nodal spacing, m (a realistic OTM spacing, not 1, to test scaling)
+const double kOrigin[3] = {0.3, -0.1, 0.05};  // off the origin, so absolute coordinates matter
+
+// n^3 cubic lattice of spacing kH. With jitter > 0 every coordinate is perturbed by up to
+// jitter*kH, except along the axes where the node sits on the boundary: boundary nodes only
+// slide within their face (edge nodes along their edge, corners stay), so the convex hull
+// stays the box [0, (n-1) h]^3 and "0.05 h inside a face" is well defined.
+std::vector<double> lattice(int n, double jitter, unsigned seed = 7) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-jitter, jitter);
+  std::vector<double> x;
+  x.reserve(3 * n * n * n);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j)
+      for (int k = 0; k < n; ++k) {
+        const int ijk[3] = {i, j, k};
+        for (int d = 0; d < 3; ++d) {
+          const bool boundary = ijk[d] == 0 || ijk[d] == n - 1;
+          const double jit = (jitter > 0.0 && !boundary) ? u(rng) : 0.0;
+          x.push_back(kOrigin[d] + kH * (ijk[d] + jit));
+        }
+      }
+  return x;
+}
+
+// Position given in lattice units (multiples of h from the first node).
+std::vector<double> at(double a, double b, double c) {
+  return {kOrigin[0] + kH * a, kOrigin[1] + kH * b, kOrigin[2] + kH * c};
+}
+
+std::vector<double> offsets_to(const std::vector<double>& nodes, const std::vector<double>& x) {
+  std::vector<double> dx(nodes.size());
+  for (size_t a = 0; a < nodes.size() / 3; ++a)
+    for (int d = 0; d < 3; ++d) dx[3 * a + d] = x[d] - nodes[3 * a + d];
+  return dx;
+}
+
+struct Eval {
+  otm::LmeResult res;
+  std::vector<double> N, dN;
+  double lambda[3];
+};
+
+Eval evaluate(const std::vector<double>& nodes, const std::vector<double>& x,
+              const otm::LmeSettings& s, const double* lambda0 = nullptr) {
+  Eval e;
+  const std::vector<double> dx = offsets_to(nodes, x);
+  const int K = static_cast<int>(nodes.size() / 3);
+  e.N.assign(K, -1.0);
+  e.dN.assign(3 * K, -1.0);
+  for (int d = 0; d < 3; ++d) e.lambda[d] = lambda0 ? lambda0[d] : 0.0;
+  e.res = otm::lme_evaluate(dx.data(), K, kH, s, e.lambda, e.N.data(), e.dN.data());
+  return e;
+}
+
+bool all_finite(const Eval& e) {
+  for (double v : e.N)
+    if (!std::isfinite(v)) return false;
+  for (double v : e.dN)
+    if (!std::isfinite(v)) return false;
+  return std::isfinite(e.lambda[0]) && std::isfinite(e.lambda[1]) && std::isfinite(e.lambda[2]) &&
+         std::isfinite(e.res.residual);
+}
+
+// The 11^3 lattice spans 10 h: gamma = 0.8 has a support radius of 4.16 h, so the "deep"
+// point at 5.3 h sees an untruncated ball and the face/edge/corner points see only the hull.
+struct Location {
+  const char* name;
+  double a, b, c;
+};
+const Location kLocations[] = {
+    {"deep", 5.3, 4.9, 5.15},
+    {"face", 0.05, 5.3, 4.8},
+    {"edge", 0.05, 0.05, 5.2},
+    {"corner", 0.05, 0.05, 0.05},
+    {"corner_far", 9.95, 9.95, 0.05},
+};
+
+TEST(LmeShape, ConsistencyOnLatticesNearTheHull) {
+  for (double jitter : {0.0, 0.2}) {
+    const std::vector<double> nodes = lattice(11, jitter);
+    for (double gamma : {0.8, 1.8, 3.0, 4.0}) {
+      otm::LmeSettings s;
+      s.gamma = gamma;
+      for (const Location& loc : kLocations) {
+        SCOPED_TRACE("jitter " + std::to_string(jitter) + " gamma " + std::to_string(gamma) +
+                     " at " + loc.name);
+        const std::vector<double> x = at(loc.a, loc.b, loc.c);
+        const Eval e = evaluate(nodes, x, s);
+        ASSERT_TRUE(e.res.converged) << otm::lme_status_name(e.res.status);
+        ASSERT_TRUE(all_finite(e));
+        double sum = 0.0, rep[3] = {0, 0, 0}, gsum[3] = {0, 0, 0};
+        double G[3][3] = {{0, 0, 0}, {0, 0, 0}, {0, 0, 0}};
+        const int K = static_cast<int>(e.N.size());
+        for (int a = 0; a < K; ++a) {
+          sum += e.N[a];
+          for (int i = 0; i < 3; ++i) {
+            const double xa = nodes[3 * a + i] - x[i];  // node relative to x
+            rep[i] += e.N[a] * xa;
+            gsum[i] += e.dN[3 * a + i];
+            for (int j = 0; j < 3; ++j) G[i][j] += xa * e.dN[3 * a + j];
+          }
+        }
+        // Partition of unity: N = w / sum(w) exactly, so only the rounding of the ~300-term
+        // sum remains (<= K eps ~ 1e-13): 1e-12 is the brief's tolerance.
+        EXPECT_NEAR(sum, 1.0, 1e-12);
+        // Linear reproduction |sum N_a x_a - x| / h is the Newton residual, < 1e-12 by the
+        // convergence test; re-summing here in another order adds ~1e-14, hence 2e-12.
+        const double rep_norm = std::sqrt(rep[0] * rep[0] + rep[1] * rep[1] + rep[2] * rep[2]) / kH;
+        EXPECT_LT(rep_norm, 2e-12);
+        // sum_a (x_a - x) (x) grad N_a = I + r (J^-1 r)^T and h sum_a grad N_a = -J^-1 r / h:
+        // both O(|r| / lambda_min(J)) with |r| < 1e-12 h: 1e-10 (the brief's bound) leaves room
+        // for lambda_min(J) down to 0.01 h^2 at the corner.
+        for (int i = 0; i < 3; ++i) {
+          EXPECT_NEAR(gsum[i] * kH, 0.0, 1e-10) << "component " << i;
+          for (int j = 0; j < 3; ++j)
+            EXPECT_NEAR(G[i][j], i == j ? 1.0 : 0.0, 1e-10) << "entry " << i << j;
+        }
+      }
+    }
+  }
+}
+
+TEST(LmeShape, TruncationZeroesFarCandidatesAndIgnoresThem) {
+  const std::vector<double> nodes = lattice(11, 0.2);
+  otm::LmeSettings s;
+  const std::vector<double> x = at(0.7, 5.1, 4.3);
+  const Eval all = evaluate(nodes, x, s);
+  ASSERT_TRUE(all.res.converged);
+  const double R = otm::lme_support_radius(s.gamma / (kH * kH), s.support_tolerance);
+  std::vector<double> inside;
+  std::vector<int> map;
+  int n_zero_far = 0;
+  for (size_t a = 0; a < nodes.size() / 3; ++a) {
+    double d2 = 0.0;
+    for (int d = 0; d < 3; ++d) d2 += (x[d] - nodes[3 * a + d]) * (x[d] - nodes[3 * a + d]);
+    if (d2 <= R * R) {
+      inside.insert(inside.end(), &nodes[3 * a], &nodes[3 * a] + 3);
+      map.push_back(static_cast<int>(a));
+    } else {
+      // Outside the support radius: exactly zero value and gradient.
+      EXPECT_EQ(all.N[a], 0.0);
+      EXPECT_EQ(all.dN[3 * a], 0.0);
+      n_zero_far += all.N[a] == 0.0;
+    }
+  }
+  EXPECT_GT(n_zero_far, 500);  // the test is not vacuous: most of the 1331 nodes are far
+  EXPECT_EQ(all.res.support_count, static_cast<int>(map.size()));
+  const Eval sub = evaluate(inside, x, s);
+  ASSERT_TRUE(sub.res.converged);
+  // Same nodes in the same order: the arithmetic is identical, so the values agree to the
+  // last bit; 1e-15 only guards against a compiler reordering between the two calls.
+  for (size_t i = 0; i < map.size(); ++i) {
+    EXPECT_NEAR(sub.N[i], all.N[map[i]], 1e-15);
+    for (int d = 0; d < 3; ++d) EXPECT_NEAR(sub.dN[3 * i + d] * kH, all.dN[3 * map[i] + d] * kH, 1e-13);
+  }
+}
+
+TEST(LmeShape, GradientMatchesCentralDifferences) {
+  // 6^3 jittered nodes, all inside the support (tolerance 1e-300): no candidate enters or
+  // leaves the support between x - eps and x + eps, so N is smooth there.
+  const std::vector<double> nodes = lattice(6, 0.2, 11);
+  otm::LmeSettings s;
+  s.support_tolerance = 1e-300;
+  s.newton_tolerance = 1e-14;
+  const double eps = 1e-4 * kH;
+  for (double gamma : {0.8, 1.8, 4.0}) {
+    s.gamma = gamma;
+    for (const auto& p : {at(2.4, 2.6, 2.3), at(0.05, 2.5, 1.7), at(0.3, 0.2, 4.8)}) {
+      const Eval e = evaluate(nodes, p, s);
+      ASSERT_TRUE(e.res.converged);
+      double worst = 0.0;
+      for (int i = 0; i < 3; ++i) {
+        std::vector<double> xp = p, xm = p;
+        xp[i] += eps;
+        xm[i] -= eps;
+        const Eval ep = evaluate(nodes, xp, s, e.lambda);
+        const Eval em = evaluate(nodes, xm, s, e.lambda);
+        ASSERT_TRUE(ep.res.converged && em.res.converged);
+        for (size_t a = 0; a < e.N.size(); ++a) {
+          const double fd = (ep.N[a] - em.N[a]) / (2.0 * eps);
+          worst = std::max(worst, std::fabs(fd - e.dN[3 * a + i]) * kH);
+        }
+      }
+      // h dN_a is O(1). Central differences err by eps^2 |N'''| / 6 ~ 1e-8 |h^3 N'''| and
+      // by rounding ~1e-16 / 1e-4; the Newton residual 1e-14 moves N by ~1e-13. Measured
+      // worst ~1e-9; 1e-7 separates a correct gradient from, e.g., a wrong sign or a missing
+      // r r^T term (errors of order 0.1).
+      EXPECT_LT(worst, 1e-7) << "gamma " << gamma;
+    }
+  }
+}
+
+// Walks along x from `from` to 0.05 h inside the face x = 0 in steps of `step` (units of h);
+// returns the total Newton iterations from zero and from the previous point's lambda.
+void walk_iterations(double gamma, double from, double step, long& cold, long& warm, int& n) {
+  const std::vector<double> nodes = lattice(11, 0.2, 3);
+  otm::LmeSettings s;
+  s.gamma = gamma;
+  cold = warm = 0;
+  n = 0;
+  double lam[3] = {0, 0, 0};
+  for (double a = from; a > 0.05 - 1e-9; a -= step, ++n) {
+    const std::vector<double> x = at(a, 4.7, 5.2);
+    const Eval c = evaluate(nodes, x, s);
+    const Eval w = evaluate(nodes, x, s, lam);
+    EXPECT_TRUE(c.res.converged && w.res.converged) << "at a = " << a;
+    // Both converge to the unique minimiser of log Z: same shape functions to the tolerance.
+    for (size_t i = 0; i < c.N.size(); ++i) ASSERT_NEAR(c.N[i], w.N[i], 1e-11);
+    cold += c.res.iterations;
+    warm += w.res.iterations;
+    for (int d = 0; d < 3; ++d) lam[d] = w.lambda[d];
+  }
+}
+
+TEST(LmeShape, WarmStartNeedsFewerIterations) {
+  for (double gamma : {1.8, 4.0}) {
+    long cold, warm;
+    int n;
+    // Neighbouring points 0.05 h apart (106 points from the interior to the face): Newton
+    // from zero already converges in 3-5 steps, the neighbour's lambda saves about one.
+    // Compared: total iterations over the same points.
+    walk_iterations(gamma, 5.3, 0.05, cold, warm, n);
+    std::printf("gamma %.1f: %d points, mean iterations cold %.2f warm %.2f\n", gamma, n, double(cold) / n, double(warm) / n);
+    EXPECT_LT(warm, cold) << "gamma " << gamma;
+    // A point moving by 0.002 h per call (the motion of one explicit time step, warm start
+    // from its previous lambda) near the face, where lambda is largest: the initial residual
+    // is then ~0.002 and Newton needs 2-3 steps instead of 4-5 (measured means: gamma 1.8
+    // 2.38 vs 3.96, gamma 4 2.88 vs 4.89); 0.8 x cold is a margin below the measured 0.6.
+    walk_iterations(gamma, 0.45, 0.002, cold, warm, n);
+    std::printf("gamma %.1f: %d points, mean iterations cold %.2f warm %.2f\n", gamma, n, double(cold) / n, double(warm) / n);
+    EXPECT_LT(static_cast<double>(warm), 0.8 * static_cast<double>(cold)) << "gamma " << gamma;
+    EXPECT_LT(warm, cold) << "gamma " << gamma;
+  }
+}
+
+TEST(LmeShape, OutsideTheHullIsNotConvergedAndFinite) {
+  const std::vector<double> nodes = lattice(11, 0.2);
+  otm::LmeSettings s;
+  for (double gamma : {0.8, 1.8, 4.0}) {
+    s.gamma = gamma;
+    for (const auto& x : {at(-0.5, 5.0, 5.0), at(-0.01, 5.0, 5.0), at(-0.3, -0.3, -0.3)}) {
+      const Eval e = evaluate(nodes, x, s);
+      EXPECT_FALSE(e.res.converged);
+      EXPECT_EQ(e.res.status, otm::LmeStatus::not_converged);
+      EXPECT_TRUE(all_finite(e));
+      // |r| / h >= dist(x, hull) / h >= 0.01 for these points.
+      EXPECT_GE(e.res.residual, 0.009);
+      double sum = 0.0;
+      for (double v : e.N) sum += v;
+      EXPECT_NEAR(sum, 1.0, 1e-12);  // still a normalised (if useless) weight set
+    }
+  }
+}
+
+TEST(LmeShape, FailureModesAreReported) {
+  const std::vector<double> nodes = lattice(11, 0.0);
+  otm::LmeSettings s;
+  const std::vector<double> x = at(5.2, 5.1, 5.3);
+  // A point 100 h away from every node has nothing in its support.
+  Eval far = evaluate(nodes, at(100.0, 5.0, 5.0), s);
+  EXPECT_EQ(far.res.status, otm::LmeStatus::no_support);
+  EXPECT_FALSE(far.res.converged);
+  EXPECT_EQ(far.N[0], 0.0);
+  // gamma 0.8 with tolerance 1e-12: radius 5.9 h holds ~850 lattice nodes > lme_max_support.
+  s.gamma = 0.8;
+  s.support_tolerance = 1e-12;
+  Eval big = evaluate(nodes, x, s);
+  EXPECT_EQ(big.res.status, otm::LmeStatus::too_many_nodes);
+  EXPECT_GT(big.res.support_count, otm::lme_max_support);
+  EXPECT_EQ(*std::max_element(big.N.begin(), big.N.end()), 0.0);  // zeroed, not left stale
+  // Bad settings and h.
+  s = otm::LmeSettings{};
+  s.gamma = -1.0;
+  EXPECT_EQ(evaluate(nodes, x, s).res.status, otm::LmeStatus::bad_input);
+  s = otm::LmeSettings{};
+  s.support_tolerance = 1.5;
+  EXPECT_EQ(evaluate(nodes, x, s).res.status, otm::LmeStatus::bad_input);
+  s = otm::LmeSettings{};
+  const std::vector<double> dx = offsets_to(nodes, x);
+  const int K = static_cast<int>(nodes.size() / 3);
+  std::vector<double> N(K), dN(3 * K);
+  double lam[3] = {0, 0, 0};
+  EXPECT_EQ(otm::lme_evaluate(dx.data(), K, 0.0, s, lam, N.data(), dN.data()).status,
+            otm::LmeStatus::bad_input);
+  EXPECT_EQ(otm::lme_evaluate(dx.data(), K, std::nan(""), s, lam, N.data(), dN.data()).status,
+            otm::LmeStatus::bad_input);
+  // A non-finite warm start is replaced by zero rather than poisoning the result.
+  double bad_lam[3] = {std::nan(""), 0.0, 0.0};
+  const otm::LmeResult r = otm::lme_evaluate(dx.data(), K, kH, s, bad_lam, N.data(), dN.data());
+  EXPECT_TRUE(r.converged);
+  // Coplanar support (a single layer of nodes, x in its plane): r can vanish but J is
+  // singular in the normal direction, so the gradient does not exist: not converged.
+  std::vector<double> layer;
+  for (int i = 0; i < 7; ++i)
+    for (int j = 0; j < 7; ++j) {
+      const std::vector<double> p = at(i, j, 0.0);
+      layer.insert(layer.end(), p.begin(), p.end());
+    }
+  const Eval flat = evaluate(layer, at(3.2, 2.9, 0.0), s);
+  EXPECT_FALSE(flat.res.converged);
+  EXPECT_EQ(flat.res.status, otm::LmeStatus::singular);
+  EXPECT_TRUE(all_finite(flat));
+}
+
+TEST(LmeShape, SupportRadius) {
+  // exp(-beta R^2) = tol by definition; rounding in sqrt/log: 1e-12 relative.
+  const double beta = 1.8 / (kH * kH);
+  const double R = otm::lme_support_radius(beta, 1e-6);
+  EXPECT_NEAR(std::exp(-beta * R * R) / 1e-6, 1.0, 1e-12);
+  EXPECT_TRUE(std::isnan(otm::lme_support_radius(-1.0, 1e-6)));
+  EXPECT_TRUE(std::isnan(otm::lme_support_radius(beta, 0.0)));
+  EXPECT_TRUE(std::isnan(otm::lme_support_radius(beta, 1.0)));
+}
+
+// Micro-benchmark (not a test): run with
+//   build/helper-lme/core/otmcore_tests --gtest_also_run_disabled_tests --gtest_filter='*LmeBenchmark*'
+TEST(LmeBenchmark, DISABLED_TimePerEvaluation) {
+  const std::vector<double> nodes = lattice(13, 0.2, 5);
+  for (double gamma : {3.0, 1.8}) {
+    otm::LmeSettings s;
+    s.gamma = gamma;
+    const double R = otm::lme_support_radius(gamma / (kH * kH), s.support_tolerance);
+    // Points on a line through the interior, 0.01 h apart, each with its candidates
+    // (the nodes within R, as the support lists would give) gathered beforehand.
+    const int n_points = 2000;
+    std::vector<std::vector<double>> dxs(n_points);
+    for (int p = 0; p < n_points; ++p) {
+      const std::vector<double> x = at(3.0 + 6.0 * p / n_points, 5.7, 6.2);
+      for (size_t a = 0; a < nodes.size() / 3; ++a) {
+        double d[3], d2 = 0.0;
+        for (int k = 0; k < 3; ++k) {
+          d[k] = x[k] - nodes[3 * a + k];
+          d2 += d[k] * d[k];
+        }
+        if (d2 <= R * R) dxs[p].insert(dxs[p].end(), d, d + 3);
+      }
+    }
+    std::vector<double> N(otm::lme_max_support), dN(3 * otm::lme_max_support);
+    for (int warm = 0; warm < 2; ++warm) {
+      long iters = 0, cands = 0;
+      double lam[3] = {0, 0, 0};
+      const int repeats = 20;
+      const auto t0 = std::chrono::steady_clock::now();
+      for (int rep = 0; rep < repeats; ++rep) {
+        for (int p = 0; p < n_points; ++p) {
+          if (!warm) lam[0] = lam[1] = lam[2] = 0.0;
+          const int K = static_cast<int>(dxs[p].size() / 3);
+          const otm::LmeResult r = otm::lme_evaluate(dxs[p].data(), K, kH, s, lam, N.data(), dN.data());
+          iters += r.iterations;
+          cands += K;
+        }
+      }
+      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double evals = static_cast<double>(repeats) * n_points;
+      std::printf("gamma %.1f  K mean %.1f  %s start: %.2f Newton iterations/point, %.3f us/evaluation\n",
+                  gamma, cands / evals, warm ? "warm" : "cold", iters / evals, 1e6 * sec / evals);
+    }
+  }
+}
+
+}  // namespace

@@ -1,0 +1,311 @@
+// Tests of the cell list and the support lists (otm/neighbours.hpp), against brute force.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <stdexcept>
+#include <vector>
+
+#include "otm/neighbours.hpp"
+
+#ifdef OTM_HAVE_OPENMP
+#include <omp.h>
+#endif
+
+namespace {
+
+std::vector<double> random_cloud(int n, std::mt19937& rng, double lo = 0.0, double hi = 1.0) {
+  std::uniform_real_distribution<double> u(lo, hi);
+  std::vector<double> x(3 * n);
+  for (double& v : x) v = u(rng);
+  return x;
+}
+
+double dist2(const double* a, const double* b) {
+  const double d0 = a[0] - b[0], d1 = a[1] - b[1], d2 = a[2] - b[2];
+  return d0 * d0 + d1 * d1 + d2 * d2;
+}
+
+// Brute-force crossing test written independently of the library's: the segment a + t (b - a)
+// meets the plane at t in (0, 1) and the meeting point, projected on each unit edge, lies
+// within the half length (the test rects have orthogonal edges).
+bool brute_crosses(const double* a, const double* b, const otm::Rect& r) {
+  const double* e1 = r.half_edge1;
+  const double* e2 = r.half_edge2;
+  double n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2],
+                 e1[0] * e2[1] - e1[1] * e2[0]};
+  double num = 0.0, den = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    num += n[k] * (r.centre[k] - a[k]);
+    den += n[k] * (b[k] - a[k]);
+  }
+  if (den == 0.0) return false;
+  const double t = num / den;
+  if (!(t > 0.0 && t < 1.0)) return false;
+  double p[3];
+  for (int k = 0; k < 3; ++k) p[k] = a[k] + t * (b[k] - a[k]) - r.centre[k];
+  double l1 = 0, l2 = 0, s1 = 0, s2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    l1 += e1[k] * e1[k];
+    l2 += e2[k] * e2[k];
+    s1 += p[k] * e1[k];
+    s2 += p[k] * e2[k];
+  }
+  return std::fabs(s1) <= l1 && std::fabs(s2) <= l2;
+}
+
+// Brute-force sphere test: sample-free closest point by projection, written as a minimum
+// over the clamped parameter.
+bool brute_sphere(const double* a, const double* b, const double* c, double r) {
+  double ab2 = 0, t = 0;
+  for (int k = 0; k < 3; ++k) {
+    ab2 += (b[k] - a[k]) * (b[k] - a[k]);
+    t += (c[k] - a[k]) * (b[k] - a[k]);
+  }
+  t = ab2 > 0 ? std::min(1.0, std::max(0.0, t / ab2)) : 0.0;
+  double d2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double q = a[k] + t * (b[k] - a[k]) - c[k];
+    d2 += q * q;
+  }
+  return d2 < r * r;
+}
+
+struct Scene {
+  std::vector<double> X0_nodes, X0_points, radius;
+  std::vector<otm::Rect> rects;
+  std::vector<double> sphere_c, sphere_r;
+};
+
+// The expected list of point p: nodes within reach in the current configuration, not
+// blocked in the reference one.
+std::vector<int> brute_list(const Scene& sc, const std::vector<double>& x_nodes,
+                            const std::vector<double>& x_points, int p, double reach) {
+  std::vector<int> out;
+  const int n = static_cast<int>(x_nodes.size() / 3);
+  for (int j = 0; j < n; ++j) {
+    if (dist2(&x_nodes[3 * j], &x_points[3 * p]) > reach * reach) continue;
+    const double* A = &sc.X0_nodes[3 * j];
+    const double* B = &sc.X0_points[3 * p];
+    bool blocked = false;
+    for (const auto& r : sc.rects) blocked = blocked || brute_crosses(A, B, r);
+    for (size_t s = 0; s < sc.sphere_r.size(); ++s)
+      blocked = blocked || brute_sphere(A, B, &sc.sphere_c[3 * s], sc.sphere_r[s]);
+    if (!blocked) out.push_back(j);
+  }
+  return out;
+}
+
+std::vector<int> list_of(const otm::SupportLists& sl, int p) {
+  return std::vector<int>(sl.indices() + sl.offsets()[p], sl.indices() + sl.offsets()[p + 1]);
+}
+
+TEST(CellGrid, MatchesBruteForce) {
+  std::mt19937 rng(1);
+  const int n = 3000;
+  const std::vector<double> x = random_cloud(n, rng, -0.2, 0.7);
+  const std::vector<double> q = random_cloud(300, rng, -0.4, 0.9);  // some queries outside
+  for (double cell : {0.03, 0.1, 1e-6}) {  // 1e-6: the cell cap must kick in
+    otm::CellGrid g;
+    g.build(x.data(), n, cell);
+    for (int i = 0; i < 300; ++i) {
+      const double r = 0.02 + 0.1 * (i % 7) / 7.0;
+      std::vector<int> got, want;
+      g.for_each_within(&q[3 * i], r, [&](int j, double d2) {
+        got.push_back(j);
+        // d2 passed to the callback is the squared distance (same formula: exact match).
+        EXPECT_DOUBLE_EQ(d2, dist2(&x[3 * j], &q[3 * i]));
+      });
+      for (int j = 0; j < n; ++j)
+        if (dist2(&x[3 * j], &q[3 * i]) <= r * r) want.push_back(j);
+      std::sort(got.begin(), got.end());
+      ASSERT_EQ(got, want) << "query " << i << " cell " << cell;
+    }
+  }
+  otm::CellGrid g;
+  EXPECT_THROW(g.build(x.data(), n, 0.0), std::invalid_argument);
+  std::vector<double> bad = x;
+  bad[7] = std::nan("");
+  EXPECT_THROW(g.build(bad.data(), n, 0.1), std::invalid_argument);
+}
+
+// Random cloud, a notch-like rect and some spheres.
+Scene make_scene(std::mt19937& rng, int n_nodes, int n_points) {
+  Scene sc;
+  sc.X0_nodes = random_cloud(n_nodes, rng);
+  sc.X0_points = random_cloud(n_points, rng);
+  std::uniform_real_distribution<double> u(0.05, 0.09);
+  sc.radius.resize(n_points);
+  for (double& r : sc.radius) r = u(rng);
+  return sc;
+}
+
+TEST(SupportLists, MatchesBruteForceAndSkinLogic) {
+  std::mt19937 rng(2);
+  const int nn = 4000, np = 1500;
+  Scene sc = make_scene(rng, nn, np);
+  const double skin = 0.02;
+  otm::SupportLists sl;
+  sl.set_reference(sc.X0_nodes.data(), nn, sc.X0_points.data(), np);
+  std::vector<double> xn = sc.X0_nodes, xp = sc.X0_points;
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  EXPECT_EQ(sl.rebuilds(), 1);
+  int maxc = 0;
+  for (int p = 0; p < np; ++p) {
+    // The lists hold exactly the nodes within radius + skin (sorted, as brute force is).
+    ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
+    maxc = std::max(maxc, sl.count(p));
+  }
+  EXPECT_EQ(sl.max_count(), maxc);
+
+  // Motion below skin/2 for both sets (random directions, |d| < 0.45 skin each): no rebuild,
+  // and the kept lists still contain every node within radius at the new positions.
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  auto move = [&](std::vector<double>& x, double amount) {
+    for (size_t i = 0; i < x.size() / 3; ++i) {
+      double d[3] = {u(rng), u(rng), u(rng)};
+      const double len = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) + 1e-300;
+      for (int k = 0; k < 3; ++k) x[3 * i + k] += amount * d[k] / len;
+    }
+  };
+  move(xn, 0.45 * skin);
+  move(xp, 0.45 * skin);
+  EXPECT_FALSE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  EXPECT_EQ(sl.rebuilds(), 1);
+  EXPECT_LE(sl.last_motion(), skin);
+  for (int p = 0; p < np; ++p) {
+    const std::vector<int> have = list_of(sl, p);
+    for (int j : brute_list(sc, xn, xp, p, sc.radius[p]))
+      ASSERT_TRUE(std::binary_search(have.begin(), have.end(), j)) << "point " << p << " node " << j;
+  }
+  // A further 0.3 skin of node motion: total > skin: rebuild, lists exact again.
+  move(xn, 0.3 * skin);
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  EXPECT_EQ(sl.rebuilds(), 2);
+  for (int p = 0; p < np; ++p)
+    ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
+  // Growing one radius by more than the skin forces a rebuild too.
+  std::vector<double> grown = sc.radius;
+  grown[10] += 1.5 * skin;
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), grown.data(), skin));
+  EXPECT_EQ(sl.rebuilds(), 3);
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), grown.data(), skin, /*force=*/true));
+  EXPECT_EQ(sl.rebuilds(), 4);
+}
+
+TEST(SupportLists, RectBlockersUseReferencePositions) {
+  std::mt19937 rng(3);
+  const int nn = 4000, np = 1500;
+  Scene sc = make_scene(rng, nn, np);
+  // A notch: plane x = 0.5, y in [0.2, 0.8], z in [0, 0.4]; and a tilted rect.
+  sc.rects.push_back({{0.5, 0.5, 0.2}, {0.0, 0.3, 0.0}, {0.0, 0.0, 0.2}});
+  const double s = std::sqrt(0.5);
+  sc.rects.push_back({{0.25, 0.7, 0.7}, {0.1 * s, 0.0, 0.1 * s}, {0.0, 0.15, 0.0}});
+  const double skin = 0.01;
+  otm::SupportLists sl;
+  sl.set_reference(sc.X0_nodes.data(), nn, sc.X0_points.data(), np);
+  sl.set_blockers(sc.rects);
+  // Current positions: a shear of the reference, so current and reference segments differ
+  // and only the reference decides visibility.
+  std::vector<double> xn = sc.X0_nodes, xp = sc.X0_points;
+  for (size_t i = 0; i < xn.size() / 3; ++i) xn[3 * i] += 0.05 * xn[3 * i + 2];
+  for (size_t i = 0; i < xp.size() / 3; ++i) xp[3 * i] += 0.05 * xp[3 * i + 2];
+  sl.update(xn.data(), xp.data(), sc.radius.data(), skin);
+  long removed = 0;
+  for (int p = 0; p < np; ++p) {
+    const std::vector<int> want = brute_list(sc, xn, xp, p, sc.radius[p] + skin);
+    ASSERT_EQ(list_of(sl, p), want) << "point " << p;
+    Scene open = sc;
+    open.rects.clear();
+    removed += static_cast<long>(brute_list(open, xn, xp, p, sc.radius[p] + skin).size() - want.size());
+  }
+  // Non-vacuous: the rects cut pairs (estimate: ~1500 x 0.24 m^2 points near the notch,
+  // each with ~0.3 node across it within ~0.08 m: ~100; measured 162).
+  EXPECT_GT(removed, 50);
+  // Changing the blockers makes the next update rebuild.
+  sl.set_blockers({});
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  otm::Rect flat{{0, 0, 0}, {1, 0, 0}, {2, 0, 0}};
+  EXPECT_THROW(sl.set_blockers({flat}), std::invalid_argument);
+}
+
+TEST(SupportLists, SphereBlockersPruneAndPersist) {
+  std::mt19937 rng(4);
+  const int nn = 4000, np = 1500;
+  Scene sc = make_scene(rng, nn, np);
+  const double skin = 0.01;
+  otm::SupportLists sl;
+  sl.set_reference(sc.X0_nodes.data(), nn, sc.X0_points.data(), np);
+  std::vector<double> xn = sc.X0_nodes, xp = sc.X0_points;
+  sl.update(xn.data(), xp.data(), sc.radius.data(), skin);
+  const long before = sl.total_pairs();
+  // "Failed points": 40 material points become blockers of radius 0.01-0.02, in two batches.
+  std::uniform_real_distribution<double> ur(0.01, 0.02);
+  for (int batch = 0; batch < 2; ++batch) {
+    std::vector<double> c, r;
+    for (int i = 0; i < 20; ++i) {
+      const int p = 37 * (i + 20 * batch) + 5;
+      c.insert(c.end(), &sc.X0_points[3 * p], &sc.X0_points[3 * p] + 3);
+      r.push_back(ur(rng));
+    }
+    sl.add_sphere_blockers(c.data(), r.data(), 20);
+    sc.sphere_c.insert(sc.sphere_c.end(), c.begin(), c.end());
+    sc.sphere_r.insert(sc.sphere_r.end(), r.begin(), r.end());
+    EXPECT_EQ(sl.rebuilds(), 1);  // pruned in place, no rebuild
+    for (int p = 0; p < np; ++p)
+      ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
+  }
+  EXPECT_LT(sl.total_pairs(), before - 100);  // non-vacuous: the spheres cut pairs
+  // A failed point's own sphere contains it: all of its supports are cut.
+  EXPECT_EQ(sl.count(5), 0);
+  // After a rebuild the spheres still apply.
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin, true));
+  for (int p = 0; p < np; ++p)
+    ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
+  const double bad_r = -1.0;
+  EXPECT_THROW(sl.add_sphere_blockers(sc.X0_points.data(), &bad_r, 1), std::invalid_argument);
+}
+
+TEST(SupportLists, SameListsForAnyThreadCount) {
+#ifdef OTM_HAVE_OPENMP
+  std::mt19937 rng(5);
+  const int nn = 3000, np = 1000;
+  Scene sc = make_scene(rng, nn, np);
+  std::vector<int> off[2], idx[2];
+  const int before = omp_get_max_threads();
+  for (int k = 0; k < 2; ++k) {
+    omp_set_num_threads(k == 0 ? 1 : 3);
+    otm::SupportLists sl;
+    sl.set_reference(sc.X0_nodes.data(), nn, sc.X0_points.data(), np);
+    sl.set_blockers({{{0.5, 0.5, 0.5}, {0.0, 0.4, 0.0}, {0.0, 0.0, 0.4}}});
+    sl.update(sc.X0_nodes.data(), sc.X0_points.data(), sc.radius.data(), 0.01);
+    off[k].assign(sl.offsets(), sl.offsets() + np + 1);
+    idx[k].assign(sl.indices(), sl.indices() + sl.total_pairs());
+  }
+  omp_set_num_threads(before);
+  EXPECT_EQ(off[0], off[1]);
+  EXPECT_EQ(idx[0], idx[1]);
+#else
+  GTEST_SKIP() << "built without OpenMP";
+#endif
+}
+
+TEST(SupportLists, BadInputThrows) {
+  otm::SupportLists sl;
+  std::vector<double> x(30, 0.5), r(10, 0.1);
+  EXPECT_THROW(sl.update(x.data(), x.data(), r.data(), 0.01), std::invalid_argument);
+  sl.set_reference(x.data(), 10, x.data(), 10);
+  EXPECT_THROW(sl.update(x.data(), x.data(), r.data(), -0.01), std::invalid_argument);
+  r[3] = std::nan("");
+  EXPECT_THROW(sl.update(x.data(), x.data(), r.data(), 0.01), std::invalid_argument);
+  r[3] = 0.1;
+  std::vector<double> bad = x;
+  bad[4] = std::nan("");
+  EXPECT_THROW(sl.update(bad.data(), x.data(), r.data(), 0.01), std::invalid_argument);
+  // After a good build, a NaN appearing in the motion is caught too (no silent keep).
+  EXPECT_TRUE(sl.update(x.data(), x.data(), r.data(), 0.01));
+  EXPECT_THROW(sl.update(bad.data(), x.data(), r.data(), 0.01), std::invalid_argument);
+}
+
+}  // namespace
