@@ -7,7 +7,7 @@
 import sys
 from pathlib import Path
 
-from snakemake.utils import min_version, validate
+from snakemake.utils import min_version
 
 min_version("8.0")
 
@@ -23,8 +23,9 @@ if "name" not in config:
     configfile: "experiments/studies/default.yaml"
 
 
-validate(config, "workflows/schemas/study.schema.yaml")
-studylib.check_study(config)
+# snakemake's `validate` against workflows/schemas/study.schema.yaml (fills the defaults),
+# reported as one line naming the key, then the checks the schema cannot express.
+studylib.validate_study(config, source="study " + str(config.get("name", "?")))
 
 STUDY = dict(config)
 PARAMS = studylib.param_space(STUDY)

@@ -51,20 +51,52 @@ def load_study(path: str | Path) -> dict:
         raise StudyError(f"study file {str(path)!r} is not valid YAML: {exc}") from None
     if not isinstance(study, dict):
         raise StudyError(f"study file {str(path)!r} must hold a mapping, got {type(study).__name__}")
-    validate_study(study)
+    validate_study(study, source=str(path))
     return study
 
 
-def validate_study(study: dict) -> None:
+def validate_study(study: dict, source: str = "study") -> None:
     """Schema validation through snakemake's `validate` (as the Snakefile does), then `check_study`.
 
-    Fills the schema's defaults into `study` in place. Raises snakemake's WorkflowError for
-    schema violations and StudyError for inconsistencies the schema cannot express.
+    Fills the schema's defaults into `study` in place. Raises StudyError with one readable line
+    (where, what is wrong, what was expected) instead of jsonschema's dump of the schema.
     """
+    from snakemake.exceptions import WorkflowError
     from snakemake.utils import validate
 
-    validate(study, str(SCHEMA_PATH))
-    check_study(study)
+    try:
+        validate(study, str(SCHEMA_PATH))
+    except WorkflowError as exc:
+        # snakemake re-raises jsonschema's ValidationError as the context of a WorkflowError.
+        error = exc.__context__
+        if not (hasattr(error, "validator") and hasattr(error, "absolute_path")):
+            raise
+        raise StudyError(f"{source}: {_schema_message(error)}") from None
+    try:
+        check_study(study)
+    except StudyError as exc:
+        raise StudyError(f"{source}: {exc}") from None
+
+
+_EXPECTED = {
+    "minItems": "a non-empty list of values",
+    "minProperties": "at least one entry",
+    "uniqueItems": "distinct values",
+}
+
+
+def _schema_message(error) -> str:
+    where = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in error.absolute_path)
+    where = where.lstrip(".") or "(top level)"
+    message = f"{where}: {error.message}"
+    schema = error.schema if isinstance(error.schema, dict) else {}
+    if error.validator == "additionalProperties" and isinstance(schema.get("properties"), dict):
+        message += f"; allowed keys: {', '.join(schema['properties'])}"
+    elif error.validator in _EXPECTED:
+        message += f" (expected {_EXPECTED[error.validator]})"
+    elif error.validator != "required" and schema.get("description"):
+        message += f" (expected: {' '.join(schema['description'].split())})"
+    return message
 
 
 def check_study(study: Mapping) -> None:
@@ -219,6 +251,7 @@ def run_label(study: Mapping, params: Mapping[str, Any], columns: Sequence[str] 
     """A legend label such as "h = 0.012, impact_speed = 0.881 m/s"."""
     derived = study.get("derived", {}) or {}
     units = {column_names(study)[k]: derived[k].get("units") for k in derived}
+    params = dict(params.items())  # a mapping or a table row (pandas Series)
     columns = list(columns) if columns is not None else list(params)
     bits = []
     for c in columns:
