@@ -4,9 +4,10 @@ _RUN_TABLE = PARAMS.dataframe.to_dict("records")
 _LABEL = ", ".join(f"{c}={{{c}}}" for c in COLUMNS)  # report label, e.g. "h={h}, impact_speed={impact_speed}"
 
 
-def _postprocessing_mem_mb(wildcards, input, attempt):
-    # The scripts hold every run's time series at once; snapshots are read lazily.
-    return int((1000 + 2 * input.size_mb) * attempt)
+def _postprocessing_mem_mb(wildcards, attempt):
+    # The scripts hold every run's time series at once (a few MB each); snapshots are read
+    # lazily. Counting runs rather than input.size_mb keeps this known before the runs exist.
+    return int((1000 + 100 * len(RUNS)) * attempt)
 
 
 rule summarise:
