@@ -116,10 +116,9 @@ def _summary(scene, ds, output: Path) -> str:
     steps = ds.attrs.get("n_steps", "?")
     t_end = float(ds["time"].values[-1]) if "time" in ds.coords and ds.sizes.get("time", 0) else math.nan
     wall = float(ds.attrs.get("wall_time", math.nan))
-    n_failed = _last(ds, "n_failed")
-    n_failed = "?" if isinstance(n_failed, float) and math.isnan(n_failed) else int(n_failed)
+    failed = f"{int(_last(ds, 'n_failed'))} failed points" if "n_failed" in ds else "no fracture model"
     energy_error = float(_last(ds, "energy_error"))
-    return (f"{scene.name}: {steps} steps, {t_end:.4g} s simulated, {wall:.1f} s wall, {n_failed} failed points, "
+    return (f"{scene.name}: {steps} steps, {t_end:.4g} s simulated, {wall:.1f} s wall, {failed}, "
             f"final energy error {energy_error:.2e}, written to {output}")
 
 
