@@ -125,7 +125,8 @@ TEST(LmeShape, ConsistencyOnLatticesNearTheHull) {
         EXPECT_LT(rep_norm, 2e-12);
         // sum_a (x_a - x) (x) grad N_a = I + r (J^-1 r)^T and h sum_a grad N_a = -J^-1 r / h:
         // both O(|r| / lambda_min(J)) with |r| < 1e-12 h: 1e-10 (the brief's bound) leaves room
-        // for lambda_min(J) down to 0.01 h^2 at the corner.
+        // for lambda_min(J) down to 0.01 h^2. Measured worst over all cases: 2.0e-11 (face),
+        // with PU error 9e-16 and reproduction 9.6e-13.
         for (int i = 0; i < 3; ++i) {
           EXPECT_NEAR(gsum[i] * kH, 0.0, 1e-10) << "component " << i;
           for (int j = 0; j < 3; ++j)
@@ -199,7 +200,7 @@ TEST(LmeShape, GradientMatchesCentralDifferences) {
       }
       // h dN_a is O(1). Central differences err by eps^2 |N'''| / 6 ~ 1e-8 |h^3 N'''| and
       // by rounding ~1e-16 / 1e-4; the Newton residual 1e-14 moves N by ~1e-13. Measured
-      // worst ~1e-9; 1e-7 separates a correct gradient from, e.g., a wrong sign or a missing
+      // worst 5e-10 .. 1.6e-8 (largest 0.05 h inside a face); 1e-7 separates a correct gradient from, e.g., a wrong sign or a missing
       // r r^T term (errors of order 0.1).
       EXPECT_LT(worst, 1e-7) << "gamma " << gamma;
     }

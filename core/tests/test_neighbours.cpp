@@ -2,6 +2,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
+#include <cstdio>
 #include <cmath>
 #include <random>
 #include <stdexcept>
@@ -306,6 +308,47 @@ TEST(SupportLists, BadInputThrows) {
   // After a good build, a NaN appearing in the motion is caught too (no silent keep).
   EXPECT_TRUE(sl.update(x.data(), x.data(), r.data(), 0.01));
   EXPECT_THROW(sl.update(bad.data(), x.data(), r.data(), 0.01), std::invalid_argument);
+}
+
+// Micro-benchmark (not a test): rebuild time at the beam's scale. Run with
+//   build/helper-lme/core/otmcore_tests --gtest_also_run_disabled_tests --gtest_filter='*SupportListsBenchmark*'
+TEST(SupportListsBenchmark, DISABLED_RebuildTime) {
+  // ~27k nodes on a jittered lattice of h = 5 mm filling 0.3 x 0.1 x 0.1 m, and 100k points.
+  const double h = 0.005;
+  const int nx = 61, ny = 21, nz = 21;
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> u(-0.2, 0.2);
+  std::vector<double> nodes;
+  for (int i = 0; i < nx; ++i)
+    for (int j = 0; j < ny; ++j)
+      for (int k = 0; k < nz; ++k) {
+        nodes.push_back(h * (i + u(rng)));
+        nodes.push_back(h * (j + u(rng)));
+        nodes.push_back(h * (k + u(rng)));
+      }
+  const int nn = static_cast<int>(nodes.size() / 3);
+  const int np = 100000;
+  std::uniform_real_distribution<double> ux(0, h * (nx - 1)), uy(0, h * (ny - 1)), uz(0, h * (nz - 1));
+  std::vector<double> pts(3 * np);
+  for (int p = 0; p < np; ++p) {
+    pts[3 * p] = ux(rng);
+    pts[3 * p + 1] = uy(rng);
+    pts[3 * p + 2] = uz(rng);
+  }
+  // gamma 1.8, tolerance 1e-6: support radius 2.77 h; skin 0.25 h.
+  std::vector<double> radius(np, 2.77 * h);
+  otm::SupportLists sl;
+  sl.set_reference(nodes.data(), nn, pts.data(), np);
+  sl.set_blockers({{{0.15, 0.05, 0.02}, {0.0, 0.06, 0.0}, {0.0, 0.0, 0.02}}});
+  const int reps = 5;
+  const auto t0 = std::chrono::steady_clock::now();
+  for (int r = 0; r < reps; ++r) sl.update(nodes.data(), pts.data(), radius.data(), 0.25 * h, true);
+  const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / reps;
+  const auto t1 = std::chrono::steady_clock::now();
+  for (int r = 0; r < reps; ++r) sl.update(nodes.data(), pts.data(), radius.data(), 0.25 * h);
+  const double check = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count() / reps;
+  std::printf("%d nodes, %d points, mean list %.1f, max %d: rebuild %.1f ms, no-rebuild check %.2f ms\n",
+              nn, np, double(sl.total_pairs()) / np, sl.max_count(), 1e3 * sec, 1e3 * check);
 }
 
 }  // namespace
