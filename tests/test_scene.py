@@ -198,10 +198,22 @@ def test_estimate_sizes_box_is_exact():
 def test_estimate_sizes_beam_scales_with_h():
     coarse = estimate_sizes(scene_from_mapping(DROP_WEIGHT, ["bodies.beam.mesh.h_far=0.012"]))
     fine = estimate_sizes(scene_from_mapping(DROP_WEIGHT, ["bodies.beam.mesh.h=0.006", "bodies.beam.mesh.h_far=0.006"]))
-    # uniform spacing halved: ~8x the nodes (the integral of 1/h^3), the same points per node
-    assert fine["n_nodes"] / coarse["n_nodes"] == pytest.approx(8.0, rel=0.05)
-    assert coarse["n_points"] / coarse["n_nodes"] == pytest.approx(sc.POINTS_PER_NODE_TET, rel=0.01)
+    # uniform spacing halved: the volume term grows 8x, the surface term 4x, so between 4x and 8x
+    assert 4.0 < fine["n_nodes"] / coarse["n_nodes"] < 8.0
+    assert 4.0 < fine["n_points"] / coarse["n_points"] < 8.0
     assert fine["time_step"] == pytest.approx(coarse["time_step"] / 2)
+
+
+@pytest.mark.parametrize("h, h_far, refine, nodes, points", [(0.002, 0.016, 0.003, 16301, 77656),
+                                                             (0.008, 0.020, 0.020, 2202, 8889)])
+def test_estimate_sizes_beam_near_mesher_counts(h, h_far, refine, nodes, points):
+    # counts of real gmsh meshes from docs/mesh.md; the fit reproduces its five meshes within 4 %,
+    # so 10 % catches a broken integral (a wrong power of h is off by a factor of ten or more)
+    s = scene_from_mapping(DROP_WEIGHT, [f"bodies.beam.mesh.h={h}", f"bodies.beam.mesh.h_far={h_far}",
+                                         f"bodies.beam.mesh.refine_halfwidth={refine}"])
+    sizes = estimate_sizes(s)
+    assert sizes["n_nodes"] == pytest.approx(nodes, rel=0.10)
+    assert sizes["n_points"] == pytest.approx(points, rel=0.10)
 
 
 def test_every_scene_file_in_experiments_loads():

@@ -39,7 +39,15 @@ OVERLAP_TOLERANCE = 1.0e-9           # m: rigid/deformable interpenetration allo
 MAGNITUDE_LIMIT = 1.0e15             # sanity bound on every number, keeps squares finite
 
 # Size-estimate model (estimate_sizes). These are estimates, documented in docs/scene-reference.md.
-POINTS_PER_NODE_TET = 5.5            # material points (tetrahedra) per node in gmsh meshes of this kind
+# Notched-beam counts: nodes ~ a_V * I_V + a_S * I_S and points ~ b_V * I_V + b_S * I_S, where
+# I_V = integral of dV / h^3 over the volume and I_S = integral of dA / h^2 over the surface (outer
+# and notch faces). Least-squares fit to the five gmsh meshes tabulated in docs/mesh.md (h 2-8 mm,
+# h_far 16-64 mm), which it matches within 4 %; deep inside a fine mesh, b_V / a_V = 6.6 points per node.
+NODES_PER_VOLUME_UNIT = 0.543
+NODES_PER_SURFACE_UNIT = 1.43
+POINTS_PER_VOLUME_UNIT = 3.56
+POINTS_PER_SURFACE_UNIT = 3.55
+GRADING_SLOPE_ESTIMATE = 0.25        # dh/d|x| of the beam mesher's size field (notched_beam.GRADING_SLOPE)
 CANDIDATE_NODES_PER_POINT = 40       # nodes in an LME support at gamma ~ 1.8 with tolerance 1e-6
 BYTES_PER_SUPPORT_ENTRY = 4 + 8 * 4  # int32 node index + shape function value and its gradient
 BYTES_PER_POINT_STATE = 48 * 8       # x, x0, F, F_old, stress, volume, h, energy, flags... (doubles)
@@ -693,10 +701,11 @@ def box_lattice(geometry: Box, h: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def graded_spacing(mesh: Mesh, x_distance: np.ndarray) -> np.ndarray:
-    """Spacing at distance |x| from the notch plane: h within refine_halfwidth, then growing linearly
-    to h_far over a transition as long as refine_halfwidth + h_far (a documented guess of the mesher's
-    grading, used only for estimates)."""
-    transition = mesh.refine_halfwidth + mesh.h_far
+    """Target spacing at distance |x| from the notch plane, as the beam mesher grades it: h within
+    refine_halfwidth, then rising by GRADING_SLOPE_ESTIMATE per metre until h_far."""
+    transition = (mesh.h_far - mesh.h) / GRADING_SLOPE_ESTIMATE
+    if transition <= 0:
+        return np.full_like(np.asarray(x_distance, float), mesh.h)
     t = np.clip((np.abs(x_distance) - mesh.refine_halfwidth) / transition, 0.0, 1.0)
     return mesh.h + t * (mesh.h_far - mesh.h)
 
@@ -706,14 +715,18 @@ def _body_counts(body: Body) -> tuple[int, int, float]:
     if isinstance(geo, Box):
         n, spacing = box_lattice(geo, body.mesh.h)
         return int(np.prod(n + 1)), int(6 * np.prod(n)), float(spacing.max())
-    # integrate 1 / h(x)^3 along the beam: nodes per unit volume of a mesh with spacing h ~ 1 / h^3
-    xs = np.linspace(-geo.length / 2, geo.length / 2, 2001)
-    density = 1.0 / graded_spacing(body.mesh, xs) ** 3
-    area = geo.width * geo.depth
-    nodes = area * float(np.sum((density[1:] + density[:-1]) / 2 * np.diff(xs)))
-    nodes -= geo.notch_width * geo.notch_depth * geo.width / body.mesh.h ** 3
-    nodes = max(nodes, 4.0)
-    return int(round(nodes)), int(round(POINTS_PER_NODE_TET * nodes)), float(body.mesh.h)
+    h = body.mesh.h
+    xs = np.linspace(-geo.length / 2, geo.length / 2, 4001)
+    spacing = graded_spacing(body.mesh, xs)
+    along = lambda f: float(np.sum((f[1:] + f[:-1]) / 2 * np.diff(xs)))   # trapezoid rule in x
+    slot_volume = geo.notch_width * geo.notch_depth * geo.width
+    volume_term = geo.width * geo.depth * along(spacing ** -3.0) - slot_volume / h ** 3
+    end_faces = 2 * geo.width * geo.depth / float(spacing[-1]) ** 2
+    notch_faces = (2 * geo.notch_depth - geo.notch_width) * geo.width / h ** 2
+    surface_term = 2 * (geo.width + geo.depth) * along(spacing ** -2.0) + end_faces + notch_faces
+    nodes = NODES_PER_VOLUME_UNIT * volume_term + NODES_PER_SURFACE_UNIT * surface_term
+    points = POINTS_PER_VOLUME_UNIT * volume_term + POINTS_PER_SURFACE_UNIT * surface_term
+    return max(4, int(round(nodes))), max(1, int(round(points))), float(h)
 
 
 def _snapshot_values_per_point(fields: Iterable[str]) -> int:
@@ -728,8 +741,8 @@ def _snapshot_values_per_point(fields: Iterable[str]) -> int:
 def estimate_sizes(scene: Scene) -> dict:
     """Nodes, points, time step, steps, memory (bytes) and single-thread runtime (s) the scene implies.
 
-    Counts: exact lattice counts for boxes; for the notched beam, the integral of 1/h(x)^3 over the
-    volume for nodes and POINTS_PER_NODE_TET points per node. time_step = cfl * min over bodies of
+    Counts: exact lattice counts for boxes; for the notched beam, a fit in the integrals of 1/h^3 over
+    the volume and 1/h^2 over the surface (constants above). time_step = cfl * min over bodies of
     (spacing / P-wave speed). Memory: per point a support of CANDIDATE_NODES_PER_POINT entries of
     BYTES_PER_SUPPORT_ENTRY plus BYTES_PER_POINT_STATE, per node BYTES_PER_NODE_STATE, plus the
     snapshots held until written. Runtime: SECONDS_PER_POINT_STEP per point and step.
@@ -854,9 +867,12 @@ def reference_markdown() -> str:
             "## Size estimates (`otmfrac check`)", "",
             "- Boxes: exact lattice counts, (n_x+1)(n_y+1)(n_z+1) nodes and 6 n_x n_y n_z points,",
             "  n_i = max(1, round(L_i / h)).",
-            "- Notched beam: nodes = integral over the volume of 1 / h(x)^3, with h(x) = h within",
-            "  refine_halfwidth of x = 0, rising linearly to h_far over a further refine_halfwidth + h_far;",
-            f"  points = {POINTS_PER_NODE_TET} per node (tetrahedra per vertex of meshes of this kind).",
+            "- Notched beam: with h(x) = h within refine_halfwidth of x = 0, rising by "
+            f"{GRADING_SLOPE_ESTIMATE} m/m to h_far",
+            "  (the mesher's grading), I_V = integral of dV / h^3 over the volume and I_S = integral of",
+            f"  dA / h^2 over the surface: nodes = {NODES_PER_VOLUME_UNIT} I_V + {NODES_PER_SURFACE_UNIT} I_S, "
+            f"points = {POINTS_PER_VOLUME_UNIT} I_V + {POINTS_PER_SURFACE_UNIT} I_S,",
+            "  a least-squares fit to the gmsh meshes tabulated in docs/mesh.md (within 4 % of each).",
             "- time_step = cfl * min over bodies of spacing / c, c = sqrt(E (1 - nu) / (rho (1 + nu) (1 - 2 nu))).",
             f"- memory_bytes: per point {CANDIDATE_NODES_PER_POINT} support entries of {BYTES_PER_SUPPORT_ENTRY}"
             f" bytes (int32 index + value and gradient as doubles) and {BYTES_PER_POINT_STATE} bytes of state;",
