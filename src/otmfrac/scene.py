@@ -778,7 +778,7 @@ def _type_label(annotation: Any) -> str:
     annotation = _strip(annotation)
     origin = typing.get_origin(annotation)
     if origin is Literal:
-        return " | ".join(repr(a) for a in typing.get_args(annotation))
+        return " or ".join(repr(a) for a in typing.get_args(annotation))
     if origin is list:
         inner = _strip(typing.get_args(annotation)[0])
         if inner is float:
@@ -788,8 +788,8 @@ def _type_label(annotation: Any) -> str:
         return f"mapping name -> {_type_label(typing.get_args(annotation)[1])}"
     if origin in (Union, getattr(__import__('types'), 'UnionType')):
         args = [a for a in typing.get_args(annotation) if a is not type(None)]
-        label = " | ".join(_type_label(a) for a in args)
-        return label + (" | null" if len(args) < len(typing.get_args(annotation)) else "")
+        label = " or ".join(_type_label(a) for a in args)
+        return label + (" or null" if len(args) < len(typing.get_args(annotation)) else "")
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return annotation.__name__
     return {float: "number", int: "integer", str: "string", bool: "boolean"}.get(annotation,
