@@ -204,6 +204,19 @@ def test_common_time_grid_finest_step_within_shortest_span():
     assert np.allclose(np.diff(grid), 1e-6, rtol=1e-9)
 
 
+def test_repeated_sample_times_are_tolerated():
+    # A run whose output interval is below its time step samples some times twice (seen with
+    # the bar scene): the grid uses the distinct times and interpolation still reproduces the
+    # linear series exactly (to round-off, 1e-9).
+    t = np.arange(21) * 1e-6
+    repeated = _series(np.sort(np.concatenate([t, t[5:8]])), 3.0)
+    grid = studylib.common_time_grid([repeated])
+    assert grid.size == 21
+    table = pd.DataFrame({"h": [0.01]})
+    stacked = studylib.stack_sweep([repeated], table)
+    assert np.allclose(stacked["impact_force"].sel(h=0.01).values, 3.0 * grid, rtol=1e-9, atol=1e-15)
+
+
 def test_stack_sweep_puts_runs_on_the_swept_dims():
     # Four linear series on a 2 x 2 sweep: linear interpolation is exact for them (to round-off,
     # hence 1e-9), each lands at its (h, speed) cell, snapshots are dropped, and the differing

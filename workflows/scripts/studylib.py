@@ -302,8 +302,9 @@ def estimate_run_sizes(scene_path: str | Path, overrides: Sequence[str]) -> dict
 def common_time_grid(datasets: Sequence) -> np.ndarray:
     """The grid all runs are compared on.
 
-    Step: the finest sampling interval of any run (median spacing, so that a short last
-    interval ending exactly at end_time does not count). Span: from the latest first sample to
+    Step: the finest sampling interval of any run (median spacing of the distinct sample times,
+    so that a short last interval ending exactly at end_time, or a sample repeated when the
+    output interval is below the time step, does not count). Span: from the latest first sample to
     the earliest last sample, so that no run is extrapolated.
     """
     if not datasets:
@@ -312,7 +313,7 @@ def common_time_grid(datasets: Sequence) -> np.ndarray:
     for i, ds in enumerate(datasets):
         if "time" not in ds.coords:
             raise ValueError(f"common_time_grid: dataset {i} has no 'time' coordinate")
-        t = np.asarray(ds["time"].values, dtype=float)
+        t = np.unique(np.asarray(ds["time"].values, dtype=float))
         if t.size < 2:
             raise ValueError(f"common_time_grid: dataset {i} has {t.size} time sample(s), need 2")
         starts.append(t[0])
@@ -329,8 +330,10 @@ def common_time_grid(datasets: Sequence) -> np.ndarray:
 
 
 def _time_series(ds):
+    """The variables on `time`, with repeated sample times dropped (interpolation needs them
+    distinct; a repeat is the same state sampled twice, so keeping the last loses nothing)."""
     names = [v for v in ds.data_vars if "time" in ds[v].dims]
-    return ds[names]
+    return ds[names].drop_duplicates("time", keep="last").sortby("time")
 
 
 def stack_sweep(datasets: Sequence, table: pd.DataFrame, study: Mapping | None = None):
