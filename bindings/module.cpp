@@ -233,6 +233,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("n_points", &Simulation::n_points)
       .def_property_readonly("n_tracers", &Simulation::n_tracers)
       .def_property_readonly("n_failed", &Simulation::n_failed)
+      .def_property_readonly("n_isolated", &Simulation::n_isolated)
       .def_property_readonly("newton_mean", &Simulation::newton_mean)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)
       .def("mean_support_size", &Simulation::mean_support_size)

@@ -18,7 +18,8 @@ void EigenErosion::configure(std::vector<int> candidates, std::vector<double> ep
 }
 
 void EigenErosion::evaluate(const double* point_x, const double* point_mass, const double* tensile_energy,
-                            const std::int8_t* failed, std::vector<int>& newly_failed) {
+                            const std::int8_t* failed, const std::uint8_t* exempt,
+                            std::vector<int>& newly_failed) {
   const int n = static_cast<int>(candidates_.size());
   if (n == 0) return;
   // Cheap exit: no neighbourhood average can exceed the largest energy present.
@@ -43,7 +44,7 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   for (int i = 0; i < n; ++i) {
     decide_[i] = 0;
     const int p = candidates_[i];
-    if (failed[p]) continue;
+    if (failed[p] || (exempt && exempt[p])) continue;
     double mass = 0.0, weighted = 0.0;
     const double eps = epsilon_[i];
     grid_.for_each_within(&xc_[3 * i], eps, [&](int j, double) {

@@ -1,6 +1,5 @@
 #include "otm/material.hpp"
 
-#include <algorithm>
 #include <cmath>
 
 namespace otm {
@@ -20,12 +19,18 @@ bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out
   const Eigen::Vector3d tau = 2.0 * mu * eps + Eigen::Vector3d::Constant(lam * tr);
   out.cauchy = eig.eigenvectors() * (tau / J).asDiagonal() * eig.eigenvectors().transpose();
   out.energy = mu * eps.squaredNorm() + 0.5 * lam * tr * tr;
-  // Spectral split (Miehe, Hofacker & Welschinger 2010, on the logarithmic strain): only positive
-  // principal strains and positive volume change drive erosion, so the crushed zone under the tup,
-  // which stores much energy in compression, does not erode.
-  const Eigen::Vector3d eps_pos = eps.cwiseMax(0.0);
-  const double tr_pos = std::max(tr, 0.0);
-  out.tensile_energy = mu * eps_pos.squaredNorm() + 0.5 * lam * tr_pos * tr_pos;
+  // Tensile part: the work of the tensile principal stresses on the stretching principal strains,
+  // 1/2 sum_i <tau_i>+ <eps_i>+. It equals W in uniaxial tension and vanishes wherever no principal
+  // stress is tensile: the triaxially compressed zones under the tup and over the rollers do not
+  // erode. (The spectral strain split of Miehe et al. 2010 does not give that: Poisson expansion
+  // under a 100 MPa contact pressure alone would exceed the erosion threshold.)
+  // Where the volume is compressed (ln J <= 0) nothing erodes: concrete does not crack under
+  // confinement, and the impact wave under the tup would otherwise spall the top face.
+  double tensile = 0.0;
+  if (tr > 0.0)
+    for (int i = 0; i < 3; ++i)
+      if (tau[i] > 0.0 && eps[i] > 0.0) tensile += 0.5 * tau[i] * eps[i];
+  out.tensile_energy = tensile;
   out.min_stretch = std::sqrt(b_i.minCoeff());
   return true;
 }

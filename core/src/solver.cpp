@@ -27,6 +27,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// A point counts as supported by a contact node when that node's shape function there exceeds this.
+constexpr double contact_exempt_weight = 1e-4;  // about 2.3 h at gamma 1.8
+
 struct PhaseTimer {
   std::array<double, n_phases>& acc;
   Phase phase;
@@ -143,6 +146,9 @@ bool Simulation::initialise(Instability& error) {
     cst.push_back(m.erosion_constant);
     gc.push_back(m.fracture_energy);
   }
+  // Any point of a fracture material may be cut off by a crack, inside the region or not.
+  can_isolate_.assign(n_all_, 0);
+  for (int p = 0; p < n_points_; ++p) can_isolate_[p] = materials_[pmat_[p]].fracture ? 1 : 0;
   erosion_.configure(std::move(cand), std::move(eps), std::move(cst), std::move(gc));
 
   {
@@ -175,21 +181,48 @@ bool Simulation::initialise(Instability& error) {
 }
 
 void Simulation::compute_shape_functions(bool count_newton, Instability& error) {
+  // A point next to a crack may be left with too few visible nodes once the failed points cut its
+  // supports: it is then isolated by the crack and fails too (it keeps its mass). Anywhere else a
+  // failed solve is an instability.
+  for (int attempt = 0; attempt < 8; ++attempt) {
+    std::vector<int> bad = evaluate_shape_functions(count_newton && attempt == 0);
+    if (bad.empty()) return;
+    std::vector<int> isolated;
+    for (int p : bad)
+      if (can_isolate_[p] && n_failed_ > 0) isolated.push_back(p);
+    if (isolated.size() != bad.size()) {
+      int p = -1;
+      for (int q : bad)
+        if (!(can_isolate_[q] && n_failed_ > 0)) { p = q; break; }
+      const int* off = supports_.offsets();
+      std::ostringstream msg;
+      msg << "degenerate shape-function support (local max-ent Newton solve did not converge, "
+          << (off[p + 1] - off[p]) << " candidate nodes)";
+      error = {true, step_, time_, msg.str(), p, vec3(&px_[3 * p])};
+      return;
+    }
+    fail(isolated);
+    n_isolated_ += static_cast<long>(isolated.size());
+  }
+  error = {true, step_, time_, "crack isolation did not settle after 8 passes", -1, Eigen::Vector3d::Zero()};
+}
+
+std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
   PhaseTimer t{timers_, phase_shape};
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
   if (N_.size() < nnz) { N_.resize(nnz); dN_.resize(3 * nnz); }
   long newton = 0;
-  int bad = -1;
-  double bad_residual = 0.0;
+  std::vector<int> bad;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel reduction(+ : newton)
 #endif
   {
     std::vector<double> dx(3 * std::max(1, supports_.max_count()));
+    std::vector<int> bad_local;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(dynamic, 256)
+#pragma omp for schedule(dynamic, 256) nowait
 #endif
     for (int p = 0; p < n_all_; ++p) {
       const int begin = off[p], k = off[p + 1] - begin;
@@ -203,21 +236,17 @@ void Simulation::compute_shape_functions(bool count_newton, Instability& error) 
       const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], settings_.lme, &lambda_[3 * p], &N_[begin],
                                        &dN_[3 * begin]);
       newton += r.iterations;
-      if (!r.converged && !(p < n_points_ && failed_[p])) {
+      // Tracers (gauges on a face) may sit on the hull, where lambda is only approached: not fatal.
+      if (!r.converged && p < n_points_ && !failed_[p]) bad_local.push_back(p);
+    }
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
 #endif
-        if (bad < 0 || p < bad) { bad = p; bad_residual = r.residual; }
-      }
-    }
+    bad.insert(bad.end(), bad_local.begin(), bad_local.end());
   }
+  std::sort(bad.begin(), bad.end());
   if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; }
-  if (bad >= 0) {
-    std::ostringstream msg;
-    msg << "degenerate shape-function support (local max-ent Newton solve did not converge, |r|/h = "
-        << bad_residual << ", " << (off[bad + 1] - off[bad]) << " candidate nodes)";
-    error = {true, step_, time_, msg.str(), bad, vec3(&px_[3 * bad])};
-  }
+  return bad;
 }
 
 void Simulation::build_transpose() {
@@ -322,7 +351,18 @@ bool Simulation::erode() {
   if (!erosion_.active()) return false;
   PhaseTimer t{timers_, phase_erosion};
   newly_failed_.clear();
-  erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), newly_failed_);
+  // Points supported by a node in contact with a rigid body are confined by it and do not erode:
+  // with the contact carried by a few nodes, the concentrated nodal loads put the surface next to
+  // them in a spurious tension that a distributed contact pressure would not (docs/fracture.md).
+  exempt_.assign(n_all_, 0);
+  for (int a = 0; a < n_nodes_; ++a) {
+    if (!in_contact_[a]) continue;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int e = t_entries_[j];
+      if (N_[e] > contact_exempt_weight) exempt_[entry_point_[e]] = 1;
+    }
+  }
+  erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
   fail(newly_failed_);
   return !newly_failed_.empty();
 }
@@ -367,6 +407,7 @@ void Simulation::contact_forces() {
   const double dt = dt_next_ > 0.0 ? dt_next_ : 1.0;
   const double kappa = settings_.contact_penalty;
   contact_energy_ = 0.0;
+  in_contact_.assign(n_nodes_, 0);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     RigidBody body = rigid_[r];
     body.point = rigid_x_[r];
@@ -379,6 +420,7 @@ void Simulation::contact_forces() {
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(&nx_[3 * a]), n);
       if (depth <= 0.0) continue;
+      in_contact_[a] = 1;
       const double k = kappa * nm_[a] / (dt * dt);
       const Eigen::Vector3d f = k * depth * n;
       nf_[3 * a] += f[0];

@@ -20,8 +20,9 @@ class EigenErosion {
   bool active() const { return !candidates_.empty(); }
   // Decides, from the state given (all points judged on the same state, so the outcome does not
   // depend on their order), which intact candidates fail now. Appends their indices to newly_failed.
+  // exempt (may be null): points that may not fail this step (in a contact zone).
   void evaluate(const double* point_x, const double* point_mass, const double* tensile_energy,
-                const std::int8_t* failed, std::vector<int>& newly_failed);
+                const std::int8_t* failed, const std::uint8_t* exempt, std::vector<int>& newly_failed);
   double last_max_release_rate() const { return max_ratio_; }
 
  private:

@@ -26,7 +26,7 @@ struct Material {
 struct StressState {
   Eigen::Matrix3d cauchy;     // Pa
   double energy;              // J per unit reference volume
-  double tensile_energy;      // J per unit reference volume, tensile part (Miehe 2010 split)
+  double tensile_energy;      // J per unit reference volume, driven by tensile principal stresses
   double min_stretch;         // smallest principal stretch, for the time-step estimate
 };
 

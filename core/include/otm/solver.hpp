@@ -77,6 +77,7 @@ class Simulation {
   int n_tracers() const { return n_all_ - n_points_; }
   int n_rigid() const { return static_cast<int>(rigid_.size()); }
   int n_failed() const { return n_failed_; }
+  long n_isolated() const { return n_isolated_; }
   Energies energies() const;
   double energy_residual() const;
   std::vector<double> take_impulses();  // 3 per rigid body, N s, since the last call
@@ -101,6 +102,7 @@ class Simulation {
 
  private:
   void compute_shape_functions(bool count_newton, Instability& error);
+  std::vector<int> evaluate_shape_functions(bool count_newton);  // the points whose solve failed
   void assemble_mass();
   bool update_stress(Instability& error);
   bool erode();  // true when points failed
@@ -141,6 +143,8 @@ class Simulation {
   Eigen::Vector3d region_lo_, region_hi_;
   double fracture_energy_ = 0.0;
   int n_failed_ = 0;
+  long n_isolated_ = 0;  // failed because a crack cut all their supports
+  std::vector<std::uint8_t> can_isolate_, exempt_, in_contact_;
   std::vector<int> newly_failed_;
   // time
   Eigen::Vector3d gravity_ = Eigen::Vector3d::Zero();
