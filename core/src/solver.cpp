@@ -28,6 +28,10 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 // A point counts as supported by a contact node when that node's shape function there exceeds this.
+// Gradient growth (squared) past which a point next to a crack counts as cut off: 10x in |grad N|.
+constexpr double isolation_gradient_ratio2 = 100.0;
+// Fraction of the Gershgorin step limit used (the contact springs need room too: omega dt = sqrt(kappa)).
+constexpr double gershgorin_safety = 0.8;
 constexpr double contact_exempt_weight = 1e-4;  // about 2.3 h at gamma 1.8
 
 struct PhaseTimer {
@@ -119,6 +123,8 @@ bool Simulation::initialise(Instability& error) {
   w_.assign(n_points_, 0.0);
   wt_.assign(n_points_, 0.0);
   stretch_.assign(n_points_, 1.0);
+  grad2_.assign(n_points_, 0.0);
+  grad2_0_.clear();
   failed_.assign(n_all_, 0);
   radius_.resize(n_all_);
   double h_min = std::numeric_limits<double>::infinity();
@@ -158,6 +164,7 @@ bool Simulation::initialise(Instability& error) {
   }
   compute_shape_functions(false, error);
   if (error.happened) return false;
+  grad2_0_ = grad2_;
   assemble_mass();
   double total_mass = 0.0;
   for (double m : nm_) total_mass += m;
@@ -186,6 +193,14 @@ void Simulation::compute_shape_functions(bool count_newton, Instability& error) 
   // failed solve is an instability.
   for (int attempt = 0; attempt < 8; ++attempt) {
     std::vector<int> bad = evaluate_shape_functions(count_newton && attempt == 0);
+    if (n_failed_ > 0 && !grad2_0_.empty()) {
+      // A point next to the crack whose remaining supports are nearly flat has gradients many times
+      // its initial ones: it is as good as cut off, and keeping it would force a tiny time step.
+      for (int p = 0; p < n_points_; ++p)
+        if (!failed_[p] && can_isolate_[p] && grad2_[p] > isolation_gradient_ratio2 * grad2_0_[p]) bad.push_back(p);
+      std::sort(bad.begin(), bad.end());
+      bad.erase(std::unique(bad.begin(), bad.end()), bad.end());
+    }
     if (bad.empty()) return;
     std::vector<int> isolated;
     for (int p : bad)
@@ -236,6 +251,14 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
       const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], settings_.lme, &lambda_[3 * p], &N_[begin],
                                        &dN_[3 * begin]);
       newton += r.iterations;
+      if (p < n_points_) {
+        double g2 = 0.0;
+        for (int j = 0; j < k; ++j) {
+          const double* g = &dN_[3 * (begin + j)];
+          g2 = std::max(g2, g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+        }
+        grad2_[p] = g2;
+      }
       // Tracers (gauges on a face) may sit on the hull, where lambda is only approached: not fatal.
       if (!r.converged && p < n_points_ && !failed_[p]) bad_local.push_back(p);
     }
@@ -449,7 +472,42 @@ void Simulation::estimate_time_step() {
     const Material& m = materials_[pmat_[p]];
     const double rho = pm_[p] / pV_[p];
     const double c = std::sqrt(m.p_wave_modulus() / rho);
-    dt = std::min(dt, ph_[p] * stretch_[p] / c);
+    // Supports cut by a crack steepen the gradients: the spacing that matters shrinks with them.
+    const double steepening = grad2_[p] > grad2_0_[p] ? std::sqrt(grad2_0_[p] / grad2_[p]) : 1.0;
+    dt = std::min(dt, ph_[p] * std::min(stretch_[p], steepening) / c);
+  }
+  // A node that a crack has left with little mass but stiff neighbours can be far stiffer than the
+  // spacing suggests. Gershgorin's bound on the lumped-mass stiffness, omega^2 <= max_a R_a / m_a with
+  // R_a = sum_p V_p M_p |grad N_ap| sum_b |grad N_bp|, caps the step at 2 / omega there.
+  if (n_failed_ > 0) {
+    const int* off = supports_.offsets();
+    gsum_.assign(n_points_, 0.0);
+    for (int p = 0; p < n_points_; ++p) {
+      if (failed_[p]) continue;
+      double sum = 0.0;
+      for (int e = off[p]; e < off[p + 1]; ++e) {
+        const double* g = &dN_[3 * e];
+        sum += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+      }
+      gsum_[p] = sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
+    }
+    double omega2 = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : omega2)
+#endif
+    for (int a = 0; a < n_nodes_; ++a) {
+      if (nm_[a] <= mass_floor_ || fixed_[a] == 7) continue;
+      double row = 0.0;
+      for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+        const int e = t_entries_[j];
+        const int p = entry_point_[e];
+        if (failed_[p]) continue;
+        const double* g = &dN_[3 * e];
+        row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];
+      }
+      omega2 = std::max(omega2, row / nm_[a]);
+    }
+    if (omega2 > 0.0) dt = std::min(dt, 2.0 / std::sqrt(omega2) / settings_.cfl * gershgorin_safety);
   }
   if (!std::isfinite(dt)) {
     // Everything has failed: keep the last step.

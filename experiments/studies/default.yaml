@@ -8,6 +8,9 @@ scene: experiments/scenes/drop_weight_hsc.yaml
 set:
   # Coarse far from the notch; h is swept (finer near the notch plane).
   bodies.beam.mesh.h_far: 0.02
+  # The coarse drop-weight runs go unstable after ~0.27 ms (README "Status"); until that is fixed
+  # the default study covers the first 0.2 ms: impact, the first reaction peak, crack initiation.
+  end_time: 2.0e-4
 sweep:
   bodies.beam.mesh.h: [0.012, 0.009]   # m, nodal spacing near the notch plane
   impact_speed: [0.881, 1.76, 2.64]    # m/s

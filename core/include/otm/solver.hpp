@@ -120,6 +120,7 @@ class Simulation {
   std::vector<double> nX0_, nx_, nh_, nv_, nl_, nm_, nf_, ndx_;
   std::vector<std::uint8_t> fixed_;
   // material points (then tracers)
+  std::vector<double> grad2_, grad2_0_, gsum_;  // max |grad N_a|^2 per point, now and at t = 0
   std::vector<double> pX0_, px_, pF_, pV_, pV0_, pm_, ph_, lambda_, sigma_, w_, wt_, stretch_;
   std::vector<int> pmat_;
   std::vector<std::int8_t> failed_;
