@@ -12,7 +12,7 @@ set:
   # the default study covers the first 0.2 ms: impact, the first reaction peak, crack initiation.
   end_time: 2.0e-4
 sweep:
-  bodies.beam.mesh.h: [0.012, 0.009]   # m, nodal spacing near the notch plane
+  bodies.beam.mesh.h: [0.015, 0.012]   # m, nodal spacing near the notch plane (0.010 and 0.009 go unstable at 0.12-0.13 ms at 2.64 m/s, README "Status")
   impact_speed: [0.881, 1.76, 2.64]    # m/s
 derived:
   impact_speed: {key: rigid.hammer.velocity, template: [0, 0, "-{value}"], units: m/s}
