@@ -223,6 +223,40 @@ PYBIND11_MODULE(_core, m) {
             if (!ok) raise_instability(e);
           },
           py::arg("t_target"), py::arg("callback") = py::none(), py::arg("callback_every") = 50)
+      .def("save_state",
+           [](Simulation& s) {
+             otm::Instability e;
+             Simulation::StateMap state;
+             {
+               py::gil_scoped_release release;
+               state = s.export_state(e);
+             }
+             if (e.happened) raise_instability(e);
+             py::dict d;
+             for (auto& kv : state) {
+               py::array_t<double> a(static_cast<py::ssize_t>(kv.second.size()));
+               std::copy(kv.second.begin(), kv.second.end(), a.mutable_data());
+               d[py::str(kv.first)] = a;
+             }
+             return d;
+           })
+      .def("load_state",
+           [](Simulation& s, py::dict d) {
+             Simulation::StateMap state;
+             for (auto item : d) {
+               auto a = py::cast<CArray<double>>(item.second);
+               state.emplace_back(py::cast<std::string>(item.first), std::vector<double>(a.data(), a.data() + a.size()));
+             }
+             std::string problem;
+             otm::Instability e;
+             bool ok;
+             {
+               py::gil_scoped_release release;
+               ok = s.import_state(state, problem, e);
+             }
+             if (e.happened) raise_instability(e);
+             if (!ok) throw py::value_error("load_state: " + problem);
+           })
       .def_property_readonly("time", &Simulation::time)
       .def_property_readonly("step", &Simulation::step)
       .def_property_readonly("dt", &Simulation::dt)

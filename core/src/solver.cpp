@@ -651,6 +651,121 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
   return true;
 }
 
+namespace {
+template <class T>
+std::vector<double> as_doubles(const std::vector<T>& v) { return std::vector<double>(v.begin(), v.end()); }
+template <class T>
+void from_doubles(const std::vector<double>& src, std::vector<T>& dst) {
+  dst.resize(src.size());
+  for (std::size_t i = 0; i < src.size(); ++i) dst[i] = static_cast<T>(src[i]);
+}
+}  // namespace
+
+bool Simulation::rederive(Instability& error) {
+  {
+    PhaseTimer t{timers_, phase_search};
+    supports_.update(nx_.data(), px_.data(), radius_.data(), skin_, true);
+    ++layout_;
+  }
+  compute_shape_functions(false, error);
+  if (error.happened) return false;
+  assemble_mass();
+  assemble_forces();
+  estimate_time_step();
+  contact_forces();
+  return true;
+}
+
+Simulation::StateMap Simulation::export_state(Instability& error) {
+  StateMap s;
+  s.emplace_back("node_x", nx_);
+  s.emplace_back("node_momentum", nl_);
+  s.emplace_back("node_v", nv_);
+  s.emplace_back("point_x", px_);
+  s.emplace_back("point_F", pF_);
+  s.emplace_back("point_volume", pV_);
+  s.emplace_back("lambda", lambda_);
+  s.emplace_back("sigma", sigma_);
+  s.emplace_back("energy_density", w_);
+  s.emplace_back("tensile_energy_density", wt_);
+  s.emplace_back("stretch", stretch_);
+  s.emplace_back("failed", as_doubles(failed_));
+  s.emplace_back("grad2_initial", grad2_0_);
+  std::vector<double> rx, rv, ri;
+  for (std::size_t r = 0; r < rigid_.size(); ++r)
+    for (int d = 0; d < 3; ++d) {
+      rx.push_back(rigid_x_[r][d]);
+      rv.push_back(rigid_[r].velocity[d]);
+      ri.push_back(rigid_impulse_[r][d]);
+    }
+  s.emplace_back("rigid_x", rx);
+  s.emplace_back("rigid_v", rv);
+  s.emplace_back("rigid_impulse", ri);
+  s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
+                                                time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
+                                                double(newton_sum_), double(newton_count_)});
+  rederive(error);
+  return s;
+}
+
+bool Simulation::import_state(const StateMap& state, std::string& problem, Instability& error) {
+  auto find = [&](const char* key, std::size_t expected) -> const std::vector<double>* {
+    for (const auto& kv : state)
+      if (kv.first == key) {
+        if (expected && kv.second.size() != expected) {
+          problem = std::string(key) + ": expected " + std::to_string(expected) + " values, got " +
+                    std::to_string(kv.second.size());
+          return nullptr;
+        }
+        return &kv.second;
+      }
+    problem = std::string(key) + ": missing from the state";
+    return nullptr;
+  };
+  const std::size_t N = n_nodes_, P = n_all_, M = n_points_, R = rigid_.size();
+  const std::vector<double>* v;
+#define OTM_LOAD(key, size, dst) if (!(v = find(key, size))) return false; dst = *v;
+  OTM_LOAD("node_x", 3 * N, nx_);
+  OTM_LOAD("node_momentum", 3 * N, nl_);
+  OTM_LOAD("node_v", 3 * N, nv_);
+  OTM_LOAD("point_x", 3 * P, px_);
+  OTM_LOAD("point_F", 9 * P, pF_);
+  OTM_LOAD("point_volume", M, pV_);
+  OTM_LOAD("lambda", 3 * P, lambda_);
+  OTM_LOAD("sigma", 9 * M, sigma_);
+  OTM_LOAD("energy_density", M, w_);
+  OTM_LOAD("tensile_energy_density", M, wt_);
+  OTM_LOAD("stretch", M, stretch_);
+  OTM_LOAD("grad2_initial", M, grad2_0_);
+#undef OTM_LOAD
+  if (!(v = find("failed", P))) return false;
+  from_doubles(*v, failed_);
+  const std::vector<double>* rx = find("rigid_x", 3 * R);
+  const std::vector<double>* rv = rx ? find("rigid_v", 3 * R) : nullptr;
+  const std::vector<double>* ri = rv ? find("rigid_impulse", 3 * R) : nullptr;
+  if (!ri) return false;
+  for (std::size_t r = 0; r < R; ++r)
+    for (int d = 0; d < 3; ++d) {
+      rigid_x_[r][d] = (*rx)[3 * r + d];
+      rigid_[r].velocity[d] = (*rv)[3 * r + d];
+      rigid_impulse_[r][d] = (*ri)[3 * r + d];
+    }
+  if (!(v = find("scalars", 13))) return false;
+  const std::vector<double>& c = *v;
+  prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);
+  time_ = c[4]; dt_prev_ = c[5]; dt_min_ = c[6]; dt_max_ = c[7]; step_ = long(c[8]); energy0_ = c[9];
+  energy_scale_ = c[10]; newton_sum_ = long(c[11]); newton_count_ = long(c[12]);
+  // The crack's cuts through the supports: one sphere per failed point, as fail() adds them.
+  std::vector<double> centres, radii;
+  for (int p = 0; p < n_points_; ++p)
+    if (failed_[p]) {
+      for (int d = 0; d < 3; ++d) centres.push_back(pX0_[3 * p + d]);
+      radii.push_back(0.5 * std::cbrt(pV0_[p] * 6.0 / M_PI));
+    }
+  if (!radii.empty()) supports_.add_sphere_blockers(centres.data(), radii.data(), static_cast<int>(radii.size()));
+  return rederive(error);
+}
+
 Energies Simulation::energies() const {
   Energies e;
   // Velocity at the integer time: the half-step momentum plus half a kick of the current force.

@@ -65,6 +65,14 @@ class Simulation {
   // returns false to stop early (Ctrl-C). Returns false on instability (error filled in).
   bool advance(double t_target, const std::function<bool()>& progress, int every, Instability& error);
 
+  // Checkpoint and restart. export_state() returns the state as named flat arrays and then
+  // re-derives the support lists, shape functions, masses, forces and time step from scratch;
+  // import_state() loads such a state into a Simulation built and initialised from the same scene
+  // and re-derives the same way. Both paths continue bit for bit identically.
+  using StateMap = std::vector<std::pair<std::string, std::vector<double>>>;
+  StateMap export_state(Instability& error);
+  bool import_state(const StateMap& state, std::string& problem, Instability& error);
+
   // State and diagnostics.
   double time() const { return time_; }
   long step() const { return step_; }
@@ -112,6 +120,7 @@ class Simulation {
   void build_transpose();
   bool check_finite(Instability& error);
   void fail(const std::vector<int>& pts);
+  bool rederive(Instability& error);
 
   int n_nodes_, n_points_, n_all_ = 0;
   std::vector<Material> materials_;
