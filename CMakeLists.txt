@@ -8,6 +8,11 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(OTM_BUILD_TESTS "Build the C++ unit tests (GoogleTest)" OFF)
+option(OTM_BUILD_BENCH "Build the C++ step benchmark experiments/benchmarks/bench_step" OFF)
+# -march=native: wider SIMD packets for the LME exponentials (about 2x on AVX-512). Off by default:
+# the binary would not run on older CPUs, and results may differ from the default build in the last
+# bits (docs/performance.md); no test relies on it.
+option(OTM_NATIVE "Compile the kernel with -march=native" OFF)
 
 # Eigen: a system Eigen if CMake finds one, else the PyPI package cmeel-eigen,
 # whose prefix `python -m cmeel cmake` prints (CMake does not search it by itself).
@@ -27,6 +32,12 @@ if(OTM_BUILD_TESTS)
   enable_testing()
 endif()
 add_subdirectory(core)
+
+if(OTM_BUILD_BENCH)
+  add_executable(bench_step experiments/benchmarks/bench_step.cpp)
+  target_link_libraries(bench_step PRIVATE otmcore)
+  target_compile_options(bench_step PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -Wall -Wextra>)
+endif()
 
 if(SKBUILD)
   add_subdirectory(bindings)
