@@ -8,8 +8,11 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
+import platform
+import shlex
 import socket
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -42,6 +45,23 @@ def git_commit() -> str:
     except (OSError, subprocess.SubprocessError):
         pass
     return os.environ.get("OTMFRAC_GIT_COMMIT", "").strip() or "unknown"
+
+
+#: The command line recorded in `history`; the CLI sets it (set_command_line), else sys.argv is used.
+_COMMAND_LINE: str | None = None
+
+
+def set_command_line(argv) -> None:
+    """Record the command that produced the results written from now on (the CLI calls this)."""
+    global _COMMAND_LINE
+    _COMMAND_LINE = None if argv is None else shlex.join(str(a) for a in argv)
+
+
+def command_line() -> str:
+    """The command that is running: what set_command_line recorded, else the interpreter's argv."""
+    if _COMMAND_LINE is not None:
+        return _COMMAND_LINE
+    return shlex.join([os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else "python"] + sys.argv[1:])
 
 
 def source_attribute() -> str:
@@ -79,9 +99,12 @@ def attach_metadata(ds: xr.Dataset, scene: Any, extra: dict) -> xr.Dataset:
         "Conventions": "CF-1.10",
         "title": extra.get("title", f"otmfrac run of scene {name}"),
         "source": source_attribute(),
-        "history": extra.get("history", f"{now}: otmfrac run of scene {name}"),
+        "history": extra.get("history", f"{now}: {command_line()}"),
         "scene": json.dumps(resolved, sort_keys=False),
         "host": extra.get("host", socket.gethostname()),
+        # the numerics depend on these beyond otmfrac itself (numpy's reductions in the recorder)
+        "python": extra.get("python", platform.python_version()),
+        "numpy": extra.get("numpy", np.__version__),
     }
     for key in ("n_nodes", "n_points", "n_steps", "threads"):
         if key in extra:
@@ -160,3 +183,60 @@ def read_result(path: str | os.PathLike) -> xr.Dataset:
 def scene_of(ds: xr.Dataset) -> dict:
     """The resolved scene stored in a result file's `scene` attribute."""
     return json.loads(ds.attrs["scene"])
+
+
+#: Global attributes that legitimately differ between two runs of the same scene: when and how
+#: long (wall-clock timers), and the command line.
+VOLATILE_ATTRIBUTES = ("history", "wall_time")
+VOLATILE_ATTRIBUTE_PREFIXES = ("timer_",)
+
+
+def compare_results(a: xr.Dataset, b: xr.Dataset) -> list[dict]:
+    """Compare every variable (data and coordinates) of two results; one row per variable name.
+
+    Row keys: name, status ("identical", "different", "only in first", "only in second"), dtype,
+    max_abs and max_rel (floats: the largest |a - b| and that over the largest |a|, NaN for
+    non-numeric ones), mismatches (number of differing values). Integers, strings and shapes
+    are compared exactly; floats exactly too (NaN equal to NaN at the same place), with the size
+    of the difference reported.
+    """
+    rows = []
+    names = list(dict.fromkeys([str(n) for n in a.variables] + [str(n) for n in b.variables]))
+    for name in names:
+        row = dict(name=name, status="identical", dtype="", max_abs=0.0, max_rel=0.0, mismatches=0)
+        if name not in a.variables or name not in b.variables:
+            row.update(status="only in first" if name in a.variables else "only in second",
+                       max_abs=float("nan"), max_rel=float("nan"))
+            rows.append(row)
+            continue
+        va, vb = a[name], b[name]
+        x, y = np.asarray(va.values), np.asarray(vb.values)
+        row["dtype"] = str(x.dtype)
+        if va.dims != vb.dims or x.shape != y.shape:
+            row.update(status="different", max_abs=float("nan"), max_rel=float("nan"), mismatches=max(x.size, y.size),
+                       dtype=f"{x.dtype} {va.dims}{x.shape} vs {y.dtype} {vb.dims}{y.shape}")
+        elif x.dtype.kind == "f" or y.dtype.kind == "f":
+            xf, yf = x.astype(np.float64), y.astype(np.float64)
+            same = (xf == yf) | (np.isnan(xf) & np.isnan(yf))
+            n_bad = int(np.count_nonzero(~same))
+            with np.errstate(invalid="ignore"):
+                diff = np.where(same, 0.0, np.abs(xf - yf))
+            max_abs = float(np.nanmax(np.where(np.isnan(diff), np.inf, diff))) if diff.size else 0.0
+            scale = float(np.nanmax(np.abs(xf))) if xf.size and not np.all(np.isnan(xf)) else 0.0
+            row.update(max_abs=max_abs, max_rel=(max_abs / scale if scale > 0 else (0.0 if max_abs == 0 else float("inf"))),
+                       mismatches=n_bad, status="identical" if n_bad == 0 else "different")
+        else:
+            same = x == y
+            n_bad = int(np.count_nonzero(~np.asarray(same, dtype=bool)))
+            row.update(mismatches=n_bad, status="identical" if n_bad == 0 else "different",
+                       max_abs=float("nan"), max_rel=float("nan"))
+            if n_bad and x.dtype.kind in "iub" and y.dtype.kind in "iub":
+                row["max_abs"] = float(np.max(np.abs(x.astype(np.int64) - y.astype(np.int64))))
+        rows.append(row)
+    return rows
+
+
+def comparable_attributes(ds: xr.Dataset) -> dict:
+    """The global attributes minus the volatile ones (see VOLATILE_ATTRIBUTES)."""
+    return {k: v for k, v in ds.attrs.items()
+            if k not in VOLATILE_ATTRIBUTES and not k.startswith(VOLATILE_ATTRIBUTE_PREFIXES)}

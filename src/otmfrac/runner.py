@@ -6,10 +6,13 @@ stored.
 """
 from __future__ import annotations
 
+import datetime as _dt
+import json
 import os
 import socket
 import time as wallclock
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import xarray as xr
@@ -18,6 +21,9 @@ from . import variables
 from .discretise import discretise, fixed_flags
 from .errors import InstabilityError, SceneError
 from .scene import GRAVITY_ACCELERATION, Scene
+
+if TYPE_CHECKING:
+    from .checkpoint import Checkpoint
 
 #: Half-width of the band around the notch plane x = 0, in units of the mesh spacing h, in which a
 #: failed point counts as the crack front (the paper's "highest eroded material point").
@@ -156,6 +162,23 @@ class _Recorder:
         else:
             self.crack_points = np.arange(len(self.x0))
 
+    def restore(self, ckpt: "Checkpoint") -> None:
+        """Take over the samples and snapshots a checkpoint holds (a restart continues after them)."""
+        if set(ckpt.rows) != set(self.rows) or set(ckpt.snap) != set(self.snap):
+            raise SceneError("restart: the checkpoint records other variables than this scene asks for "
+                             f"(time series {sorted(ckpt.rows)}, snapshot fields {sorted(ckpt.snap)}); expected "
+                             f"{sorted(self.rows)} and {sorted(self.snap)}", key="restart")
+        if np.shape(ckpt.x0) != self.x0.shape or not np.array_equal(ckpt.x0, self.x0):
+            # the discretisation must be the one the checkpoint continues, to the bit
+            raise SceneError(f"restart: the checkpoint's {len(ckpt.x0)} reference point positions differ from the "
+                             f"{len(self.x0)} this scene discretises to; expected the same discretisation",
+                             key="restart")
+        self.rows = {k: list(v) for k, v in ckpt.rows.items()}
+        self.snap_times = list(ckpt.snap_times)
+        self.snap = {k: list(v) for k, v in ckpt.snap.items()}
+        self.last_time = float(ckpt.last_time)
+        self.x0 = np.array(ckpt.x0, dtype=float)
+
     def sample(self) -> None:
         sim = self.m.sim
         t = sim.time
@@ -277,8 +300,21 @@ class _Recorder:
 
 
 def run(scene: Scene, *, progress: bool | None = None, threads: int | None = None,
-        log_interval_s: float = 10.0) -> xr.Dataset:
-    """Run one scene and return the dataset the CLI writes (see SPEC "Result files")."""
+        log_interval_s: float = 10.0, checkpoint_every: float | None = None,
+        checkpoint_path: str | os.PathLike | None = None, restart: "Checkpoint | None" = None,
+        command: str | None = None) -> xr.Dataset:
+    """Run one scene and return the dataset the CLI writes (see SPEC "Result files").
+
+    checkpoint_every (s of simulated time): after the first sample at or past each multiple, the
+    kernel state is saved (Simulation.save_state, which also rebuilds supports and masses); the
+    state goes to checkpoint_path (a restart file, see checkpoint.py) when that is given, else
+    nowhere: the rebuilds alone make the run reproducible by one that did write restart files.
+    restart: a Checkpoint of this scene (checked by the caller) to continue from.
+    command: the command line recorded in the `history` attribute.
+    Interruption (KeyboardInterrupt, or any exception a signal handler raises) propagates out at
+    the next progress callback, every CALLBACK_EVERY steps; nothing is written then.
+    """
+    from .checkpoint import Checkpoint, checkpoint_samples, write_checkpoint
     from .progress import make_progress
 
     core = _core()
@@ -286,41 +322,93 @@ def run(scene: Scene, *, progress: bool | None = None, threads: int | None = Non
         core.set_num_threads(int(threads))
     used_threads = core.get_max_threads()
     start = wallclock.perf_counter()
+    if restart is not None and checkpoint_every is None:
+        checkpoint_every = restart.checkpoint_every
+    if checkpoint_every is not None and not (np.isfinite(checkpoint_every) and checkpoint_every > 0):
+        raise SceneError(f"checkpoint_every: got {checkpoint_every!r}; expected a positive time in s",
+                         key="checkpoint_every")
     model = build_model(scene)
     sim = model.sim
     try:
         sim.initialise()
     except core.InstabilityError as exc:
         raise _instability(exc) from None
+    if checkpoint_every is not None and not hasattr(sim, "save_state"):
+        raise RuntimeError("otmfrac._core has no Simulation.save_state: this build cannot checkpoint; reinstall otmfrac")
     rec = _Recorder(model)
-    rec.sample()
-    snap_times = list(_snapshot_times(scene))
-    while snap_times and snap_times[0] <= sim.time:
-        rec.snapshot()
-        snap_times.pop(0)
+    all_snap_times = list(_snapshot_times(scene))
+    sample_times = _sample_times(scene)
+    first_sample = 1
+    wall_before = 0.0
+    restarts = 0
+    if restart is None:
+        rec.sample()
+        snap_times = list(all_snap_times)
+        while snap_times and snap_times[0] <= sim.time:
+            rec.snapshot()
+            snap_times.pop(0)
+    else:
+        try:
+            sim.load_state({k: np.ascontiguousarray(v, dtype=np.float64) for k, v in restart.state.items()})
+        except core.InstabilityError as exc:
+            raise _instability(exc) from None
+        rec.restore(restart)
+        first_sample = restart.next_sample
+        snap_times = all_snap_times[restart.next_snapshot:]
+        wall_before = restart.wall_time
+        restarts = restart.restarts + 1
+    checkpoints = checkpoint_samples(sample_times, checkpoint_every)
+    scene_json = json.dumps(scene.resolved(), sort_keys=True)
+
+    def save(i: int) -> None:
+        state = sim.save_state()
+        if checkpoint_path is None:
+            return
+        from . import __version__
+        from .io import git_commit
+        ckpt = Checkpoint(state=dict(state), rows=rec.rows, snap_times=rec.snap_times, snap=rec.snap, x0=rec.x0,
+                          scene_json=scene_json, version=__version__, commit=git_commit(), next_sample=i + 1,
+                          next_snapshot=len(all_snap_times) - len(snap_times), last_time=rec.last_time,
+                          checkpoint_every=checkpoint_every,
+                          wall_time=wall_before + wallclock.perf_counter() - start,
+                          threads=int(used_threads), restarts=restarts)
+        write_checkpoint(checkpoint_path, ckpt)
+
     with make_progress(scene.end_time, enabled=progress, log_interval_s=log_interval_s) as bar:
         def callback():
             bar.update(sim.time, sim.step, sim.dt)
             return True
 
-        for t in _sample_times(scene)[1:]:
+        for i in range(first_sample, len(sample_times)):
             try:
-                sim.advance(float(t), callback, CALLBACK_EVERY)
+                sim.advance(float(sample_times[i]), callback, CALLBACK_EVERY)
             except core.InstabilityError as exc:
                 raise _instability(exc) from None
             rec.sample()
             while snap_times and snap_times[0] <= sim.time * (1 + 1e-12):
                 rec.snapshot()
                 snap_times.pop(0)
+            if i in checkpoints:
+                try:
+                    save(i)
+                except core.InstabilityError as exc:
+                    raise _instability(exc) from None
     ds = rec.dataset()
-    wall = wallclock.perf_counter() - start
-    from .io import attach_metadata
+    wall = wall_before + wallclock.perf_counter() - start
+    from .io import attach_metadata, command_line
     timers = sim.timers()
     extra = dict(n_nodes=sim.n_nodes, n_points=sim.n_points, n_steps=int(sim.step),
                  time_step_min=float(sim.dt_min), time_step_max=float(sim.dt_max), wall_time=wall,
                  threads=int(used_threads), host=socket.gethostname(), newton_mean=float(sim.newton_mean),
                  support_rebuilds=int(sim.support_rebuilds), mean_support_size=float(sim.mean_support_size()),
                  **{f"timer_{k}": float(v) for k, v in timers.items()})
+    if checkpoint_every is not None:
+        # rerun needs it: the checkpoints' rebuilds are part of the trajectory
+        extra["checkpoint_every"] = float(checkpoint_every)
+    if restarts:
+        extra["restarts"] = int(restarts)
+    now = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat()
+    extra["history"] = f"{now}: {command or command_line()}"
     for key in ("quality_min", "quality_median"):
         if key in model.info:
             extra[f"mesh_{key}"] = float(model.info[key])
