@@ -9,8 +9,9 @@ add_library(otmcore STATIC
 target_include_directories(otmcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(otmcore PUBLIC Eigen3::Eigen)
 set_target_properties(otmcore PROPERTIES POSITION_INDEPENDENT_CODE ON)
-# -fno-math-errno lets GCC vectorise exp() through libmvec without changing any result bit.
-target_compile_options(otmcore PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -fno-math-errno -Wall -Wextra>)
+# -fno-math-errno: no errno side effect for the math calls, so loops around them can vectorise;
+# -fopenmp-simd: honour `#pragma omp simd` (the LME moment loop) even without OpenMP threads.
+target_compile_options(otmcore PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -fno-math-errno -fopenmp-simd -Wall -Wextra>)
 if(OTM_NATIVE)
   target_compile_options(otmcore PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-march=native>)
 endif()

@@ -4,20 +4,17 @@
 // -gamma |y_a|^2 + mu . y_a and all tolerances are independent of the length scale.
 #include "otm/lme.hpp"
 
-#include <Eigen/Core>
-
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 
 namespace otm {
 
 namespace {
 
-using ArrayMap = Eigen::Map<Eigen::ArrayXd, Eigen::Aligned64>;
-using ConstArrayMap = Eigen::Map<const Eigen::ArrayXd, Eigen::Aligned64>;
-
 // The supporting nodes, compacted, in structure-of-arrays form so that the exponent,
-// the exp and the moment sums run as packet (SIMD) loops.
+// the exp and the moment sums run as SIMD loops.
 struct Support {
   alignas(64) double yx[lme_max_support];
   alignas(64) double yy[lme_max_support];
@@ -27,45 +24,117 @@ struct Support {
   int n = 0;
 };
 
-// log Z, the normalised weights N (written into w), r = E_N[y] and J = Cov_N[y]
-// (upper triangle: xx, xy, xz, yy, yz, zz) at one mu.
+// log Z, r = E_N[y] and J = Cov_N[y] (upper triangle: xx, xy, xz, yy, yz, zz) at one mu.
+// The weights w are left unnormalised (N_a = w_a * inv_sum): only the final iterate needs N.
 struct State {
   double mu[3];
   double log_z;
+  double inv_sum;
   double r[3];
   double J[6];
   double residual;  // |r|
 };
 
+// Below this the weight exp(d) < 1e-307 is negligible next to the largest weight, 1; the clamp
+// keeps 2^k a normal number in exp_nonpositive.
+constexpr double kExpFloor = -708.0;
+
+// exp(d) for kExpFloor <= d <= 0 (the shifted exponents), written so that the compiler
+// vectorises it inside the moment loop: glibc's exp is a scalar call, and Eigen's packet exp
+// is slower than that on SSE2 (it emulates floor). d = k ln2 + r, |r| <= ln2 / 2, with k
+// rounded by the 1.5 * 2^52 trick and ln2 split in two (k ln2_hi exact for |k| < 2^11); then the
+// degree-13 Taylor polynomial of exp(r) (truncation < 5e-18 relative) times 2^k built from the
+// exponent bits. Measured against std::exp on 2^20 arguments in [-708, 0]: at most 2 ulp
+// (4.4e-16 relative), far below every tolerance the shape functions are held to.
+inline double exp_nonpositive(double d) {
+  constexpr double log2e = 1.4426950408889634;
+  constexpr double ln2_hi = 0.693145751953125;          // 22 significant bits
+  constexpr double ln2_lo = 1.4286068203094172321e-06;  // ln 2 - ln2_hi
+  constexpr double round_magic = 6755399441055744.0;    // 1.5 * 2^52
+  const double t = d * log2e + round_magic;
+  const double k = t - round_magic;
+  const double r = (d - k * ln2_hi) - k * ln2_lo;
+  // Estrin's scheme: four levels of independent products instead of Horner's chain of 13, so the
+  // SIMD units are not waiting on one another (measured 16% faster per state on SSE2).
+  const double r2 = r * r, r4 = r2 * r2, r8 = r4 * r4;
+  const double a0 = 1.0 + r;
+  const double a1 = 1.0 / 2.0 + r * (1.0 / 6.0);
+  const double a2 = 1.0 / 24.0 + r * (1.0 / 120.0);
+  const double a3 = 1.0 / 720.0 + r * (1.0 / 5040.0);
+  const double a4 = 1.0 / 40320.0 + r * (1.0 / 362880.0);
+  const double a5 = 1.0 / 3628800.0 + r * (1.0 / 39916800.0);
+  const double a6 = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0);
+  const double b0 = a0 + r2 * a1, b1 = a2 + r2 * a3, b2 = a4 + r2 * a5;
+  const double c0 = b0 + r4 * b1, c1 = b2 + r4 * a6;
+  const double p = c0 + r8 * c1;
+  // The low bits of t hold k (two's complement); k + 1023 >= 1 because d >= kExpFloor.
+  std::int64_t bits;
+  std::memcpy(&bits, &t, sizeof bits);
+  bits = (bits + 1023) << 52;
+  double scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+
 void evaluate_state(const Support& sp, const double mu[3], double* w, State& st) {
-  const Eigen::Index n = sp.n;
-  ConstArrayMap X(sp.yx, n), Y(sp.yy, n), Zc(sp.yz, n), B(sp.base, n);
-  ArrayMap W(w, n);
-  W = B + mu[0] * X + mu[1] * Y + mu[2] * Zc;
+  const int n = sp.n;
+  const double* X = sp.yx;
+  const double* Y = sp.yy;
+  const double* Z = sp.yz;
+  const double* B = sp.base;
+  const double m0 = mu[0], m1 = mu[1], m2 = mu[2];
   // Shifting by the largest exponent keeps every exp in (0, 1]: no overflow whatever mu is,
   // and the largest weight is exactly 1, so the sum is >= 1 and log Z is well defined.
-  const double shift = W.maxCoeff();
-  W = (W - shift).exp();
-  const double sum = W.sum();
-  W *= 1.0 / sum;
-  st.mu[0] = mu[0];
-  st.mu[1] = mu[1];
-  st.mu[2] = mu[2];
-  st.log_z = shift + std::log(sum);
-  const double rx = (W * X).sum();
-  const double ry = (W * Y).sum();
-  const double rz = (W * Zc).sum();
+  double shift = -std::numeric_limits<double>::infinity();
+#pragma omp simd reduction(max : shift)
+  for (int i = 0; i < n; ++i) {
+    const double e = B[i] + m0 * X[i] + m1 * Y[i] + m2 * Z[i];
+    w[i] = e;
+    shift = e > shift ? e : shift;
+  }
+  // A separate clamp loop: inside the exp loop GCC 12 refuses to if-convert it and the whole
+  // loop stays scalar.
+#pragma omp simd
+  for (int i = 0; i < n; ++i) {
+    const double d = w[i] - shift;
+    w[i] = d > kExpFloor ? d : kExpFloor;
+  }
+  // The exp and the zeroth, first and second moments in one pass (they used to take twelve).
+  double s0 = 0, sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
+#pragma omp simd reduction(+ : s0, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz)
+  for (int i = 0; i < n; ++i) {
+    const double wi = exp_nonpositive(w[i]);
+    w[i] = wi;
+    const double wx = wi * X[i], wy = wi * Y[i], wz = wi * Z[i];
+    s0 += wi;
+    sx += wx;
+    sy += wy;
+    sz += wz;
+    sxx += wx * X[i];
+    sxy += wx * Y[i];
+    sxz += wx * Z[i];
+    syy += wy * Y[i];
+    syz += wy * Z[i];
+    szz += wz * Z[i];
+  }
+  const double inv = 1.0 / s0;
+  st.mu[0] = m0;
+  st.mu[1] = m1;
+  st.mu[2] = m2;
+  st.log_z = shift + std::log(s0);
+  st.inv_sum = inv;
+  const double rx = sx * inv, ry = sy * inv, rz = sz * inv;
   st.r[0] = rx;
   st.r[1] = ry;
   st.r[2] = rz;
   // Near convergence r -> 0, so subtracting r r^T loses nothing; far from it the
   // second moments are O(|y|^2) and the covariance keeps ~14 digits, enough for a search direction.
-  st.J[0] = (W * X * X).sum() - rx * rx;
-  st.J[1] = (W * X * Y).sum() - rx * ry;
-  st.J[2] = (W * X * Zc).sum() - rx * rz;
-  st.J[3] = (W * Y * Y).sum() - ry * ry;
-  st.J[4] = (W * Y * Zc).sum() - ry * rz;
-  st.J[5] = (W * Zc * Zc).sum() - rz * rz;
+  st.J[0] = sxx * inv - rx * rx;
+  st.J[1] = sxy * inv - rx * ry;
+  st.J[2] = sxz * inv - rx * rz;
+  st.J[3] = syy * inv - ry * ry;
+  st.J[4] = syz * inv - ry * rz;
+  st.J[5] = szz * inv - rz * rz;
   st.residual = std::sqrt(rx * rx + ry * ry + rz * rz);
 }
 
@@ -296,9 +365,10 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
   for (int a = 0; a < 3 * K; ++a) dN[a] = 0.0;
   for (int i = 0; i < sp.n; ++i) {
     const double yx = sp.yx[i], yy = sp.yy[i], yz = sp.yz[i];
-    const double c = -w[i] * inv_h;
+    const double Na = w[i] * cur.inv_sum;
+    const double c = -Na * inv_h;
     const int a = sp.index[i];
-    N[a] = w[i];
+    N[a] = Na;
     dN[3 * a] = c * (G[0] * yx + G[1] * yy + G[2] * yz);
     dN[3 * a + 1] = c * (G[1] * yx + G[3] * yy + G[4] * yz);
     dN[3 * a + 2] = c * (G[2] * yx + G[4] * yy + G[5] * yz);

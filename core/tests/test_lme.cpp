@@ -354,11 +354,13 @@ TEST(LmeBenchmark, DISABLED_TimePerEvaluation) {
     }
     std::vector<double> N(otm::lme_max_support), dN(3 * otm::lme_max_support);
     for (int warm = 0; warm < 2; ++warm) {
+      // The machine is shared: each of 15 sweeps is timed alone and the fastest (least disturbed)
+      // and the median are reported.
       long iters = 0, cands = 0;
       double lam[3] = {0, 0, 0};
-      const int repeats = 20;
-      const auto t0 = std::chrono::steady_clock::now();
-      for (int rep = 0; rep < repeats; ++rep) {
+      std::vector<double> sweep_s;
+      for (int rep = 0; rep < 15; ++rep) {
+        const auto t0 = std::chrono::steady_clock::now();
         for (int p = 0; p < n_points; ++p) {
           if (!warm) lam[0] = lam[1] = lam[2] = 0.0;
           const int K = static_cast<int>(dxs[p].size() / 3);
@@ -366,11 +368,14 @@ TEST(LmeBenchmark, DISABLED_TimePerEvaluation) {
           iters += r.iterations;
           cands += K;
         }
+        sweep_s.push_back(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
       }
-      const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      const double evals = static_cast<double>(repeats) * n_points;
-      std::printf("gamma %.1f  K mean %.1f  %s start: %.2f Newton iterations/point, %.3f us/evaluation\n",
-                  gamma, cands / evals, warm ? "warm" : "cold", iters / evals, 1e6 * sec / evals);
+      std::sort(sweep_s.begin(), sweep_s.end());
+      const double evals = 15.0 * n_points;
+      std::printf("gamma %.1f  K mean %.1f  %s start: %.2f Newton iterations/point, %.3f us/evaluation "
+                  "(fastest sweep), %.3f (median)\n",
+                  gamma, cands / evals, warm ? "warm" : "cold", iters / evals, 1e6 * sweep_s.front() / n_points,
+                  1e6 * sweep_s[sweep_s.size() / 2] / n_points);
     }
   }
 }
