@@ -192,3 +192,33 @@ def test_signal_stops_a_running_subprocess(signum, status, tmp_path):
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir()] == [ck.restart_path(out).name]  # no temporary files left
     assert "no result written" in err and "--restart" in err
+
+
+@requires_kernel
+@pytest.mark.slow
+def test_restart_with_erosion_is_identical(tmp_path, monkeypatch, capsys):
+    # the drop-weight beam at h = 15 mm to 0.16 ms: points have failed by the second checkpoint
+    # (0.1 ms), so the restored state carries failed points and the supports they cut; ~30 s
+    monkeypatch.setattr(io, "git_commit", lambda: "0" * 40)
+    scene = str(SCENES / "drop_weight_hsc.yaml")
+    args = ["--set", "bodies.beam.mesh.h=0.015", "--set", "bodies.beam.mesh.h_far=0.015", "--set", "end_time=1.6e-4",
+            "--set", "output.interval=2e-6", "--threads", "2", "--quiet", "--checkpoint-every", "5e-5"]
+    ref, out = tmp_path / "ref.nc", tmp_path / "out.nc"
+    assert cli.main(["run", scene, "-o", str(ref)] + args) == 0
+    original = ck.write_checkpoint
+    count = []
+
+    def stop_after_second(path, state):
+        original(path, state)
+        count.append(1)
+        if len(count) == 2:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(ck, "write_checkpoint", stop_after_second)
+    assert cli.main(["run", scene, "-o", str(out)] + args) == 130
+    saved = ck.read_checkpoint(ck.restart_path(out))
+    assert saved.rows["n_failed"][-1] > 0
+    monkeypatch.setattr(ck, "write_checkpoint", original)
+    assert cli.main(["run", scene, "-o", str(out), "--restart"] + args) == 0
+    a, b = io.read_result(ref), io.read_result(out)
+    assert int(a["n_failed"].values[-1]) > int(saved.rows["n_failed"][-1])   # erosion went on after the restart
+    assert [r for r in io.compare_results(a, b) if r["status"] != "identical"] == []
