@@ -268,6 +268,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("n_tracers", &Simulation::n_tracers)
       .def_property_readonly("n_failed", &Simulation::n_failed)
       .def_property_readonly("n_isolated", &Simulation::n_isolated)
+      .def("momentum_defect", &Simulation::momentum_defect)
       .def_property_readonly("newton_mean", &Simulation::newton_mean)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)
       .def("mean_support_size", &Simulation::mean_support_size)
@@ -319,6 +320,10 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("node_v", [](py::object o) {
         auto& s = o.cast<Simulation&>();
         return view(o, s.node_v(), {s.n_nodes(), 3});
+      })
+      .def_property_readonly("node_mass", [](py::object o) {
+        auto& s = o.cast<Simulation&>();
+        return view(o, s.node_mass(), {s.n_nodes()});
       })
       .def_property_readonly("point_x", [](py::object o) {
         auto& s = o.cast<Simulation&>();

@@ -32,6 +32,8 @@ using Clock = std::chrono::steady_clock;
 constexpr double isolation_gradient_ratio2 = 100.0;
 // Fraction of the Gershgorin step limit used (the contact springs need room too: omega dt = sqrt(kappa)).
 constexpr double gershgorin_safety = 0.8;
+// Fraction of its mass below which a node counts as stripped by a crack in one step.
+constexpr double abrupt_mass_loss = 0.5;
 constexpr double contact_exempt_weight = 1e-4;  // about 2.3 h at gamma 1.8
 
 struct PhaseTimer {
@@ -123,6 +125,7 @@ bool Simulation::initialise(Instability& error) {
   w_.assign(n_points_, 0.0);
   wt_.assign(n_points_, 0.0);
   stretch_.assign(n_points_, 1.0);
+  pvel_.assign(3 * n_points_, 0.0);
   grad2_.assign(n_points_, 0.0);
   grad2_0_.clear();
   failed_.assign(n_all_, 0);
@@ -318,6 +321,31 @@ void Simulation::assemble_mass() {
       m += pm_[entry_point_[e]] * N_[e];
     }
     nm_[a] = m;
+  }
+}
+
+void Simulation::project_momentum(std::vector<double>& out) {
+  PhaseTimer t{timers_, phase_gather};
+  if (transpose_built_for_ != layout_) build_transpose();
+  out.assign(3 * n_nodes_, 0.0);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    double q0 = 0.0, q1 = 0.0, q2 = 0.0;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int e = t_entries_[j];
+      const int p = entry_point_[e];
+      const double w = pm_[p] * N_[e];
+      q0 += w * pvel_[3 * p];
+      q1 += w * pvel_[3 * p + 1];
+      q2 += w * pvel_[3 * p + 2];
+    }
+    for (int d = 0; d < 3; ++d)
+      if (fixed_[a] & (1u << d)) (d == 0 ? q0 : d == 1 ? q1 : q2) = 0.0;
+    out[3 * a] = q0;
+    out[3 * a + 1] = q1;
+    out[3 * a + 2] = q2;
   }
 }
 
@@ -579,6 +607,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       // Material points and tracers: Eq. (8) with the shape functions of configuration k.
       const int* off = supports_.offsets();
       const int* idx = supports_.indices();
+      const double inv_dt = 1.0 / dt;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static)
 #endif
@@ -598,6 +627,11 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         px_[3 * p] += ux;
         px_[3 * p + 1] += uy;
         px_[3 * p + 2] += uz;
+        if (p < n_points_) {
+          pvel_[3 * p] = ux * inv_dt;
+          pvel_[3 * p + 1] = uy * inv_dt;
+          pvel_[3 * p + 2] = uz * inv_dt;
+        }
         auto F = mat3(&pF_[9 * p]);
         const Eigen::Matrix3d Fn = dF * F;
         F = Fn;
@@ -608,6 +642,9 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     time_ += dt;
     ++step_;
     if (!check_finite(error)) return false;
+    // Momentum that the points carry to each node under the old shape functions (see below).
+    project_momentum(q_old_);
+    m_old_ = nm_;
     {
       PhaseTimer t{timers_, phase_search};
       if (supports_.update(nx_.data(), px_.data(), radius_.data(), skin_)) ++layout_;
@@ -621,6 +658,25 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       compute_shape_functions(false, error);
       if (error.happened) return false;
       assemble_mass();
+    }
+    // When the shape functions change, the points' mass moves between nodes; its momentum must move
+    // with it: l_a += sum_p m_p v_p (N_ap,new - N_ap,old). The sum over a is zero (partition of unity),
+    // so total momentum is untouched, and where nothing changes nothing happens. Without it a node
+    // that suddenly loses mass (supports cut by a crack) would keep its momentum and fly off.
+    // A node that a crack strips of more than half its mass in one step keeps its velocity rather
+    // than its momentum in the part not carried by the points; the momentum so lost is recorded
+    // (momentum_defect) and is zero wherever no crack cuts supports.
+    project_momentum(q_new_);
+    for (int a = 0; a < N; ++a) {
+      const double ratio = m_old_[a] > 0.0 ? nm_[a] / m_old_[a] : 1.0;
+      const double keep = ratio < abrupt_mass_loss ? ratio : 1.0;
+      for (int d = 0; d < 3; ++d) {
+        const int i = 3 * a + d;
+        const double own = nl_[i] - q_old_[i];
+        const double l_new = q_new_[i] + keep * own;
+        momentum_defect_[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
+        nl_[i] = l_new;
+      }
     }
     assemble_forces();
     estimate_time_step();

@@ -33,7 +33,7 @@ DEFAULT_GAMMA = 1.8                  # LME locality, beta = gamma / h^2
 DEFAULT_SUPPORT_TOLERANCE = 1.0e-6   # LME shape functions are cut where they fall below this
 DEFAULT_CONTACT_PENALTY = 0.3        # contact spring as a fraction of m_a / dt^2
 DEFAULT_EPSILON_OVER_H = 2.0         # eigen-erosion neighbourhood radius in units of h
-DEFAULT_EROSION_CONSTANT = 1.0       # C of Eq. (9) of the paper
+DEFAULT_EROSION_CONSTANT = 5.0       # C of Eq. (9): calibrated against the LEFM near-tip field (otmfrac.calibration)
 DEFAULT_SAMPLES = 200                # output.interval = end_time / DEFAULT_SAMPLES when omitted
 OVERLAP_TOLERANCE = 1.0e-9           # m: rigid/deformable interpenetration allowed at t = 0 (touching)
 MAGNITUDE_LIMIT = 1.0e15             # sanity bound on every number, keeps squares finite

@@ -100,6 +100,8 @@ class Simulation {
   // point-indexed arrays x, F; only the first M are material points).
   double* node_x() { return nx_.data(); }
   double* node_v() { return nv_.data(); }
+  double* node_mass() { return nm_.data(); }
+  Eigen::Vector3d momentum_defect() const { return momentum_defect_; }
   double* point_x() { return px_.data(); }
   double* point_F() { return pF_.data(); }
   std::int8_t* point_failed() { return failed_.data(); }
@@ -121,6 +123,7 @@ class Simulation {
   bool check_finite(Instability& error);
   void fail(const std::vector<int>& pts);
   bool rederive(Instability& error);
+  void project_momentum(std::vector<double>& out);  // sum_p m_p N_ap v_p
 
   int n_nodes_, n_points_, n_all_ = 0;
   std::vector<Material> materials_;
@@ -129,7 +132,9 @@ class Simulation {
   std::vector<double> nX0_, nx_, nh_, nv_, nl_, nm_, nf_, ndx_;
   std::vector<std::uint8_t> fixed_;
   // material points (then tracers)
-  std::vector<double> grad2_, grad2_0_, gsum_;  // max |grad N_a|^2 per point, now and at t = 0
+  std::vector<double> grad2_, grad2_0_, gsum_;
+  std::vector<double> pvel_, q_old_, q_new_, m_old_;  // point velocities of the last step; momentum projections
+  Eigen::Vector3d momentum_defect_ = Eigen::Vector3d::Zero();  // max |grad N_a|^2 per point, now and at t = 0
   std::vector<double> pX0_, px_, pF_, pV_, pV0_, pm_, ph_, lambda_, sigma_, w_, wt_, stretch_;
   std::vector<int> pmat_;
   std::vector<std::int8_t> failed_;
