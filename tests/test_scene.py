@@ -40,7 +40,7 @@ def test_defaults_resolved():
 def test_fracture_defaults_and_epsilon():
     s = scene_from_mapping(DROP_WEIGHT)
     frac = s.materials["hsc"].fracture
-    assert frac.epsilon is None and frac.epsilon_over_h == 2.0 and frac.constant == 1.0 and frac.region is None
+    assert frac.epsilon is None and frac.epsilon_over_h == 2.0 and frac.constant == sc.DEFAULT_EROSION_CONSTANT and frac.region is None
     assert frac.epsilon_for(0.004) == pytest.approx(0.008)
     s2 = scene_from_mapping(DROP_WEIGHT, ["materials.hsc.fracture.epsilon=0.005"])
     assert s2.materials["hsc"].fracture.epsilon_for(0.004) == 0.005

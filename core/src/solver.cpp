@@ -34,7 +34,7 @@ constexpr double isolation_gradient_ratio2 = 100.0;
 constexpr double gershgorin_safety = 0.8;
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
-constexpr double contact_exempt_weight = 1e-4;  // about 2.3 h at gamma 1.8
+constexpr double contact_exempt_weight = 1e-9;  // the whole support of a contact node, about 2.8 h at gamma 1.8
 
 struct PhaseTimer {
   std::array<double, n_phases>& acc;
