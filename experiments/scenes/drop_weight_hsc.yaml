@@ -22,7 +22,11 @@ materials:
       model: eigenerosion
       energy: 141.0
       epsilon: null            # epsilon_over_h * h
-      region: {min: [-0.03, -0.06, -0.01], max: [0.03, 0.06, 0.11]}   # a band about the notch plane
+      # A band about the notch plane, below the top 20 mm: at coarse resolution the rigid tup's line
+      # contact spalls the top face (eigen-erosion's tensile strength scales like sqrt(E G_c / (C eps)),
+      # 8.5 MPa at h = 12 mm against 21 MPa at the paper's 2 mm), so that zone is kept intact. Raise
+      # max z to 0.11 at fine resolution to let the crack run through (README "Drop-weight scene").
+      region: {min: [-0.03, -0.06, -0.01], max: [0.03, 0.06, 0.08]}
 bodies:
   beam:
     material: hsc
