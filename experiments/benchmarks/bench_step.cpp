@@ -3,7 +3,7 @@
 // by phase with Simulation::timers(). A benchmark, never a test: it prints, it asserts nothing.
 //
 //   bench_step [--points 80000[,160000,...]] [--steps 8] [--threads 2] [--repeat 3]
-//              [--order lex|morton|hilbert|random] [--gamma 1.8] [--tol 1e-6]
+//              [--order lex|morton|hilbert|random] [--gamma 1.8] [--tol 1e-6] [--skin 0.3]
 //
 // --order permutes nodes and points of the lattice before the Simulation sees them: `lex` is the
 // order discretise/box.py produces (x-major lattice order), `random` a shuffle (the worst case, what
@@ -197,6 +197,14 @@ double reference_kernel(int n) {
   return sec;
 }
 
+// FNV-1a over the bytes of an array: two builds whose runs give the same hash gave bitwise the
+// same state (the check that a performance change left the results alone).
+std::uint64_t fnv1a(const double* x, std::size_t n, std::uint64_t h = 1469598103934665603ULL) {
+  const unsigned char* b = reinterpret_cast<const unsigned char*>(x);
+  for (std::size_t i = 0; i < n * sizeof(double); ++i) h = (h ^ b[i]) * 1099511628211ULL;
+  return h;
+}
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const std::size_t n = v.size();
@@ -223,7 +231,7 @@ int main(int argc, char** argv) {
   std::vector<long> sizes = {80000};
   int steps = 8, threads = 2, repeat = 3;
   std::string order = "lex";
-  double gamma = 1.8, tol = 1e-6;
+  double gamma = 1.8, tol = 1e-6, skin = 0.3;  // skin: Verlet skin / h, the runner's SKIN_FRACTION
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -236,6 +244,7 @@ int main(int argc, char** argv) {
       else if (a == "--order") order = v;
       else if (a == "--gamma") gamma = std::stod(v);
       else if (a == "--tol") tol = std::stod(v);
+      else if (a == "--skin") skin = std::stod(v);
       else throw std::invalid_argument("unknown option " + a);
     }
   } catch (const std::exception& e) {
@@ -262,6 +271,7 @@ int main(int argc, char** argv) {
     std::array<double, otm::n_phases> phases{};
     double newton = 0.0, support = 0.0, init_s = 0.0;
     long rebuilds = 0;
+    std::uint64_t state_hash = 0;
     for (int r = 0; r < repeat; ++r) {
       otm::Material m;
       m.density = 2368.0;
@@ -270,6 +280,7 @@ int main(int argc, char** argv) {
       otm::SolverSettings s;
       s.lme.gamma = gamma;
       s.lme.support_tolerance = tol;
+      s.skin_fraction = skin;
       otm::Simulation sim(L.node_x.data(), L.node_h.data(), L.n_nodes, L.point_x.data(), L.point_volume.data(),
                           L.point_h.data(), L.point_material.data(), L.n_points, {m}, s);
       std::vector<double> v(3 * static_cast<std::size_t>(L.n_nodes), 0.0);
@@ -303,16 +314,19 @@ int main(int argc, char** argv) {
       newton = sim.newton_mean();
       support = sim.mean_support_size();
       rebuilds = sim.support_rebuilds();
+      state_hash = fnv1a(sim.node_x(), 3 * static_cast<std::size_t>(L.n_nodes));
+      state_hash = fnv1a(sim.point_F(), 9 * static_cast<std::size_t>(L.n_points), state_hash);
     }
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
     const double ms = median(per_step) * 1e3;
-    std::printf("points %d nodes %d threads %d order %s gamma %.2f: %.1f ms/step (runs:", L.n_points, L.n_nodes,
-                threads, order.c_str(), gamma, ms);
+    std::printf("points %d nodes %d threads %d order %s gamma %.2f skin %.2f: %.1f ms/step (runs:", L.n_points,
+                L.n_nodes, threads, order.c_str(), gamma, skin, ms);
     for (double t : per_step) std::printf(" %.1f", t * 1e3);
     std::printf("), %.3f us/point/step, ratio %.3f, Newton %.2f/point/step, support %.1f nodes, rebuilds %ld, "
-                "initialise %.2f s, peak RSS %.0f MB\n",
-                ms * 1e3 / L.n_points, median(ratios), newton, support, rebuilds, init_s, ru.ru_maxrss / 1024.0);
+                "initialise %.2f s, peak RSS %.0f MB, state hash %016llx\n",
+                ms * 1e3 / L.n_points, median(ratios), newton, support, rebuilds, init_s, ru.ru_maxrss / 1024.0,
+                static_cast<unsigned long long>(state_hash));
     std::printf("  phases (ms/step):");
     for (int k = 0; k < otm::n_phases; ++k) std::printf(" %s %.1f", otm::phase_names[k], phases[k] * 1e3);
     std::printf("\n");
