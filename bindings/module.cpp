@@ -180,6 +180,11 @@ PYBIND11_MODULE(_core, m) {
              s.set_blockers(std::move(out));
            })
       .def("set_fracture_region", &Simulation::set_fracture_region)
+      .def("fail_points",
+           [](Simulation& s, std::vector<int> points) {
+             otm::Instability e;
+             if (!s.fail_points(points, e)) raise_instability(e);
+           })
       .def("add_tracer", &Simulation::add_tracer)
       .def("initialise",
            [](Simulation& s) {

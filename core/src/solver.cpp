@@ -32,6 +32,8 @@ using Clock = std::chrono::steady_clock;
 constexpr double isolation_gradient_ratio2 = 100.0;
 // Fraction of the Gershgorin step limit used (the contact springs need room too: omega dt = sqrt(kappa)).
 constexpr double gershgorin_safety = 0.8;
+// Radius of the sphere around a failed point that cuts supports, in units of the nodal spacing.
+constexpr double crack_blocker_fraction = 0.45;
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
 constexpr double contact_exempt_weight = 1e-9;  // the whole support of a contact node, about 2.8 h at gamma 1.8
@@ -389,8 +391,7 @@ void Simulation::fail(const std::vector<int>& pts) {
     w_[p] = wt_[p] = 0.0;
     for (int i = 0; i < 9; ++i) sigma_[9 * p + i] = 0.0;
     for (int d = 0; d < 3; ++d) centres.push_back(pX0_[3 * p + d]);
-    // The failed point's share of the volume, as a sphere: supports reaching across it are cut.
-    radii.push_back(0.5 * std::cbrt(pV0_[p] * 6.0 / M_PI));
+    radii.push_back(crack_blocker_radius(p));
   }
   if (!radii.empty()) {
     supports_.add_sphere_blockers(centres.data(), radii.data(), static_cast<int>(radii.size()));
@@ -406,7 +407,7 @@ bool Simulation::erode() {
   // with the contact carried by a few nodes, the concentrated nodal loads put the surface next to
   // them in a spurious tension that a distributed contact pressure would not (docs/fracture.md).
   exempt_.assign(n_all_, 0);
-  for (int a = 0; a < n_nodes_; ++a) {
+  for (int a = 0; a < n_nodes_ && !in_contact_.empty(); ++a) {
     if (!in_contact_[a]) continue;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
       const int e = t_entries_[j];
@@ -717,6 +718,35 @@ void from_doubles(const std::vector<double>& src, std::vector<T>& dst) {
 }
 }  // namespace
 
+double Simulation::crack_blocker_radius(int p) const {
+  // Supports reaching across a failed point are cut within this radius of it. Half the nodal
+  // spacing makes the spheres of neighbouring failed points (about h/2 apart in a tetrahedral mesh)
+  // overlap, so a band one point thick is closed; tests/test_fracture.py measures what leaks.
+  return crack_blocker_fraction * ph_[p];
+}
+
+bool Simulation::fail_points(const std::vector<int>& points, Instability& error) {
+  std::vector<int> valid;
+  for (int p : points)
+    if (p >= 0 && p < n_points_) valid.push_back(p);
+  if (step_ > 0) {
+    error = {true, step_, time_, "fail_points() is for the initial state (a pre-existing crack), before the first step",
+             -1, Eigen::Vector3d::Zero()};
+    return false;
+  }
+  fail(valid);
+  // The energy the failed points held at t = 0 is not dissipated by the run: it never existed.
+  fracture_energy_ = 0.0;
+  if (!initialised_) return true;
+  if (!rederive(error)) return false;
+  for (int a = 0; a < n_nodes_; ++a)
+    for (int d = 0; d < 3; ++d) nl_[3 * a + d] = nm_[a] * nv_[3 * a + d];
+  const Energies e = energies();
+  energy0_ = e.total();
+  energy_scale_ = e.largest();
+  return true;
+}
+
 bool Simulation::rederive(Instability& error) {
   {
     PhaseTimer t{timers_, phase_search};
@@ -816,7 +846,7 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
   for (int p = 0; p < n_points_; ++p)
     if (failed_[p]) {
       for (int d = 0; d < 3; ++d) centres.push_back(pX0_[3 * p + d]);
-      radii.push_back(0.5 * std::cbrt(pV0_[p] * 6.0 / M_PI));
+      radii.push_back(crack_blocker_radius(p));
     }
   if (!radii.empty()) supports_.add_sphere_blockers(centres.data(), radii.data(), static_cast<int>(radii.size()));
   return rederive(error);

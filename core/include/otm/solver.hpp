@@ -61,6 +61,9 @@ class Simulation {
   int add_tracer(const Eigen::Vector3d& x);
   bool initialise(Instability& error);
 
+  // Fails the given material points now (a pre-existing crack, or a test), as eigen-erosion would.
+  bool fail_points(const std::vector<int>& points, Instability& error);
+
   // Steps until time() >= t_target. `progress` is called every `every` steps and at the end; it
   // returns false to stop early (Ctrl-C). Returns false on instability (error filled in).
   bool advance(double t_target, const std::function<bool()>& progress, int every, Instability& error);
@@ -123,6 +126,7 @@ class Simulation {
   bool check_finite(Instability& error);
   void fail(const std::vector<int>& pts);
   bool rederive(Instability& error);
+  double crack_blocker_radius(int p) const;
   void project_momentum(std::vector<double>& out);  // sum_p m_p N_ap v_p
 
   int n_nodes_, n_points_, n_all_ = 0;

@@ -1,0 +1,63 @@
+"""Eigen-erosion and crack separation against facts known independently of the kernel."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import otmfrac
+from otmfrac import runner
+from otmfrac.calibration import erosion_constant
+
+core = pytest.importorskip("otmfrac._core")
+if not hasattr(core, "Simulation"):
+    pytest.skip("kernel not built", allow_module_level=True)
+
+
+def _pulled_bar(band_halfwidth_over_h: float, h: float = 0.01, v: float = 1.0, t_end: float = 4e-5):
+    """A concrete bar whose halves move apart at +-v, with the points within the band failed.
+
+    Returns the momentum of the right half at t_end over its initial momentum: 1 when nothing crosses
+    the band, well below 1 (negative here) when the intact bar pulls the halves back.
+    """
+    scene = otmfrac.scene.scene_from_mapping({
+        "name": "band", "end_time": t_end,
+        "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2,
+                            # G_c so large that nothing fails by itself: only the band is cut
+                            "fracture": {"model": "eigenerosion", "energy": 1e9}}},
+        "bodies": {"bar": {"material": "c", "geometry": {"type": "box", "min": [-0.1, 0, 0], "max": [0.1, 0.04, 0.04]},
+                           "mesh": {"h": h}}}})
+    model = runner.build_model(scene)
+    sim = model.sim
+    nodes, points = model.disc.node_x, model.disc.point_x
+    velocity = np.zeros_like(nodes)
+    velocity[:, 0] = np.where(nodes[:, 0] > 0, v, -v)
+    sim.set_node_velocity(velocity)
+    sim.initialise()
+    band = np.flatnonzero(np.abs(points[:, 0]) < band_halfwidth_over_h * h)
+    if len(band):
+        sim.fail_points(band.tolist())
+    right = points[:, 0] > band_halfwidth_over_h * h
+    mass = 2368.0 * model.disc.point_volume
+    p0 = mass[right].sum() * v
+    sim.advance(t_end)
+    return float((mass[right] * sim.point_velocity()[right, 0]).sum() / p0)
+
+
+def test_failed_band_two_cells_thick_transmits_nothing():
+    # In 40 us a P wave (3800 m/s) crosses the 0.1 m half-bar about 1.5 times: an intact bar turns the
+    # halves' momentum around (ratio < 0), a cut bar leaves it unchanged. Through a band two lattice
+    # cells thick the supports must all be cut: the ratio equals 1 to 1e-5 (measured 1.4e-7 off).
+    assert _pulled_bar(0.0) < 0.0
+    assert abs(_pulled_bar(1.0) - 1.0) < 1e-5
+    assert abs(_pulled_bar(2.0) - 1.0) < 1e-12
+
+
+def test_lefm_calibration_of_the_erosion_constant_is_stable():
+    # C from the near-tip LEFM field (otmfrac.calibration) must not depend much on the neighbourhood
+    # size: Griffith's G = K^2 (1 - nu^2) / E is reached at the same K for eps = 2 h and 3 h within the
+    # scatter of the random clouds (about 7 %), and the default C = 5 lies within that range.
+    c2, s2 = erosion_constant(2.0)
+    c3, s3 = erosion_constant(3.0)
+    assert abs(c2 - c3) < 2 * (s2 + s3) + 0.1 * c2
+    from otmfrac.scene import DEFAULT_EROSION_CONSTANT
+    assert abs(DEFAULT_EROSION_CONSTANT - c2) < 0.1 * c2
