@@ -16,6 +16,9 @@ namespace otm {
 
 namespace {
 
+// Entries (nodes + points) above which the no-rebuild motion check runs on several threads.
+constexpr long kParallelCheckEntries = 2000000;
+
 [[noreturn]] void throw_invalid(const std::string& what) { throw std::invalid_argument(what); }
 
 std::string vec3(const double* v) {
@@ -332,8 +335,13 @@ bool SupportLists::update(const double* node_x, const double* point_x, const dou
     const double* xb = node_x_build_.data();
     const double* pb = point_x_build_.data();
     const double* rb = radius_build_.data();
+    // A few flops per entry: threads only pay off for very large sets. Below that the fork/join
+    // costs more than the loop (measured: 13-15 ms per step on 2 threads of a loaded 2-core machine
+    // against 0.6 ms on one, at 81k points).
+    const bool threaded = static_cast<long>(nn) + np > kParallelCheckEntries;
+    (void)threaded;  // unused without OpenMP
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : dn2) reduction(| : bad)
+#pragma omp parallel for schedule(static) reduction(max : dn2) reduction(| : bad) if (threaded)
 #endif
     for (int i = 0; i < nn; ++i) {
       const double d0 = node_x[3 * i] - xb[3 * i], d1 = node_x[3 * i + 1] - xb[3 * i + 1],
@@ -343,7 +351,7 @@ bool SupportLists::update(const double* node_x, const double* point_x, const dou
       if (dd > dn2) dn2 = dd;
     }
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : dp2, growth) reduction(| : bad)
+#pragma omp parallel for schedule(static) reduction(max : dp2, growth) reduction(| : bad) if (threaded)
 #endif
     for (int p = 0; p < np; ++p) {
       const double d0 = point_x[3 * p] - pb[3 * p], d1 = point_x[3 * p + 1] - pb[3 * p + 1],
