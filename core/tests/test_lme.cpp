@@ -172,6 +172,51 @@ TEST(LmeShape, TruncationZeroesFarCandidatesAndIgnoresThem) {
   }
 }
 
+// The solver's own vectorised exp (lme.cpp) must give the closed form of the shape functions:
+// at the returned lambda, N_a = exp(-beta |dx_a|^2 + lambda . dx_a) / sum_b exp(...) with
+// std::exp. Partition of unity and linear reproduction would hold for any self-consistent
+// weights, so only this comparison catches a wrong exp. Tolerance 1e-14 relative: the exp is
+// within 2 ulp (4.4e-16), the exponents are O(10) and rounded differently (lambda . dx summed in
+// another order: ~10 ulp of 10 -> ~2e-14 absolute in the exponent, at most ~1e-14 after the
+// normalisation cancels the common part). Checked: changing the r^7 coefficient of that exp by 1%
+// (1/5040 -> 1/5000) makes this test fail with 5e-10 to 1.3e-9, while every other test passes.
+TEST(LmeShape, WeightsMatchTheClosedFormWithStdExp) {
+  const std::vector<double> nodes = lattice(11, 0.2);
+  for (double gamma : {0.8, 1.8, 4.0}) {
+    otm::LmeSettings s;
+    s.gamma = gamma;
+    for (const Location& loc : kLocations) {
+      const std::vector<double> x = at(loc.a, loc.b, loc.c);
+      const Eval e = evaluate(nodes, x, s);
+      ASSERT_TRUE(e.res.converged) << loc.name << " gamma " << gamma;
+      const double beta = gamma / (kH * kH);
+      const double R = otm::lme_support_radius(beta, s.support_tolerance);
+      const int K = static_cast<int>(nodes.size() / 3);
+      std::vector<double> f(K, 0.0);
+      double fmax = -1e300;
+      for (int a = 0; a < K; ++a) {
+        double d2 = 0.0, ld = 0.0;
+        for (int d = 0; d < 3; ++d) {
+          const double dx = x[d] - nodes[3 * a + d];
+          d2 += dx * dx;
+          ld += e.lambda[d] * dx;
+        }
+        f[a] = d2 <= R * R ? -beta * d2 + ld : -1e300;
+        fmax = std::max(fmax, f[a]);
+      }
+      double z = 0.0;
+      for (int a = 0; a < K; ++a) z += f[a] > -1e299 ? std::exp(f[a] - fmax) : 0.0;
+      double worst = 0.0;
+      for (int a = 0; a < K; ++a) {
+        const double exact = f[a] > -1e299 ? std::exp(f[a] - fmax) / z : 0.0;
+        if (exact > 0.0) worst = std::max(worst, std::fabs(e.N[a] - exact) / exact);
+        else EXPECT_EQ(e.N[a], 0.0);
+      }
+      EXPECT_LT(worst, 1e-14) << loc.name << " gamma " << gamma;
+    }
+  }
+}
+
 TEST(LmeShape, GradientMatchesCentralDifferences) {
   // 6^3 jittered nodes, all inside the support (tolerance 1e-300): no candidate enters or
   // leaves the support between x - eps and x + eps, so N is smooth there.
