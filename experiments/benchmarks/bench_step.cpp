@@ -2,6 +2,8 @@
 // points at the centroids, as discretise/box.py builds it) falling at 1 m/s onto a rigid plane, timed
 // by phase with Simulation::timers(). A benchmark, never a test: it prints, it asserts nothing.
 //
+// Phases are medians over the repeats, like the step time.
+//
 //   bench_step [--points 80000[,160000,...]] [--steps 8] [--threads 2] [--repeat 3]
 //              [--order lex|morton|hilbert|random] [--gamma 1.8] [--tol 1e-6] [--skin 0.3]
 //
@@ -268,7 +270,7 @@ int main(int argc, char** argv) {
       return 2;
     }
     std::vector<double> per_step, ratios;
-    std::array<double, otm::n_phases> phases{};
+    std::array<std::vector<double>, otm::n_phases> phase_runs;  // per repeat; the median is printed
     double newton = 0.0, support = 0.0, init_s = 0.0;
     long rebuilds = 0;
     std::uint64_t state_hash = 0;
@@ -310,7 +312,7 @@ int main(int argc, char** argv) {
       per_step.push_back(wall);
       ratios.push_back(wall / ref);
       const auto t1 = sim.timers();
-      for (int k = 0; k < otm::n_phases; ++k) phases[k] = (t1[k] - t0[k]) / sim.step();
+      for (int k = 0; k < otm::n_phases; ++k) phase_runs[k].push_back((t1[k] - t0[k]) / sim.step());
       newton = sim.newton_mean();
       support = sim.mean_support_size();
       rebuilds = sim.support_rebuilds();
@@ -328,7 +330,7 @@ int main(int argc, char** argv) {
                 ms * 1e3 / L.n_points, median(ratios), newton, support, rebuilds, init_s, ru.ru_maxrss / 1024.0,
                 static_cast<unsigned long long>(state_hash));
     std::printf("  phases (ms/step):");
-    for (int k = 0; k < otm::n_phases; ++k) std::printf(" %s %.1f", otm::phase_names[k], phases[k] * 1e3);
+    for (int k = 0; k < otm::n_phases; ++k) std::printf(" %s %.1f", otm::phase_names[k], median(phase_runs[k]) * 1e3);
     std::printf("\n");
     std::fflush(stdout);
   }
