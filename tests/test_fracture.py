@@ -43,13 +43,16 @@ def _pulled_bar(band_halfwidth_over_h: float, h: float = 0.01, v: float = 1.0, t
     return float((mass[right] * sim.point_velocity()[right, 0]).sum() / p0)
 
 
-def test_failed_band_two_cells_thick_transmits_nothing():
+def test_failed_band_transmits_no_force_across_it():
     # In 40 us a P wave (3800 m/s) crosses the 0.1 m half-bar about 1.5 times: an intact bar turns the
-    # halves' momentum around (ratio < 0), a cut bar leaves it unchanged. Through a band two lattice
-    # cells thick the supports must all be cut: the ratio equals 1 to 1e-5 (measured 1.4e-7 off).
+    # halves' momentum around (ratio -0.47), a cut bar leaves it unchanged (ratio 1). A band of failed
+    # points cuts the supports that pass within 0.65 h of a failed point: measured leaks (change of the
+    # ratio) are 0.6 % through a band one cell thick, 0.4 % through two, 1e-13 through four; the test
+    # allows 2 %, 1 % and 1e-9: the thin bands leak through the gaps between the failed points' spheres.
     assert _pulled_bar(0.0) < 0.0
-    assert abs(_pulled_bar(1.0) - 1.0) < 1e-5
-    assert abs(_pulled_bar(2.0) - 1.0) < 1e-12
+    assert abs(_pulled_bar(0.5) - 1.0) < 0.02
+    assert abs(_pulled_bar(1.0) - 1.0) < 0.01
+    assert abs(_pulled_bar(2.0) - 1.0) < 1e-9
 
 
 def test_lefm_calibration_of_the_erosion_constant_is_stable():

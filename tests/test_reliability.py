@@ -197,11 +197,12 @@ def test_signal_stops_a_running_subprocess(signum, status, tmp_path):
 @requires_kernel
 @pytest.mark.slow
 def test_restart_with_erosion_is_identical(tmp_path, monkeypatch, capsys):
-    # the drop-weight beam at h = 15 mm to 0.16 ms: points have failed by the second checkpoint
+    # the drop-weight beam at h = 15 mm hit at 8 m/s, to 0.16 ms: points have failed by the second checkpoint
     # (0.1 ms), so the restored state carries failed points and the supports they cut; ~30 s
     monkeypatch.setattr(io, "git_commit", lambda: "0" * 40)
     scene = str(SCENES / "drop_weight_hsc.yaml")
     args = ["--set", "bodies.beam.mesh.h=0.015", "--set", "bodies.beam.mesh.h_far=0.015", "--set", "end_time=1.6e-4",
+            "--set", "rigid.hammer.velocity=[0, 0, -8]",
             "--set", "output.interval=2e-6", "--threads", "2", "--quiet", "--checkpoint-every", "5e-5"]
     ref, out = tmp_path / "ref.nc", tmp_path / "out.nc"
     assert cli.main(["run", scene, "-o", str(ref)] + args) == 0

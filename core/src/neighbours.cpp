@@ -219,6 +219,17 @@ void SupportLists::set_blockers(std::vector<Rect> rects) {
   dirty_ = true;
 }
 
+// A failed point's sphere cuts the support of node X_node for point X_point when the segment between
+// them passes through it, unless the point itself lies inside: a point right beside a failed one
+// keeps its own neighbourhood (otherwise every failure would cut off its nearest neighbours, and
+// theirs, through the whole body).
+static bool sphere_cuts(const double* X_node, const double* X_point, const double* centre, double r) {
+  double d2 = 0.0;
+  for (int k = 0; k < 3; ++k) d2 += (X_point[k] - centre[k]) * (X_point[k] - centre[k]);
+  if (d2 < r * r) return false;
+  return segment_point_distance2(X_node, X_point, centre) < r * r;
+}
+
 void SupportLists::add_sphere_blockers(const double* centres_X0, const double* radii, int n) {
   if (n < 0) {
     throw_invalid("SupportLists::add_sphere_blockers: n = " + std::to_string(n) +
@@ -288,8 +299,7 @@ void SupportLists::prune_spheres(int first_sphere) {
         const double* Xj = &node_X0_[3 * static_cast<size_t>(indices_[s])];
         for (int q : near) {
           const double r = sphere_radius_[q];
-          if (segment_point_distance2(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(q)]) <
-              r * r) {
+          if (sphere_cuts(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(q)], r)) {
             indices_[s] = -1;
             break;
           }
@@ -458,8 +468,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
             for (size_t k = 0; !blocked && k < near_spheres.size(); ++k) {
               const int s = near_spheres[k];
               const double r = sphere_radius_[s];
-              blocked = segment_point_distance2(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(s)]) <
-                        r * r;
+              blocked = sphere_cuts(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(s)], r);
             }
             if (!blocked) cand[keep++] = j;
           }

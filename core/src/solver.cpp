@@ -33,7 +33,12 @@ constexpr double isolation_gradient_ratio2 = 100.0;
 // Fraction of the Gershgorin step limit used (the contact springs need room too: omega dt = sqrt(kappa)).
 constexpr double gershgorin_safety = 0.8;
 // Radius of the sphere around a failed point that cuts supports, in units of the nodal spacing.
-constexpr double crack_blocker_fraction = 0.45;
+constexpr double crack_blocker_fraction = 0.65;
+// failed_ values: a point eroded by Eq. (9) (or given as failed) cuts the supports across it; a
+// point cut off by the crack fails without cutting more.
+constexpr std::int8_t failed_cutting = 1, failed_isolated = 2;
+// Passes of crack isolation per shape-function update before the cascade counts as an instability.
+constexpr int max_isolation_passes = 30;
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
 constexpr double contact_exempt_weight = 1e-9;  // the whole support of a contact node, about 2.8 h at gamma 1.8
@@ -196,7 +201,7 @@ void Simulation::compute_shape_functions(bool count_newton, Instability& error) 
   // A point next to a crack may be left with too few visible nodes once the failed points cut its
   // supports: it is then isolated by the crack and fails too (it keeps its mass). Anywhere else a
   // failed solve is an instability.
-  for (int attempt = 0; attempt < 8; ++attempt) {
+  for (int attempt = 0; attempt < max_isolation_passes; ++attempt) {
     std::vector<int> bad = evaluate_shape_functions(count_newton && attempt == 0);
     if (n_failed_ > 0 && !grad2_0_.empty()) {
       // A point next to the crack whose remaining supports are nearly flat has gradients many times
@@ -221,10 +226,12 @@ void Simulation::compute_shape_functions(bool count_newton, Instability& error) 
       error = {true, step_, time_, msg.str(), p, vec3(&px_[3 * p])};
       return;
     }
-    fail(isolated);
+    // Isolated points fail without cutting more supports themselves: otherwise each cut-off point
+    // would cut off its neighbours in turn, through the whole body.
+    fail(isolated, false);
     n_isolated_ += static_cast<long>(isolated.size());
   }
-  error = {true, step_, time_, "crack isolation did not settle after 8 passes", -1, Eigen::Vector3d::Zero()};
+  error = {true, step_, time_, "crack isolation did not settle (points cut off by the crack keep cutting off others)", -1, Eigen::Vector3d::Zero()};
 }
 
 std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
@@ -380,16 +387,17 @@ bool Simulation::update_stress(Instability& error) {
   return true;
 }
 
-void Simulation::fail(const std::vector<int>& pts) {
+void Simulation::fail(const std::vector<int>& pts, bool cut_supports) {
   std::vector<double> centres, radii;
   for (int p : pts) {
     if (failed_[p]) continue;
-    failed_[p] = 1;
+    failed_[p] = cut_supports ? failed_cutting : failed_isolated;
     ++n_failed_;
     // The energy it stored is released: that is what the balance sees as dissipated by fracture.
     fracture_energy_ += pV0_[p] * w_[p];
     w_[p] = wt_[p] = 0.0;
     for (int i = 0; i < 9; ++i) sigma_[9 * p + i] = 0.0;
+    if (!cut_supports) continue;
     for (int d = 0; d < 3; ++d) centres.push_back(pX0_[3 * p + d]);
     radii.push_back(crack_blocker_radius(p));
   }
@@ -721,7 +729,8 @@ void from_doubles(const std::vector<double>& src, std::vector<T>& dst) {
 double Simulation::crack_blocker_radius(int p) const {
   // Supports reaching across a failed point are cut within this radius of it. Half the nodal
   // spacing makes the spheres of neighbouring failed points (about h/2 apart in a tetrahedral mesh)
-  // overlap, so a band one point thick is closed; tests/test_fracture.py measures what leaks.
+  // nearly overlap; a band two points thick is closed (tests/test_fracture.py measures what leaks). Larger
+  // radii close a one-point band too but start isolation cascades.
   return crack_blocker_fraction * ph_[p];
 }
 
@@ -844,7 +853,7 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
   // The crack's cuts through the supports: one sphere per failed point, as fail() adds them.
   std::vector<double> centres, radii;
   for (int p = 0; p < n_points_; ++p)
-    if (failed_[p]) {
+    if (failed_[p] == failed_cutting) {
       for (int d = 0; d < 3; ++d) centres.push_back(pX0_[3 * p + d]);
       radii.push_back(crack_blocker_radius(p));
     }

@@ -32,6 +32,8 @@ CRACK_BAND_OVER_H = 2.0
 ENERGY_TOLERANCE = 0.2
 #: Verlet skin of the support lists, as a fraction of the smallest nodal spacing.
 SKIN_FRACTION = 0.3
+#: A gauge reading beyond this strain means its neighbourhood was cut by the crack: it reads NaN from then on.
+BROKEN_GAUGE_STRAIN = 0.05
 #: Steps between progress callbacks (also where Ctrl-C is noticed).
 CALLBACK_EVERY = 20
 
@@ -156,6 +158,7 @@ class _Recorder:
         self.last_time = 0.0
         self.x0 = model.disc.point_x.copy()
         self.has_fracture = any(m.fracture is not None for m in model.scene.materials.values())
+        self.gauge_broken = np.zeros(len(model.gauge_names), dtype=bool)
         if model.crack_band is not None:
             lo, hi = model.crack_band
             self.crack_points = np.flatnonzero((self.x0[:, 0] >= lo) & (self.x0[:, 0] <= hi))
@@ -178,6 +181,9 @@ class _Recorder:
         self.snap = {k: list(v) for k, v in ckpt.snap.items()}
         self.last_time = float(ckpt.last_time)
         self.x0 = np.array(ckpt.x0, dtype=float)
+        if self.rows["gauge_strain"]:
+            # a gauge that read NaN once is broken for good
+            self.gauge_broken = np.isnan(np.asarray(self.rows["gauge_strain"][-1], dtype=float))
 
     def sample(self) -> None:
         sim = self.m.sim
@@ -207,9 +213,14 @@ class _Recorder:
             F = sim.tracer_F().reshape(-1, 3, 3)
             ng = len(self.m.gauge_names)
             if ng:
-                # Engineering strain of a fibre along the gauge: |F d| - 1.
+                # Engineering strain of a fibre along the gauge: |F d| - 1. Once a crack has cut the
+                # gauge's neighbourhood its interpolation is meaningless (a real gauge breaks): NaN.
                 stretched = np.einsum("gij,gj->gi", F[:ng], self.m.gauge_directions)
-                r["gauge_strain"].append(np.linalg.norm(stretched, axis=1) - 1.0)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    strain = np.sqrt((stretched ** 2).sum(axis=1)) - 1.0
+                broken = ~np.isfinite(strain) | (np.abs(strain) > BROKEN_GAUGE_STRAIN)
+                self.gauge_broken |= broken
+                r["gauge_strain"].append(np.where(self.gauge_broken, np.nan, strain))
             if self.m.midspan_tracer is not None:
                 r["midspan_z"].append(sim.tracer_x()[self.m.midspan_tracer, 2])
 
@@ -224,7 +235,7 @@ class _Recorder:
             elif name == "velocity":
                 value = sim.point_velocity()
             elif name == "failed":
-                value = sim.point_failed.astype(np.int8).copy()
+                value = (sim.point_failed != 0).astype(np.int8)  # 2 (cut off by the crack) is failed too
             elif name == "strain_energy_density":
                 value = sim.point_energy_density().copy()
             elif name == "stress":

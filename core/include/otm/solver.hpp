@@ -124,7 +124,7 @@ class Simulation {
   void estimate_time_step();
   void build_transpose();
   bool check_finite(Instability& error);
-  void fail(const std::vector<int>& pts);
+  void fail(const std::vector<int>& pts, bool cut_supports = true);
   bool rederive(Instability& error);
   double crack_blocker_radius(int p) const;
   void project_momentum(std::vector<double>& out);  // sum_p m_p N_ap v_p
