@@ -37,8 +37,6 @@ constexpr double crack_blocker_fraction = 0.65;
 // failed_ values: a point eroded by Eq. (9) (or given as failed) cuts the supports across it; a
 // point cut off by the crack fails without cutting more.
 constexpr std::int8_t failed_cutting = 1, failed_isolated = 2;
-// Passes of crack isolation per shape-function update before the cascade counts as an instability.
-constexpr int max_isolation_passes = 30;
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
 constexpr double contact_exempt_weight = 1e-9;  // the whole support of a contact node, about 2.8 h at gamma 1.8
@@ -188,6 +186,7 @@ bool Simulation::initialise(Instability& error) {
   if (!update_stress(error)) return false;
   assemble_forces();
   estimate_time_step();
+  contact_dt_ = dt_next_;
   contact_forces();
   dt_prev_ = 0.0;
   initialised_ = true;
@@ -197,12 +196,12 @@ bool Simulation::initialise(Instability& error) {
   return true;
 }
 
-void Simulation::compute_shape_functions(bool count_newton, Instability& error) {
+void Simulation::compute_shape_functions(bool count_newton, Instability& error, const std::vector<int>* subset) {
   // A point next to a crack may be left with too few visible nodes once the failed points cut its
   // supports: it is then isolated by the crack and fails too (it keeps its mass). Anywhere else a
   // failed solve is an instability.
-  for (int attempt = 0; attempt < max_isolation_passes; ++attempt) {
-    std::vector<int> bad = evaluate_shape_functions(count_newton && attempt == 0);
+  {
+    std::vector<int> bad = evaluate_shape_functions(count_newton, subset);
     if (n_failed_ > 0 && !grad2_0_.empty()) {
       // A point next to the crack whose remaining supports are nearly flat has gradients many times
       // its initial ones: it is as good as cut off, and keeping it would force a tiny time step.
@@ -226,15 +225,14 @@ void Simulation::compute_shape_functions(bool count_newton, Instability& error) 
       error = {true, step_, time_, msg.str(), p, vec3(&px_[3 * p])};
       return;
     }
-    // Isolated points fail without cutting more supports themselves: otherwise each cut-off point
-    // would cut off its neighbours in turn, through the whole body.
+    // Isolated points fail without cutting more supports themselves (otherwise each cut-off point
+    // would cut off its neighbours in turn, through the whole body), so one pass settles it.
     fail(isolated, false);
     n_isolated_ += static_cast<long>(isolated.size());
   }
-  error = {true, step_, time_, "crack isolation did not settle (points cut off by the crack keep cutting off others)", -1, Eigen::Vector3d::Zero()};
 }
 
-std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
+std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const std::vector<int>* subset) {
   PhaseTimer t{timers_, phase_shape};
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
@@ -248,10 +246,12 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
   {
     std::vector<double> dx(3 * std::max(1, supports_.max_count()));
     std::vector<int> bad_local;
+    const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(dynamic, 256) nowait
 #endif
-    for (int p = 0; p < n_all_; ++p) {
+    for (int i = 0; i < n_eval; ++i) {
+      const int p = subset ? (*subset)[i] : i;
       const int begin = off[p], k = off[p + 1] - begin;
       const double* x = &px_[3 * p];
       for (int j = 0; j < k; ++j) {
@@ -280,7 +280,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
     bad.insert(bad.end(), bad_local.begin(), bad_local.end());
   }
   std::sort(bad.begin(), bad.end());
-  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; }
+  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; }  // full passes only
   return bad;
 }
 
@@ -423,8 +423,26 @@ bool Simulation::erode() {
     }
   }
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
+  if (newly_failed_.empty()) return false;
+  const std::vector<int> old_offsets(supports_.offsets(), supports_.offsets() + n_all_ + 1);
   fail(newly_failed_);
-  return !newly_failed_.empty();
+  // Pruning only removes entries, so the lists keep their order and only move towards the front:
+  // points whose list kept its length keep their shape functions (moved in place); the others
+  // (next to the new cut) are re-evaluated.
+  const int* off = supports_.offsets();
+  changed_.clear();
+  for (int p = 0; p < n_all_; ++p) {
+    const int k_old = old_offsets[p + 1] - old_offsets[p];
+    if (off[p + 1] - off[p] != k_old) {
+      changed_.push_back(p);
+      continue;
+    }
+    if (off[p] != old_offsets[p]) {
+      std::copy(N_.begin() + old_offsets[p], N_.begin() + old_offsets[p] + k_old, N_.begin() + off[p]);
+      std::copy(dN_.begin() + 3 * old_offsets[p], dN_.begin() + 3 * (old_offsets[p] + k_old), dN_.begin() + 3 * off[p]);
+    }
+  }
+  return true;
 }
 
 void Simulation::assemble_forces() {
@@ -462,9 +480,11 @@ void Simulation::assemble_forces() {
 void Simulation::contact_forces() {
   if (rigid_.empty()) return;
   PhaseTimer t{timers_, phase_contact};
-  // Penalty kappa m_a / dt^2: for a node of mass m_a the contact spring has omega dt = sqrt(kappa),
+  // Penalty kappa m_a / dt0^2 (dt0 the first step): the contact spring has omega dt = sqrt(kappa) dt/dt0
   // whatever the mesh and material, so the user tunes nothing and the step stays stable.
-  const double dt = dt_next_ > 0.0 ? dt_next_ : 1.0;
+  // The springs keep the stiffness set by the first step: a stiffness that followed dt would change
+  // the energy they store whenever the step changes (as it does once a crack steepens gradients).
+  const double dt = contact_dt_;
   const double kappa = settings_.contact_penalty;
   contact_energy_ = 0.0;
   in_contact_.assign(n_nodes_, 0);
@@ -664,7 +684,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     if (!update_stress(error)) return false;
     if (erode()) {
       // The crack cut some supports: the points next to it see only the nodes on their own side now.
-      compute_shape_functions(false, error);
+      compute_shape_functions(false, error, &changed_);
       if (error.happened) return false;
       assemble_mass();
     }

@@ -114,8 +114,9 @@ class Simulation {
   void point_velocity(double* out) const;
 
  private:
-  void compute_shape_functions(bool count_newton, Instability& error);
-  std::vector<int> evaluate_shape_functions(bool count_newton);  // the points whose solve failed
+  // subset: only these points (the others keep their shape functions); null: all.
+  void compute_shape_functions(bool count_newton, Instability& error, const std::vector<int>* subset = nullptr);
+  std::vector<int> evaluate_shape_functions(bool count_newton, const std::vector<int>* subset);  // failed solves
   void assemble_mass();
   bool update_stress(Instability& error);
   bool erode();  // true when points failed
@@ -156,6 +157,7 @@ class Simulation {
   std::vector<Eigen::Vector3d> rigid_x_, rigid_x0_, rigid_force_, rigid_impulse_;
   double prescribed_work_ = 0.0;
   double contact_energy_ = 0.0;
+  double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
   // fracture
   EigenErosion erosion_;
   bool has_region_ = false;
@@ -164,7 +166,7 @@ class Simulation {
   int n_failed_ = 0;
   long n_isolated_ = 0;  // failed because a crack cut all their supports
   std::vector<std::uint8_t> can_isolate_, exempt_, in_contact_;
-  std::vector<int> newly_failed_;
+  std::vector<int> newly_failed_, changed_;
   // time
   Eigen::Vector3d gravity_ = Eigen::Vector3d::Zero();
   bool has_gravity_ = false;
