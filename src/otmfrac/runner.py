@@ -19,6 +19,7 @@ import xarray as xr
 
 from . import variables
 from .discretise import discretise, fixed_flags
+from .discretise.ordering import order_discretisation
 from .errors import InstabilityError, SceneError
 from .scene import GRAVITY_ACCELERATION, Scene
 
@@ -30,8 +31,9 @@ if TYPE_CHECKING:
 CRACK_BAND_OVER_H = 2.0
 #: Energy residual past which the kernel stops the run as unstable (see docs/stability.md).
 ENERGY_TOLERANCE = 0.2
-#: Verlet skin of the support lists, as a fraction of the smallest nodal spacing.
-SKIN_FRACTION = 0.3
+#: Verlet skin of the support lists, as a fraction of the smallest nodal spacing (0.1 beats 0.3 by
+#: 21 % per step: fewer candidates outweigh the extra rebuilds, docs/performance.md).
+SKIN_FRACTION = 0.1
 #: A gauge reading beyond this strain means its neighbourhood was cut by the crack: it reads NaN from then on.
 BROKEN_GAUGE_STRAIN = 0.05
 #: Steps between progress callbacks (also where Ctrl-C is noticed).
@@ -69,7 +71,9 @@ def build_model(scene: Scene) -> Model:
                          f"exactly one deformable body (contact between deformable bodies is not built yet)",
                          key="bodies")
     body_name, body = next(iter(scene.bodies.items()))
-    disc = discretise(body)
+    # Nodes and points along a Hilbert curve: neighbours in space are neighbours in memory, which
+    # roughly halves the gather and scatter time on gmsh meshes (docs/performance.md).
+    disc = order_discretisation(discretise(body))
     material_names = list(scene.materials)
     materials = []
     for name in material_names:
