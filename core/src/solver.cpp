@@ -358,6 +358,53 @@ void Simulation::project_momentum(std::vector<double>& out) {
   }
 }
 
+// Mass, the momentum the points carry (into q_new_) and the internal + gravity force in one pass over
+// the node -> entry lists, summed in the same order as the separate passes would (same bits).
+void Simulation::assemble_nodal() {
+  PhaseTimer t{timers_, phase_scatter};
+  if (transpose_built_for_ != layout_) build_transpose();
+  q_new_.resize(3 * n_nodes_);
+  const Eigen::Vector3d g = gravity_;
+  const bool grav = has_gravity_;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    double m = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int e = t_entries_[j];
+      const int p = entry_point_[e];
+      const double w = pm_[p] * N_[e];
+      m += w;
+      q0 += w * pvel_[3 * p];
+      q1 += w * pvel_[3 * p + 1];
+      q2 += w * pvel_[3 * p + 2];
+      if (failed_[p]) continue;
+      const double* s = &sigma_[9 * p];
+      const double* dn = &dN_[3 * e];
+      const double v = pV_[p];
+      f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
+      f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
+      f2 -= v * (s[6] * dn[0] + s[7] * dn[1] + s[8] * dn[2]);
+    }
+    nm_[a] = m;
+    if (fixed_[a] & 1u) q0 = 0.0;
+    if (fixed_[a] & 2u) q1 = 0.0;
+    if (fixed_[a] & 4u) q2 = 0.0;
+    q_new_[3 * a] = q0;
+    q_new_[3 * a + 1] = q1;
+    q_new_[3 * a + 2] = q2;
+    if (grav) {
+      f0 += m * g[0];
+      f1 += m * g[1];
+      f2 += m * g[2];
+    }
+    nf_[3 * a] = f0;
+    nf_[3 * a + 1] = f1;
+    nf_[3 * a + 2] = f2;
+  }
+}
+
 bool Simulation::update_stress(Instability& error) {
   PhaseTimer t{timers_, phase_stress};
   int bad = -1;
@@ -680,14 +727,14 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     }
     compute_shape_functions(true, error);
     if (error.happened) return false;
-    assemble_mass();
     if (!update_stress(error)) return false;
     if (erode()) {
       // The crack cut some supports: the points next to it see only the nodes on their own side now.
       compute_shape_functions(false, error, &changed_);
       if (error.happened) return false;
-      assemble_mass();
     }
+    // Nothing between the shape functions and here reads the nodal mass: one pass for all three.
+    assemble_nodal();
     // When the shape functions change, the points' mass moves between nodes; its momentum must move
     // with it: l_a += sum_p m_p v_p (N_ap,new - N_ap,old). The sum over a is zero (partition of unity),
     // so total momentum is untouched, and where nothing changes nothing happens. Without it a node
@@ -695,7 +742,6 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     // A node that a crack strips of more than half its mass in one step keeps its velocity rather
     // than its momentum in the part not carried by the points; the momentum so lost is recorded
     // (momentum_defect) and is zero wherever no crack cuts supports.
-    project_momentum(q_new_);
     for (int a = 0; a < N; ++a) {
       const double ratio = m_old_[a] > 0.0 ? nm_[a] / m_old_[a] : 1.0;
       const double keep = ratio < abrupt_mass_loss ? ratio : 1.0;
@@ -707,7 +753,6 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         nl_[i] = l_new;
       }
     }
-    assemble_forces();
     estimate_time_step();
     contact_forces();
     dt_min_ = std::min(dt_min_, dt);

@@ -129,6 +129,7 @@ class Simulation {
   bool rederive(Instability& error);
   double crack_blocker_radius(int p) const;
   void project_momentum(std::vector<double>& out);  // sum_p m_p N_ap v_p
+  void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
 
   int n_nodes_, n_points_, n_all_ = 0;
   std::vector<Material> materials_;
