@@ -655,8 +655,9 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
           if (has_gravity_) acc += gravity_;
           rigid_[r].velocity += dtbar * acc;
         } else {
-          // A prescribed motion does work on the deformable bodies through the contact force.
-          prescribed_work_ += (-rigid_force_[r]).dot(rigid_[r].velocity) * dt;
+          // A prescribed motion does work on the deformable bodies through the contact force:
+          // trapezoidal in time, this half with the force at t_k, the other after the step.
+          prescribed_work_ += 0.5 * (-rigid_force_[r]).dot(rigid_[r].velocity) * dt;
         }
         rigid_x_[r] += dt * rigid_[r].velocity;
       }
@@ -755,6 +756,8 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     }
     estimate_time_step();
     contact_forces();
+    for (std::size_t r = 0; r < rigid_.size(); ++r)
+      if (!rigid_[r].is_free()) prescribed_work_ += 0.5 * (-rigid_force_[r]).dot(rigid_[r].velocity) * dt;
     dt_min_ = std::min(dt_min_, dt);
     dt_max_ = std::max(dt_max_, dt);
 
