@@ -191,7 +191,7 @@ def test_estimate_sizes_box_is_exact():
     c = math.sqrt(1.0e9 * 0.75 / (1000.0 * 1.25 * 0.5))   # P-wave speed for nu = 0.25
     assert sizes["time_step"] == pytest.approx(0.3 * 0.01 / c, rel=1e-12)
     assert sizes["n_steps"] == math.ceil(1e-4 / sizes["time_step"])
-    assert sizes["runtime_s"] == pytest.approx(d.n_points * sizes["n_steps"] * 1e-6)
+    assert sizes["runtime_s"] == pytest.approx(d.n_points * sizes["n_steps"] * sc.SECONDS_PER_POINT_STEP)
     assert sizes["memory_bytes"] > d.n_points * 40 * 36
 
 

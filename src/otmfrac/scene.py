@@ -48,11 +48,11 @@ NODES_PER_SURFACE_UNIT = 1.43
 POINTS_PER_VOLUME_UNIT = 3.56
 POINTS_PER_SURFACE_UNIT = 3.55
 GRADING_SLOPE_ESTIMATE = 0.25        # dh/d|x| of the beam mesher's size field (notched_beam.GRADING_SLOPE)
-CANDIDATE_NODES_PER_POINT = 40       # nodes in an LME support at gamma ~ 1.8 with tolerance 1e-6
-BYTES_PER_SUPPORT_ENTRY = 4 + 8 * 4  # int32 node index + shape function value and its gradient
+CANDIDATE_NODES_PER_POINT = 150      # candidate nodes per point at gamma 1.8, tolerance 1e-6, skin 0.1 h (measured 120-150)
+BYTES_PER_SUPPORT_ENTRY = 4 + 8 * 4 + 8  # node index, N and grad N, node->entry transpose and entry->point
 BYTES_PER_POINT_STATE = 48 * 8       # x, x0, F, F_old, stress, volume, h, energy, flags... (doubles)
 BYTES_PER_NODE_STATE = 20 * 8        # x, x0, v, force, mass, h, fixed flags... (doubles)
-SECONDS_PER_POINT_STEP = 1.0e-6      # single-thread cost of one material point in one step
+SECONDS_PER_POINT_STEP = 5.0e-6      # single-thread cost of one point and step, measured at 81k points (docs/performance.md)
 
 
 # ---------------------------------------------------------------------------------------------
