@@ -8,11 +8,11 @@ scene: experiments/scenes/drop_weight_hsc.yaml
 set:
   # Coarse far from the notch; h is swept (finer near the notch plane).
   bodies.beam.mesh.h_far: 0.02
-  # The coarse drop-weight runs go unstable after ~0.27 ms (README "Status"); until that is fixed
-  # the default study covers the first 0.2 ms: impact, the first reaction peak, crack initiation.
-  end_time: 2.0e-4
+  # The first 0.3 ms: impact, crack initiation at the notch (~0.2 ms at 2.64 m/s at these
+  # resolutions) and its run up the ligament, so that the whole study fits in ~15 minutes on 2 cores.
+  end_time: 3.0e-4
 sweep:
-  bodies.beam.mesh.h: [0.015, 0.012]   # m, nodal spacing near the notch plane (0.010 and 0.009 go unstable at 0.12-0.13 ms at 2.64 m/s, README "Status")
+  bodies.beam.mesh.h: [0.015, 0.012]   # m, nodal spacing near the notch plane
   impact_speed: [0.881, 1.76, 2.64]    # m/s
 derived:
   impact_speed: {key: rigid.hammer.velocity, template: [0, 0, "-{value}"], units: m/s}
