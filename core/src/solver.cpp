@@ -173,7 +173,8 @@ bool Simulation::initialise(Instability& error) {
   compute_shape_functions(false, error);
   if (error.happened) return false;
   grad2_0_ = grad2_;
-  assemble_mass();
+  if (!update_stress(error)) return false;
+  assemble_nodal();
   double total_mass = 0.0;
   for (double m : nm_) total_mass += m;
   mass_floor_ = 1e-12 * total_mass / std::max(1, n_nodes_);
@@ -183,8 +184,6 @@ bool Simulation::initialise(Instability& error) {
       if (fixed_[a] & (1u << d)) nv_[3 * a + d] = 0.0;
       nl_[3 * a + d] = nm_[a] * nv_[3 * a + d];
     }
-  if (!update_stress(error)) return false;
-  assemble_forces();
   estimate_time_step();
   contact_dt_ = dt_next_;
   contact_forces();
@@ -315,22 +314,6 @@ void Simulation::build_transpose() {
   t_entries_.swap(compact);
   t_offsets_.swap(new_off);
   transpose_built_for_ = layout_;
-}
-
-void Simulation::assemble_mass() {
-  PhaseTimer t{timers_, phase_gather};
-  if (transpose_built_for_ != layout_) build_transpose();
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
-#endif
-  for (int a = 0; a < n_nodes_; ++a) {
-    double m = 0.0;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      m += pm_[entry_point_[e]] * N_[e];
-    }
-    nm_[a] = m;
-  }
 }
 
 void Simulation::project_momentum(std::vector<double>& out) {
@@ -490,38 +473,6 @@ bool Simulation::erode() {
     }
   }
   return true;
-}
-
-void Simulation::assemble_forces() {
-  PhaseTimer t{timers_, phase_scatter};
-  const Eigen::Vector3d g = gravity_;
-  const bool grav = has_gravity_;
-  // Internal force f_a = -sum_p V_p sigma_p grad N_a(x_p), gathered node by node.
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
-#endif
-  for (int a = 0; a < n_nodes_; ++a) {
-    double f0 = 0.0, f1 = 0.0, f2 = 0.0;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      const int p = entry_point_[e];
-      if (failed_[p]) continue;
-      const double* s = &sigma_[9 * p];
-      const double* dn = &dN_[3 * e];
-      const double v = pV_[p];
-      f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
-      f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
-      f2 -= v * (s[6] * dn[0] + s[7] * dn[1] + s[8] * dn[2]);
-    }
-    if (grav) {
-      f0 += nm_[a] * g[0];
-      f1 += nm_[a] * g[1];
-      f2 += nm_[a] * g[2];
-    }
-    nf_[3 * a] = f0;
-    nf_[3 * a + 1] = f1;
-    nf_[3 * a + 2] = f2;
-  }
 }
 
 void Simulation::contact_forces() {
@@ -832,8 +783,7 @@ bool Simulation::rederive(Instability& error) {
   }
   compute_shape_functions(false, error);
   if (error.happened) return false;
-  assemble_mass();
-  assemble_forces();
+  assemble_nodal();
   estimate_time_step();
   contact_forces();
   return true;

@@ -117,10 +117,8 @@ class Simulation {
   // subset: only these points (the others keep their shape functions); null: all.
   void compute_shape_functions(bool count_newton, Instability& error, const std::vector<int>* subset = nullptr);
   std::vector<int> evaluate_shape_functions(bool count_newton, const std::vector<int>* subset);  // failed solves
-  void assemble_mass();
   bool update_stress(Instability& error);
   bool erode();  // true when points failed
-  void assemble_forces();
   void contact_forces();
   void estimate_time_step();
   void build_transpose();
