@@ -219,8 +219,14 @@ void Simulation::compute_shape_functions(bool count_newton, Instability& error, 
         if (!(can_isolate_[q] && n_failed_ > 0)) { p = q; break; }
       const int* off = supports_.offsets();
       std::ostringstream msg;
-      msg << "degenerate shape-function support (local max-ent Newton solve did not converge, "
-          << (off[p + 1] - off[p]) << " candidate nodes)";
+      const int k = off[p + 1] - off[p];
+      if (k > lme_max_support)
+        msg << "too many nodes in a shape-function support (" << k << " candidates, the local max-ent solver "
+            << "takes at most " << lme_max_support << "): the point's spacing h_p = " << ph_[p]
+            << " m is much larger than the node spacing around it (a steeply graded mesh: lower h_far / h)";
+      else
+        msg << "degenerate shape-function support (local max-ent Newton solve did not converge, " << k
+            << " candidate nodes)";
       error = {true, step_, time_, msg.str(), p, vec3(&px_[3 * p])};
       return;
     }
