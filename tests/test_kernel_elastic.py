@@ -152,3 +152,22 @@ def test_vibration_period_converges_with_h():
     slope = np.polyfit(np.log(hs), np.log(errors), 1)[0]
     assert errors[-1] < 0.05
     assert 1.5 < slope < 3.0, (errors, slope)
+
+
+def test_sampling_finer_than_the_step_keeps_time_increasing_and_impulse_exact():
+    # An output interval of 0.1 us against a ~0.6 us step: samples that fall inside one step are
+    # skipped, so time increases strictly, and the interval-mean contact force still integrates to
+    # the bar's momentum change. The kernel's impulses are exact; the momentum is read back from the
+    # point velocities interpolated with the new configuration's shape functions, whose lumped masses
+    # differ from the step's by ~1e-6: hence 1e-5 relative.
+    scene = _scene("bar_impact.yaml", "bodies.bar.mesh.h=0.01", "output.interval=1e-7", "end_time=3e-5",
+                   "output.snapshots=2", "output.fields=[velocity]")
+    ds = otmfrac.run(scene, progress=False)
+    t = ds.time.values
+    assert np.all(np.diff(t) > 0)
+    impulse = (ds.contact_force.sel(rigid="wall", xyz="z").values[1:] * np.diff(t)).sum()
+    mat = scene.materials["steel"]
+    mass = mat.density * 0.02 * 0.02 * 0.2
+    v = ds.velocity.sel(xyz="z").values  # point velocities at t = 0 and at the end
+    dp = mass * (v[-1].mean() - v[0].mean())  # equal point masses on the lattice
+    assert abs(-impulse - dp) < 1e-5 * abs(dp)  # the wall took -impulse, the bar +impulse

@@ -399,7 +399,10 @@ def run(scene: Scene, *, progress: bool | None = None, threads: int | None = Non
                 sim.advance(float(sample_times[i]), callback, CALLBACK_EVERY)
             except core.InstabilityError as exc:
                 raise _instability(exc) from None
-            rec.sample()
+            # A sampling interval shorter than the time step lands some sample times inside one
+            # step: those are skipped (no step, no impulse), so the time coordinate stays increasing.
+            if sim.time > rec.last_time:
+                rec.sample()
             while snap_times and snap_times[0] <= sim.time * (1 + 1e-12):
                 rec.snapshot()
                 snap_times.pop(0)
