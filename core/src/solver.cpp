@@ -339,8 +339,9 @@ void Simulation::project_momentum(std::vector<double>& out) {
       q1 += w * pvel_[3 * p + 1];
       q2 += w * pvel_[3 * p + 2];
     }
-    for (int d = 0; d < 3; ++d)
-      if (fixed_[a] & (1u << d)) (d == 0 ? q0 : d == 1 ? q1 : q2) = 0.0;
+    if (fixed_[a] & 1u) q0 = 0.0;
+    if (fixed_[a] & 2u) q1 = 0.0;
+    if (fixed_[a] & 4u) q2 = 0.0;
     out[3 * a] = q0;
     out[3 * a + 1] = q1;
     out[3 * a + 2] = q2;

@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .errors import ResultFileError
+from .io import atomic_write
 
 #: Appended to the result path to name its restart file.
 RESTART_SUFFIX = ".restart.npz"
@@ -95,8 +95,6 @@ def _stack(values: list) -> np.ndarray:
 def write_checkpoint(path: str | os.PathLike, ckpt: Checkpoint) -> Path:
     """Write ckpt to path atomically; on any failure path keeps its previous content (or stays absent)."""
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    folder.mkdir(parents=True, exist_ok=True)
     arrays: dict[str, np.ndarray] = {}
     for key, value in ckpt.state.items():
         arrays[f"state/{key}"] = np.asarray(value)
@@ -112,20 +110,14 @@ def write_checkpoint(path: str | os.PathLike, ckpt: Checkpoint) -> Path:
                 wall_time=float(ckpt.wall_time), threads=int(ckpt.threads), restarts=int(ckpt.restarts),
                 rows=list(ckpt.rows), snap=list(ckpt.snap), extra=ckpt.extra)
     arrays["meta"] = np.array(json.dumps(meta))
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as fh:  # a file object: np.savez would append .npz to a name
             np.savez(fh, **arrays)
             fh.flush()
             os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+
+    return atomic_write(path, write)
 
 
 def read_checkpoint(path: str | os.PathLike) -> Checkpoint:

@@ -136,17 +136,23 @@ def write_result(ds: xr.Dataset, path: str | os.PathLike) -> Path:
     On any failure the temporary file is removed and the error re-raised; path is never left
     holding a partial file (an existing file at path is untouched).
     """
+    encoding = {name: {"zlib": True, "complevel": 1} for name, var in ds.variables.items() if var.dtype.kind in "fc"}
+    return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding))
+
+
+def atomic_write(path: str | os.PathLike, write) -> Path:
+    """Call write(tmp) for a temporary file beside path, then move it onto path (os.replace).
+
+    On any failure (Ctrl-C included) the temporary file is removed and the error re-raised: path
+    never holds a partial file, and an existing file there is left untouched.
+    """
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     folder.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     os.close(fd)
     try:
-        encoding = {}
-        for name, var in ds.variables.items():
-            if var.dtype.kind in "fc":
-                encoding[name] = {"zlib": True, "complevel": 1}
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
+        write(tmp)
         os.replace(tmp, path)
     except BaseException:
         try:
