@@ -17,32 +17,10 @@ from pathlib import Path
 import numpy as np
 
 import otmfrac
+# The LEFM prediction and the peak reading live in the package, shared with the convergence study.
+from otmfrac.analysis.lefm import astm_e399_shape_factor, lefm_critical_load, peak_load  # noqa: F401
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "griffith_3pb.yaml"
-
-
-def astm_e399_shape_factor(alpha: float) -> float:
-    """f(a/W) of the three-point-bend specimen with S/W = 4 (ASTM E399)."""
-    return (3 * np.sqrt(alpha) * (1.99 - alpha * (1 - alpha) * (2.15 - 3.93 * alpha + 2.7 * alpha ** 2))
-            / (2 * (1 + 2 * alpha) * (1 - alpha) ** 1.5))
-
-
-def lefm_critical_load(scene) -> float:
-    geo = scene.bodies["beam"].geometry
-    mat = scene.materials["hsc"]
-    span = abs(scene.rigid["support_right"].shape.center[0] - scene.rigid["support_left"].shape.center[0])
-    k_ic = np.sqrt(mat.youngs_modulus * mat.fracture.energy / (1 - mat.poisson_ratio ** 2))
-    return k_ic * geo.width * geo.depth ** 1.5 / (span * astm_e399_shape_factor(geo.notch_depth / geo.depth))
-
-
-def peak_load(ds, smoothing=1e-4) -> tuple[float, float]:
-    t = ds.time.values
-    f = ds.reaction_force.values
-    dt = np.median(np.diff(t))
-    n = max(1, int(round(smoothing / dt)))
-    smooth = np.convolve(f, np.ones(n) / n, mode="same")
-    i = int(np.argmax(smooth))
-    return float(smooth[i]), float(t[i])
 
 
 def main() -> None:
