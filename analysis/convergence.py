@@ -186,20 +186,21 @@ def _bar_wall_force(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray]:
 
 
 def bar_contact_window(ds: xr.Dataset) -> tuple[float, float]:
-    """(start, end) of the bar's first contact with the wall (s).
+    """(start, end) of the bar's contact with the wall (s).
 
     The stored force is the mean over each sampling interval (t_{k-1}, t_k], so contact began in
-    the first interval with a non-zero force and ended in the last one of that unbroken run;
-    the estimate takes the middle of each of these intervals (error at most half an interval,
-    0.3 us in bar_impact.yaml against a 79 us contact).
+    the first interval with a non-zero force and ended in the last one; the estimate takes the
+    middle of each of these intervals (error at most half an interval, 0.25 us in
+    bar_impact.yaml against a 79 us contact). Intervals of zero force in between are the
+    penalty contact's chatter (seen at small cfl), not a separation: the bar leaves the wall
+    once, at 5 m/s, and does not return within the run. A record that ends in contact has no
+    duration (ValueError).
     """
     t, f = _bar_wall_force(ds)
     on = np.flatnonzero(f > 0)
     if on.size == 0:
         raise ValueError("the bar never pushes on the wall")
-    k1 = int(on[0])
-    gaps = np.flatnonzero(np.diff(on) > 1)
-    k2 = int(on[gaps[0]]) if gaps.size else int(on[-1])
+    k1, k2 = int(on[0]), int(on[-1])
     if k2 == t.size - 1:
         raise ValueError("the bar is still on the wall at the end of the run; raise end_time")
     start = 0.5 * (t[k1 - 1] + t[k1]) if k1 > 0 else float(t[0])
@@ -449,6 +450,12 @@ def plot_case(summary: pd.DataFrame, out_dir, title: str = "", spacing: bool = T
             tag = f" (slope {slope:.2f})" if np.isfinite(slope) else ""
             ax.loglog(x[ok], err[ok], "o-", color=f"C{i % 10}", label=f"{name}{tag}")
             plotted += 1
+        if x_col == "parameter_value":
+            # a handful of levels over less than a decade: label them, not the powers of ten
+            levels = np.unique(summary[x_col].to_numpy(dtype=float) * x_scale)
+            levels = levels[np.isfinite(levels) & (levels > 0)]
+            ax.set_xticks(levels, [f"{v:.3g}" for v in levels])
+            ax.set_xticks([], minor=True)
         ax.set_xlabel(label)
         ax.set_ylabel("relative error |q - q_ref| / |q_ref| (1)")
         kinds = ", ".join(sorted(set(summary["reference_kind"])))

@@ -123,8 +123,8 @@ def test_consistency_checks_name_the_key():
 
 
 def test_checked_in_studies_are_valid():
-    # Both shipped studies pass the schema and the checks.
-    for name in ("default", "tiny"):
+    # The shipped studies pass the schema and the checks.
+    for name in ("default", "tiny", "convergence", "convergence_tiny"):
         study = studylib.load_study(ROOT / "experiments" / "studies" / f"{name}.yaml")
         assert study["name"] == name
 

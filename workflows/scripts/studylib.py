@@ -100,7 +100,34 @@ def _schema_message(error) -> str:
 
 
 def check_study(study: Mapping) -> None:
-    """Consistency checks beyond the schema; raises StudyError naming the offending key."""
+    """Consistency checks beyond the schema; raises StudyError naming the offending key.
+
+    A study has either one scene (`scene` and `sweep` at the top level) or several `cases`,
+    each with its own scene and sweep; each case is checked as a one-scene study, with errors
+    prefixed by `cases.NAME.`.
+    """
+    if "cases" in study:
+        single = [k for k in ("scene", "set", "sweep", "derived") if study.get(k)]
+        if single:
+            raise StudyError(f"{single[0]}: a study with `cases` takes scene, set, sweep and derived inside "
+                             "each case, not at the top level")
+        for name, case in study["cases"].items():
+            try:
+                _check_scene_study(case)
+                _check_convergence(case)
+            except StudyError as exc:
+                raise StudyError(f"cases.{name}.{exc}") from None
+        return
+    missing = [k for k in ("scene", "sweep") if k not in study]
+    if missing:
+        raise StudyError(f"(top level): {missing[0]!r} is a required property (or give `cases`, each with its "
+                         "own scene and sweep)")
+    if "convergence" in study:
+        raise StudyError("convergence: only a case of a study with `cases` takes a convergence block")
+    _check_scene_study(study)
+
+
+def _check_scene_study(study: Mapping) -> None:
     sweep = study["sweep"]
     derived = study.get("derived", {}) or {}
     fixed = study.get("set", {}) or {}
@@ -129,6 +156,35 @@ def check_study(study: Mapping) -> None:
         kinds = {_kind(v) for v in values}
         if len(kinds) > 1:
             raise StudyError(f"sweep.{name}: values {values!r} mix types {sorted(kinds)}; use one type")
+
+
+def _check_convergence(case: Mapping) -> None:
+    conv = case.get("convergence")
+    if not conv:
+        return
+    parameter = conv.get("parameter")
+    if parameter is None:
+        if len(case["sweep"]) != 1:
+            raise StudyError(f"convergence.parameter: required when more than one key is swept "
+                             f"(swept: {', '.join(case['sweep'])})")
+    elif parameter not in case["sweep"]:
+        raise StudyError(f"convergence.parameter: {parameter!r} is not swept; expected one of "
+                         f"{', '.join(case['sweep'])}")
+    key = parameter or next(iter(case["sweep"]))
+    if conv["reference"] == "richardson" and not conv.get("order", _is_spacing(case, key)):
+        raise StudyError(f"convergence.reference: 'richardson' extrapolates in a nodal spacing, and {key} is "
+                         "not one (a key ending in .mesh.h); use analytic or finest, or set order: true")
+    if conv.get("order", _is_spacing(case, key)):
+        values = case["sweep"][key]
+        if not all(_kind(v) == "number" and v > 0 for v in values):
+            raise StudyError(f"convergence.parameter: {key} = {values!r}; an order in h needs positive spacings")
+
+
+def _is_spacing(case: Mapping, key: str) -> bool:
+    """Whether swept key `key` of a case is a nodal spacing (orders in h make sense for it)."""
+    derived = case.get("derived", {}) or {}
+    target = derived[key]["key"] if key in derived else key
+    return target.endswith(".mesh.h")
 
 
 # The scene's top-level keys that take a scalar (SPEC "Scene files"): the only bare words
@@ -195,6 +251,50 @@ def param_space(study: Mapping):
     from snakemake.utils import Paramspace
 
     return Paramspace(run_table(study), param_sep=PARAM_SEP)
+
+
+# Keys a case inherits from its study when it does not set them itself.
+_INHERITED = ("threads", "results_dir")
+
+
+def study_cases(study: Mapping) -> dict[str, dict]:
+    """Case name -> a one-scene study (name, scene, set, sweep, derived, banthia, threads, ...).
+
+    A one-scene study is its own single case, named "" (its runs keep their paths
+    runs/<parameters>/); with `cases`, each case's runs live under runs/<case>/<parameters>/.
+    """
+    if "cases" not in study:
+        return {"": dict(study)}
+    cases = {}
+    for name, case in study["cases"].items():
+        entry = {"name": name, "set": {}, "derived": {}, "banthia": False}
+        entry.update({k: study[k] for k in _INHERITED if k in study})
+        entry.update(case)
+        cases[name] = entry
+    return cases
+
+
+def case_runs(study: Mapping) -> dict[str, dict]:
+    """Run path (relative to runs/) -> {"case", "params" (column -> value), "pattern"} for every run.
+
+    The pattern is the run's path within its case ("h~0.01"); the run path prefixes the case
+    name for a study with `cases` ("bar/h~0.01").
+    """
+    runs = {}
+    for name, case in study_cases(study).items():
+        space = param_space(case)
+        records = space.dataframe.to_dict("records")
+        for pattern, params in zip(space.instance_patterns, records):
+            path = f"{name}/{pattern}" if name else pattern
+            runs[path] = {"case": name, "params": {k: _plain(v) for k, v in params.items()}, "pattern": pattern}
+    return runs
+
+
+def convergence_parameter(case: Mapping) -> tuple[str, str, bool]:
+    """(swept key, run-table column, whether it is a nodal spacing) of a case's convergence block."""
+    conv = case.get("convergence") or {}
+    key = conv.get("parameter") or next(iter(case["sweep"]))
+    return key, column_names(case)[key], bool(conv.get("order", _is_spacing(case, key)))
 
 
 def _plain(value: Any) -> Any:
