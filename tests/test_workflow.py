@@ -65,6 +65,20 @@ def _snakemake(work: Path, *args: str, timeout: float = 120) -> subprocess.Compl
                           cwd=work, capture_output=True, text=True, timeout=timeout)
 
 
+def _run_study(tmp_path: Path, study_file: str, timeout: float) -> tuple[Path, Path, Path]:
+    """Run a shipped study end to end in a workflow copy with results under tmp_path/results;
+    returns (workflow copy, results_dir, the study's output directory). Fails with the logs."""
+    work = _workflow_copy(tmp_path)
+    results = tmp_path / "results"
+    name = yaml.safe_load((work / study_file).read_text())["name"]
+    proc = _snakemake(work, "-j2", "--configfile", study_file, "--config", f"results_dir={results}",
+                      timeout=timeout)
+    out = results / name
+    logs = "".join(p.read_text() for p in (out / "logs").rglob("*.log")) if (out / "logs").exists() else ""
+    assert proc.returncode == 0, proc.stdout + proc.stderr + logs
+    return work, results, out
+
+
 def _job_count(output: str, rule: str) -> int:
     match = re.search(rf"^{rule}\s+(\d+)\s*$", output, flags=re.MULTILINE)
     return int(match.group(1)) if match else 0
@@ -372,13 +386,7 @@ def test_figure_and_banthia_rules_on_synthetic_results(tmp_path):
 def test_tiny_study_end_to_end(tmp_path):
     # The real chain on the bar scene: 4 simulations, then summary, sweep and figures, written
     # under a temporary results_dir.
-    work = _workflow_copy(tmp_path)
-    results = tmp_path / "results"
-    proc = _snakemake(work, "-j2", "--configfile", "experiments/studies/tiny.yaml",
-                      "--config", f"results_dir={results}", timeout=900)
-    out = results / "tiny"
-    logs = "".join(p.read_text() for p in (out / "logs").rglob("*.log")) if (out / "logs").exists() else ""
-    assert proc.returncode == 0, proc.stdout + proc.stderr + logs
+    _, _, out = _run_study(tmp_path, "experiments/studies/tiny.yaml", timeout=900)
     summary = pd.read_csv(out / "summary.csv")
     assert len(summary) == 4
     assert {"h", "impact_speed", "run"} <= set(summary.columns)

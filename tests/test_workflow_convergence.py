@@ -10,7 +10,7 @@ import pytest
 import xarray as xr
 import yaml
 
-from test_workflow import ROOT, _job_count, _kernel_ready, _snakemake, _workflow_copy, studylib
+from test_workflow import ROOT, _job_count, _kernel_ready, _run_study, _snakemake, _workflow_copy, studylib
 
 STUDIES = ROOT / "experiments" / "studies"
 
@@ -87,13 +87,7 @@ def test_convergence_tiny_end_to_end(tmp_path):
     # The whole chain on experiments/studies/convergence_tiny.yaml (about half a minute on 2
     # cores): 9 runs, a summary per case, summary.csv with a row per case, quantity and level,
     # and the two figures per case; then the reruns after editing one case.
-    work = _workflow_copy(tmp_path)
-    results = tmp_path / "results"
-    proc = _snakemake(work, "-j2", "--configfile", "experiments/studies/convergence_tiny.yaml",
-                      "--config", f"results_dir={results}", timeout=300)
-    out = results / "convergence_tiny"
-    logs = "".join(p.read_text() for p in (out / "logs").rglob("*.log")) if (out / "logs").exists() else ""
-    assert proc.returncode == 0, proc.stdout + proc.stderr + logs
+    work, results, out = _run_study(tmp_path, "experiments/studies/convergence_tiny.yaml", timeout=300)
     summary = pd.read_csv(out / "summary.csv")
     # rows: bar 3 levels x 3 quantities, cfl 2 x 3, Griffith 2 x 1, drop weight 2 x 5
     assert len(summary) == 9 + 6 + 2 + 10
