@@ -448,7 +448,9 @@ def plot_case(summary: pd.DataFrame, out_dir, title: str = "", spacing: bool = T
             slope = info["order_h"] if x_col == "parameter_value" else info["order_cost"]
             name = " ".join(str(k) for k in key if str(k))
             tag = f" (slope {slope:.2f})" if np.isfinite(slope) else ""
-            ax.loglog(x[ok], err[ok], "o-", color=f"C{i % 10}", label=f"{name}{tag}")
+            # in order of x: wall times need not follow the levels' order on a busy machine
+            by_x = np.argsort(x[ok])
+            ax.loglog(x[ok][by_x], err[ok][by_x], "o-", color=f"C{i % 10}", label=f"{name}{tag}")
             plotted += 1
         if x_col == "parameter_value":
             # a handful of levels over less than a decade: label them, not the powers of ten
