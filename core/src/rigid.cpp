@@ -1,5 +1,6 @@
 #include "otm/rigid.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 namespace otm {
@@ -23,6 +24,15 @@ double RigidBody::penetration(const Eigen::Vector3d& x, Eigen::Vector3d& normal)
   }
   normal = (s >= 0.0 ? 1.0 : -1.0) * direction;
   return depth_axial;
+}
+
+double RigidBody::clearance(const Eigen::Vector3d& x) const {
+  if (shape == RigidShape::plane) return std::max(0.0, (x - point).dot(direction));
+  const Eigen::Vector3d d = x - point;
+  const double s = d.dot(direction);
+  const double radial = std::max(0.0, (d - s * direction).norm() - radius);
+  const double axial = std::max(0.0, std::abs(s) - 0.5 * length);
+  return std::hypot(radial, axial);
 }
 
 }  // namespace otm

@@ -27,11 +27,12 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-// A point counts as supported by a contact node when that node's shape function there exceeds this.
 // Gradient growth (squared) past which a point next to a crack counts as cut off: 10x in |grad N|.
 constexpr double isolation_gradient_ratio2 = 100.0;
-// Fraction of the Gershgorin step limit used (the contact springs need room too: omega dt = sqrt(kappa)).
-constexpr double gershgorin_safety = 0.8;
+// The largest cfl at which the intact elastic bar was measured stable (README, verification: 1.0
+// stable, 1.5 and above stopped by the detection), and the fraction of the critical step, so estimated,
+// that a cracked body may take (the contact springs need room too: omega dt = sqrt(kappa)).
+constexpr double measured_cfl_limit = 1.0, crack_step_margin = 0.5;
 // Radius of the sphere around a failed point that cuts supports, in units of the nodal spacing.
 constexpr double crack_blocker_fraction = 0.65;
 // failed_ values: a point eroded by Eq. (9) (or given as failed) cuts the supports across it; a
@@ -39,7 +40,8 @@ constexpr double crack_blocker_fraction = 0.65;
 constexpr std::int8_t failed_cutting = 1, failed_isolated = 2;
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
-constexpr double contact_exempt_weight = 1e-9;  // the whole support of a contact node, about 2.8 h at gamma 1.8
+// Depth of the contact zone that does not erode, in nodal spacings from the rigid body's surface.
+constexpr double contact_exempt_spacings = 1.0;
 
 struct PhaseTimer {
   std::array<double, n_phases>& acc;
@@ -186,6 +188,11 @@ bool Simulation::initialise(Instability& error) {
     }
   estimate_time_step();
   contact_dt_ = dt_next_;
+
+  if (erosion_.active()) {
+    gershgorin_omega2_0_ = gershgorin_omega2();
+    gershgorin_dt_0_ = dt_next_ / settings_.cfl;
+  }
   contact_forces();
   dt_prev_ = 0.0;
   initialised_ = true;
@@ -448,16 +455,19 @@ bool Simulation::erode() {
   if (!erosion_.active()) return false;
   PhaseTimer t{timers_, phase_erosion};
   newly_failed_.clear();
-  // Points supported by a node in contact with a rigid body are confined by it and do not erode:
-  // with the contact carried by a few nodes, the concentrated nodal loads put the surface next to
-  // them in a spurious tension that a distributed contact pressure would not (docs/fracture.md).
+  // A point within contact_exempt_spacings nodal spacings of a rigid body lies in its contact zone.
+  // There the few contact nodes of a coarse discretisation concentrate the load: at h = 10 mm, within
+  // 40 us of impact, the points under the tup carry max principal stresses of 14-50 MPa beside
+  // -20 to -120 MPa (the surface between a pushed node and its lagging neighbours is stretched), which
+  // eigen-erosion's tensile energy would spall although a continuum under a line load is in
+  // compression there. That zone is not resolved, so it does not erode (docs/fracture.md); it moves
+  // with the bodies and scales with h, so that at the paper's 2 mm it is a 2 mm layer.
   exempt_.assign(n_all_, 0);
-  for (int a = 0; a < n_nodes_ && !in_contact_.empty(); ++a) {
-    if (!in_contact_[a]) continue;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      if (N_[e] > contact_exempt_weight) exempt_[entry_point_[e]] = 1;
-    }
+  for (std::size_t r = 0; r < rigid_.size(); ++r) {
+    RigidBody body = rigid_[r];
+    body.point = rigid_x_[r];
+    for (int p : erosion_.candidates())
+      if (body.clearance(vec3(&px_[3 * p])) < contact_exempt_spacings * ph_[p]) exempt_[p] = 1;
   }
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
   if (newly_failed_.empty()) return false;
@@ -492,7 +502,6 @@ void Simulation::contact_forces() {
   const double dt = contact_dt_;
   const double kappa = settings_.contact_penalty;
   contact_energy_ = 0.0;
-  in_contact_.assign(n_nodes_, 0);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     RigidBody body = rigid_[r];
     body.point = rigid_x_[r];
@@ -505,7 +514,6 @@ void Simulation::contact_forces() {
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(&nx_[3 * a]), n);
       if (depth <= 0.0) continue;
-      in_contact_[a] = 1;
       const double k = kappa * nm_[a] / (dt * dt);
       const Eigen::Vector3d f = k * depth * n;
       nf_[3 * a] += f[0];
@@ -522,6 +530,39 @@ void Simulation::contact_forces() {
   }
 }
 
+double Simulation::gershgorin_omega2() {
+  // Gershgorin's bound on the lumped-mass stiffness, omega^2 <= max_a R_a / m_a with
+  // R_a = sum_p V_p M_p |grad N_ap| sum_b |grad N_bp|.
+  const int* off = supports_.offsets();
+  gsum_.assign(n_points_, 0.0);
+  for (int p = 0; p < n_points_; ++p) {
+    if (failed_[p]) continue;
+    double sum = 0.0;
+    for (int e = off[p]; e < off[p + 1]; ++e) {
+      const double* g = &dN_[3 * e];
+      sum += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    }
+    gsum_[p] = sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
+  }
+  double omega2 = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : omega2)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    if (nm_[a] <= mass_floor_ || fixed_[a] == 7) continue;
+    double row = 0.0;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int e = t_entries_[j];
+      const int p = entry_point_[e];
+      if (failed_[p]) continue;
+      const double* g = &dN_[3 * e];
+      row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];
+    }
+    omega2 = std::max(omega2, row / nm_[a]);
+  }
+  return omega2;
+}
+
 void Simulation::estimate_time_step() {
   // dt = cfl * min_p h_p lambda_min,p / c_p: the nodal spacing around each point, shrunk by its
   // smallest principal stretch, over the P-wave speed at its current density.
@@ -535,41 +576,22 @@ void Simulation::estimate_time_step() {
     const double rho = pm_[p] / pV_[p];
     const double c = std::sqrt(m.p_wave_modulus() / rho);
     // Supports cut by a crack steepen the gradients: the spacing that matters shrinks with them.
-    const double steepening = grad2_[p] > grad2_0_[p] ? std::sqrt(grad2_0_[p] / grad2_[p]) : 1.0;
-    dt = std::min(dt, ph_[p] * std::min(stretch_[p], steepening) / c);
+    dt = std::min(dt, ph_[p] * stretch_[p] / c);
   }
-  // A node that a crack has left with little mass but stiff neighbours can be far stiffer than the
-  // spacing suggests. Gershgorin's bound on the lumped-mass stiffness, omega^2 <= max_a R_a / m_a with
-  // R_a = sum_p V_p M_p |grad N_ap| sum_b |grad N_bp|, caps the step at 2 / omega there.
-  if (n_failed_ > 0) {
-    const int* off = supports_.offsets();
-    gsum_.assign(n_points_, 0.0);
-    for (int p = 0; p < n_points_; ++p) {
-      if (failed_[p]) continue;
-      double sum = 0.0;
-      for (int e = off[p]; e < off[p + 1]; ++e) {
-        const double* g = &dN_[3 * e];
-        sum += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-      }
-      gsum_[p] = sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
-    }
-    double omega2 = 0.0;
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : omega2)
-#endif
-    for (int a = 0; a < n_nodes_; ++a) {
-      if (nm_[a] <= mass_floor_ || fixed_[a] == 7) continue;
-      double row = 0.0;
-      for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-        const int e = t_entries_[j];
-        const int p = entry_point_[e];
-        if (failed_[p]) continue;
-        const double* g = &dN_[3 * e];
-        row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];
-      }
-      omega2 = std::max(omega2, row / nm_[a]);
-    }
-    if (omega2 > 0.0) dt = std::min(dt, 2.0 / std::sqrt(omega2) / settings_.cfl * gershgorin_safety);
+  // A node that a crack has left with little mass but stiff neighbours (cut supports steepen the
+  // gradients) can be far stiffer than the spacing suggests. Gershgorin's bound on the lumped-mass
+  // stiffness sees both the mass and the gradients, but in absolute terms it is loose (at t = 0 in the
+  // drop-weight scene 2/omega_G is 0.59 of the spacing estimate, which itself is stable up to
+  // cfl 1.0, README verification): applied as is, with the old per-point steepening factor, it cut
+  // the step of the whole drop-weight run fourfold at the first failure. So it is used as a ratio:
+  // the critical step of the intact state is at least measured_cfl_limit x its spacing estimate, the
+  // stiffest mode grows by at most sqrt(omega2 / omega2_0), and the step stays below
+  // crack_step_margin of that.
+  if (n_failed_ > 0 && gershgorin_omega2_0_ > 0.0) {
+    const double omega2 = gershgorin_omega2();
+    if (omega2 > gershgorin_omega2_0_)
+      dt = std::min(dt, crack_step_margin * measured_cfl_limit / settings_.cfl * gershgorin_dt_0_ *
+                            std::sqrt(gershgorin_omega2_0_ / omega2));
   }
   if (!std::isfinite(dt)) {
     // Everything has failed: keep the last step.
@@ -860,6 +882,7 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
 #undef OTM_LOAD
   if (!(v = find("failed", P))) return false;
   from_doubles(*v, failed_);
+
   const std::vector<double>* rx = find("rigid_x", 3 * R);
   const std::vector<double>* rv = rx ? find("rigid_v", 3 * R) : nullptr;
   const std::vector<double>* ri = rv ? find("rigid_impulse", 3 * R) : nullptr;

@@ -22,11 +22,13 @@ materials:
       model: eigenerosion
       energy: 141.0
       epsilon: null            # epsilon_over_h * h
-      # A band about the notch plane, below the top 20 mm: at coarse resolution the rigid tup's line
-      # contact spalls the top face (eigen-erosion's tensile strength scales like sqrt(E G_c / (C eps)),
-      # 8.5 MPa at h = 12 mm against 21 MPa at the paper's 2 mm), so that zone is kept intact. Raise
-      # max z to 0.11 at fine resolution to let the crack run through (README "Drop-weight scene").
-      region: {min: [-0.03, -0.06, -0.01], max: [0.03, 0.06, 0.08]}
+      # Fracture is evaluated in a band of +-15 mm (1.5 h) about the notch plane, up to one nodal
+      # spacing below the loaded face. The top h under the rigid tup is its contact zone, which a coarse
+      # discretisation does not resolve: allowed to erode there (max z 0.11), the points under the tup
+      # fail within 50 us of impact and the damage cascades 30 mm down before the notch crack starts
+      # (measured at h = 10 mm, docs/fracture.md). Points above 90 mm still fail when the crack cuts
+      # them off. At the paper's 2 mm, raise max z to 0.098.
+      region: {min: [-0.015, -0.06, -0.01], max: [0.015, 0.06, 0.09]}
 bodies:
   beam:
     material: hsc

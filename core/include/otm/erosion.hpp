@@ -18,6 +18,7 @@ class EigenErosion {
   void configure(std::vector<int> candidates, std::vector<double> epsilon, std::vector<double> constant,
                  std::vector<double> critical);
   bool active() const { return !candidates_.empty(); }
+  const std::vector<int>& candidates() const { return candidates_; }
   // Decides, from the state given (all points judged on the same state, so the outcome does not
   // depend on their order), which intact candidates fail now. Appends their indices to newly_failed.
   // exempt (may be null): points that may not fail this step (in a contact zone).

@@ -22,6 +22,8 @@ struct RigidBody {
   bool is_free() const { return mass > 0.0; }
   // Penetration depth (> 0 inside the solid) of x, and the outward normal along which to push it.
   double penetration(const Eigen::Vector3d& x, Eigen::Vector3d& normal) const;
+  // Distance from x to the solid (0 inside it).
+  double clearance(const Eigen::Vector3d& x) const;
 };
 
 }  // namespace otm

@@ -121,6 +121,7 @@ class Simulation {
   bool erode();  // true when points failed
   void contact_forces();
   void estimate_time_step();
+  double gershgorin_omega2();
   void build_transpose();
   bool check_finite(Instability& error);
   void fail(const std::vector<int>& pts, bool cut_supports = true);
@@ -156,6 +157,8 @@ class Simulation {
   std::vector<Eigen::Vector3d> rigid_x_, rigid_x0_, rigid_force_, rigid_impulse_;
   double prescribed_work_ = 0.0;
   double contact_energy_ = 0.0;
+  double gershgorin_omega2_0_ = 0.0;  // Gershgorin bound of the intact initial state (erosion only)
+  double gershgorin_dt_0_ = 0.0;      // its step (spacing estimate, without cfl)
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
   // fracture
   EigenErosion erosion_;
@@ -164,7 +167,8 @@ class Simulation {
   double fracture_energy_ = 0.0;
   int n_failed_ = 0;
   long n_isolated_ = 0;  // failed because a crack cut all their supports
-  std::vector<std::uint8_t> can_isolate_, exempt_, in_contact_;
+  std::vector<std::uint8_t> can_isolate_, exempt_;
+
   std::vector<int> newly_failed_, changed_;
   // time
   Eigen::Vector3d gravity_ = Eigen::Vector3d::Zero();
