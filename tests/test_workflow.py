@@ -147,8 +147,8 @@ def test_checked_in_studies_are_valid():
 # Run table and overrides
 # ---------------------------------------------------------------------------------------------
 
-def test_default_paramspace_has_the_six_combinations():
-    # 2 spacings x 3 drop-weight speeds, full factorial, each pattern naming its parameters.
+def test_default_paramspace_has_the_nine_combinations():
+    # 3 spacings x 3 drop-weight speeds, full factorial, each pattern naming its parameters.
     study = studylib.load_study(ROOT / "experiments" / "studies" / "default.yaml")
     space = studylib.param_space(study)
     table = space.dataframe
@@ -157,7 +157,7 @@ def test_default_paramspace_has_the_six_combinations():
     h_values = study["sweep"]["bodies.beam.mesh.h"]
     assert combos == {(h, v) for h in h_values for v in (0.881, 1.76, 2.64)}
     patterns = list(space.instance_patterns)
-    assert len(set(patterns)) == 6
+    assert len(set(patterns)) == 9
     assert f"h~{h_values[0]}/impact_speed~0.881" in patterns
     assert space.wildcard_pattern == "h~{h}/impact_speed~{impact_speed}"
 
@@ -169,7 +169,7 @@ def test_overrides_from_wildcards_apply_the_derived_template():
     space = studylib.param_space(study)
     params = space.instance({"h": "0.009", "impact_speed": "1.76"})
     overrides = studylib.run_overrides(study, params)
-    assert overrides == ["bodies.beam.mesh.h_far=0.02", "end_time=0.0003", "bodies.beam.mesh.h=0.009",
+    assert overrides == ["bodies.beam.mesh.h_far=0.02", "end_time=0.001", "bodies.beam.mesh.h=0.009",
                          "rigid.hammer.velocity=[0, 0, -1.76]"]
     assert studylib.cli_set_args(study, params).count("--set ") == 4
 
@@ -278,13 +278,13 @@ def test_overlay_groups_fix_the_other_parameters():
 # ---------------------------------------------------------------------------------------------
 
 @pytest.mark.skipif(not DROP_WEIGHT_SCENE.exists(), reason="experiments/scenes/drop_weight_hsc.yaml not written yet")
-def test_dry_run_of_the_default_study_lists_six_simulations(tmp_path):
-    # `snakemake -n` with no --configfile picks the default study: 6 simulate jobs, 1 summarise.
+def test_dry_run_of_the_default_study_lists_nine_simulations(tmp_path):
+    # `snakemake -n` with no --configfile picks the default study: 9 simulate jobs, 1 summarise.
     work = _workflow_copy(tmp_path)
     proc = _snakemake(work, "-n", "--quiet", "rules")
     assert proc.returncode == 0, proc.stdout + proc.stderr
     out = proc.stdout + proc.stderr
-    assert _job_count(out, "simulate") == 6
+    assert _job_count(out, "simulate") == 9
     assert _job_count(out, "summarise") == 1
     assert _job_count(out, "export_vtk") == 0  # not part of the default target
     assert not (work / "results").exists()  # a dry run writes no results
