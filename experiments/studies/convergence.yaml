@@ -50,15 +50,13 @@ cases:
   # The drop-weight scene at 2.64 m/s: no analytic answer, so the reference is the Richardson
   # extrapolation from the three finest levels (the finest run where they do not converge
   # monotonically; summary.csv's reference_kind says which). h near the notch plane is refined,
-  # h_far stays at the paper's 16 mm. The fracture region reaches z = 95 mm (the scene's 80 mm
-  # would stop the crack before 90 mm, the end of the crack-speed window); the top 5 mm under
-  # the tup stay intact. ~8 min on one thread for the four levels.
+  # h_far stays at the paper's 16 mm. The scene's fracture band reaches z = 90 mm, the end of the
+  # crack-speed window (above it the unresolved tup contact zone, docs/fracture.md).
   drop_weight:
     scene: experiments/scenes/drop_weight_hsc.yaml
     set:
       rigid.hammer.velocity: [0.0, 0.0, -2.64]
       bodies.beam.mesh.h_far: 0.016
-      materials.hsc.fracture.region.max: [0.03, 0.06, 0.095]
       output.snapshots: 0
       output.fields: []
     sweep:
