@@ -186,6 +186,27 @@ PYBIND11_MODULE(_core, m) {
              if (!s.fail_points(points, e)) raise_instability(e);
            })
       .def("add_tracer", &Simulation::add_tracer)
+      .def("set_bodies",
+           [](Simulation& s, CArray<int> node_body, CArray<int> point_body, double contact_distance) {
+             const int* nb = checked(node_body, s.n_nodes(), 1, "node_body");
+             const int* pb = checked(point_body, s.n_points(), 1, "point_body");
+             for (py::ssize_t i = 0; i < node_body.size(); ++i)
+               if (nb[i] < 0) throw py::value_error("node_body: expected body indices >= 0");
+             for (py::ssize_t i = 0; i < point_body.size(); ++i)
+               if (pb[i] < 0) throw py::value_error("point_body: expected body indices >= 0");
+             if (!(contact_distance > 0.0)) throw py::value_error("contact_distance: expected a value > 0");
+             s.set_bodies(nb, pb, contact_distance);
+           },
+           py::arg("node_body"), py::arg("point_body"), py::arg("contact_distance"))
+      .def_property_readonly("n_bodies", &Simulation::n_bodies)
+      .def("body_pairs", &Simulation::body_pairs)
+      .def("take_pair_impulses",
+           [](Simulation& s) {
+             std::vector<double> v = s.take_pair_impulses();
+             py::array_t<double> out({static_cast<py::ssize_t>(v.size() / 3), py::ssize_t(3)});
+             std::copy(v.begin(), v.end(), out.mutable_data());
+             return out;
+           })
       .def("initialise",
            [](Simulation& s) {
              otm::Instability e;
@@ -326,6 +347,12 @@ PYBIND11_MODULE(_core, m) {
         auto& s = o.cast<Simulation&>();
         return view(o, s.node_v(), {s.n_nodes(), 3});
       })
+      .def("node_momentum",
+           [](const Simulation& s) {
+             py::array_t<double> out({static_cast<py::ssize_t>(s.n_nodes()), py::ssize_t(3)});
+             std::copy(s.node_momentum(), s.node_momentum() + 3 * s.n_nodes(), out.mutable_data());
+             return out;
+           })
       .def_property_readonly("node_mass", [](py::object o) {
         auto& s = o.cast<Simulation&>();
         return view(o, s.node_mass(), {s.n_nodes()});

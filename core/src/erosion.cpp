@@ -6,8 +6,12 @@
 namespace otm {
 
 void EigenErosion::configure(std::vector<int> candidates, std::vector<double> epsilon,
-                             std::vector<double> constant, std::vector<double> critical) {
+                             std::vector<double> constant, std::vector<double> critical, std::vector<int> body) {
   candidates_ = std::move(candidates);
+  // One body (the usual case): no per-neighbour test.
+  body_.clear();
+  for (int b : body)
+    if (b != body.front()) { body_ = std::move(body); break; }
   epsilon_ = std::move(epsilon);
   constant_ = std::move(constant);
   critical_ = std::move(critical);
@@ -47,7 +51,9 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     if (failed[p] || (exempt && exempt[p])) continue;
     double mass = 0.0, weighted = 0.0;
     const double eps = epsilon_[i];
+    const bool by_body = !body_.empty();
     grid_.for_each_within(&xc_[3 * i], eps, [&](int j, double) {
+      if (by_body && body_[j] != body_[i]) return;
       const int q = candidates_[j];
       mass += point_mass[q];
       if (!failed[q]) weighted += point_mass[q] * tensile_energy[q];

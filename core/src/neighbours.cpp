@@ -257,6 +257,20 @@ void SupportLists::add_sphere_blockers(const double* centres_X0, const double* r
   if (!dirty_ && reference_set_) prune_spheres(first);
 }
 
+void SupportLists::set_groups(std::vector<int> node_group, std::vector<int> point_group) {
+  if (!node_group.empty() && static_cast<int>(node_group.size()) != n_nodes_)
+    throw_invalid("SupportLists::set_groups: " + std::to_string(node_group.size()) + " node groups for " +
+                  std::to_string(n_nodes_) + " nodes");
+  if (!point_group.empty() && static_cast<int>(point_group.size()) != n_points_)
+    throw_invalid("SupportLists::set_groups: " + std::to_string(point_group.size()) + " point groups for " +
+                  std::to_string(n_points_) + " points");
+  if (node_group.empty() != point_group.empty())
+    throw_invalid("SupportLists::set_groups: give groups for both nodes and points, or for neither");
+  node_group_ = std::move(node_group);
+  point_group_ = std::move(point_group);
+  dirty_ = true;
+}
+
 bool SupportLists::blocked_by_rects(const double* node_X0, const double* point_X0,
                                     const int* rect_ids, int n_rects) const {
   for (int k = 0; k < n_rects; ++k) {
@@ -409,6 +423,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
   thread_counts_.resize(T);
   const bool have_rects = !rects_.empty();
   const bool have_spheres = !sphere_radius_.empty();
+  const bool have_groups = !node_group_.empty();
   int used_threads = 1;
 
 #ifdef OTM_HAVE_OPENMP
@@ -434,8 +449,16 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
     for (int p = begin; p < end; ++p) {
       cand.clear();
       const double reach = radius[p] + skin;
-      node_grid_.for_each_within(point_x + 3 * static_cast<size_t>(p), reach,
-                                 [&](int j, double) { cand.push_back(j); });
+      if (have_groups) {
+        // Another body's nodes never support this point, however close they come (contact).
+        const int g = point_group_[p];
+        node_grid_.for_each_within(point_x + 3 * static_cast<size_t>(p), reach, [&](int j, double) {
+          if (node_group_[j] == g) cand.push_back(j);
+        });
+      } else {
+        node_grid_.for_each_within(point_x + 3 * static_cast<size_t>(p), reach,
+                                   [&](int j, double) { cand.push_back(j); });
+      }
       if ((have_rects || have_spheres) && !cand.empty()) {
         const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
         double lmax2 = 0.0;

@@ -109,7 +109,27 @@ int Simulation::add_tracer(const Eigen::Vector3d& x) {
     if (d2 < best_d2) { best_d2 = d2; best = p; }
   }
   ph_.push_back(ph_[best]);
+  tracer_nearest_.push_back(best);  // and the body of that point
   return static_cast<int>(ph_.size()) - n_points_ - 1;
+}
+
+void Simulation::set_bodies(const int* node_body, const int* point_body, double contact_distance) {
+  nbody_.assign(node_body, node_body + n_nodes_);
+  pbody_.assign(point_body, point_body + n_points_);
+  n_bodies_ = 1;
+  for (int b : nbody_) n_bodies_ = std::max(n_bodies_, b + 1);
+  for (int b : pbody_) n_bodies_ = std::max(n_bodies_, b + 1);
+  contact_distance_ = contact_distance;
+  const int n_pairs = n_bodies_ * (n_bodies_ - 1) / 2;
+  pair_force_.assign(n_pairs, Eigen::Vector3d::Zero());
+  pair_impulse_.assign(n_pairs, Eigen::Vector3d::Zero());
+}
+
+std::vector<std::pair<int, int>> Simulation::body_pairs() const {
+  std::vector<std::pair<int, int>> out;
+  for (int i = 0; i < n_bodies_; ++i)
+    for (int j = i + 1; j < n_bodies_; ++j) out.emplace_back(i, j);
+  return out;
 }
 
 bool Simulation::initialise(Instability& error) {
@@ -144,10 +164,16 @@ bool Simulation::initialise(Instability& error) {
   skin_ = settings_.skin_fraction * h_min;
   supports_.set_reference(nX0_.data(), n_nodes_, pX0_.data(), n_all_);
   supports_.set_blockers(blockers_);
+  if (n_bodies_ > 1) {
+    pbody_.resize(n_points_);
+    for (int t : tracer_nearest_) pbody_.push_back(pbody_[t]);
+    supports_.set_groups(nbody_, pbody_);
+  }
 
   // Eigen-erosion candidates: fracture materials, inside the region when one is given.
   std::vector<int> cand;
   std::vector<double> eps, cst, gc;
+  std::vector<int> cand_body;
   for (int p = 0; p < n_points_; ++p) {
     const Material& m = materials_[pmat_[p]];
     if (!m.fracture) continue;
@@ -156,6 +182,7 @@ bool Simulation::initialise(Instability& error) {
       if ((X.array() < region_lo_.array()).any() || (X.array() > region_hi_.array()).any()) continue;
     }
     cand.push_back(p);
+    if (n_bodies_ > 1) cand_body.push_back(pbody_[p]);
     eps.push_back(m.epsilon);
     cst.push_back(m.erosion_constant);
     gc.push_back(m.fracture_energy);
@@ -163,7 +190,7 @@ bool Simulation::initialise(Instability& error) {
   // Any point of a fracture material may be cut off by a crack, inside the region or not.
   can_isolate_.assign(n_all_, 0);
   for (int p = 0; p < n_points_; ++p) can_isolate_[p] = materials_[pmat_[p]].fracture ? 1 : 0;
-  erosion_.configure(std::move(cand), std::move(eps), std::move(cst), std::move(gc));
+  erosion_.configure(std::move(cand), std::move(eps), std::move(cst), std::move(gc), std::move(cand_body));
 
   {
     PhaseTimer t{timers_, phase_search};
@@ -483,7 +510,7 @@ bool Simulation::erode() {
 }
 
 void Simulation::contact_forces() {
-  if (rigid_.empty()) return;
+  if (rigid_.empty() && n_bodies_ < 2) return;
   PhaseTimer t{timers_, phase_contact};
   // Penalty kappa m_a / dt0^2 (dt0 the first step): the contact spring has omega dt = sqrt(kappa) dt/dt0
   // whatever the mesh and material, so the user tunes nothing and the step stays stable.
@@ -520,6 +547,81 @@ void Simulation::contact_forces() {
     rigid_force_[r] = -Eigen::Vector3d(fx, fy, fz);
     contact_energy_ += energy;
   }
+  if (n_bodies_ > 1) body_contact_forces();
+}
+
+void Simulation::body_contact_forces() {
+  // Node-to-node repulsion between bodies (docs/contact.md): nodes a, b of different bodies closer
+  // than d_c = contact_distance * max(h_a, h_b) push each other apart along x_a - x_b with the
+  // force k_ab (d_c - d), potential k_ab (d_c - d)^2 / 2. k_ab = kappa m_ab / dt0^2 with the reduced
+  // mass m_ab = m_a m_b / (m_a + m_b): the pair alone oscillates at omega dt0 = sqrt(kappa), as a
+  // node on a rigid body does. Each pair's forces are equal and opposite: momentum is exact.
+  const double kappa = settings_.contact_penalty;
+  const double inv_dt2 = 1.0 / (contact_dt_ * contact_dt_);
+  for (auto& f : pair_force_) f.setZero();
+  // Only nodes inside another body's bounding box (grown by the largest contact distance) can touch
+  // it: the search covers the contact zone, not the bodies.
+  double h_max = 0.0;
+  std::vector<Eigen::Vector3d> lo(n_bodies_, Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()));
+  std::vector<Eigen::Vector3d> hi(n_bodies_, Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity()));
+  for (int a = 0; a < n_nodes_; ++a) {
+    if (nm_[a] <= mass_floor_) continue;
+    const auto x = vec3(&nx_[3 * a]);
+    lo[nbody_[a]] = lo[nbody_[a]].cwiseMin(x);
+    hi[nbody_[a]] = hi[nbody_[a]].cwiseMax(x);
+    h_max = std::max(h_max, nh_[a]);
+  }
+  const double reach = contact_distance_ * h_max;
+  contact_candidates_.clear();
+  contact_x_.clear();
+  for (int a = 0; a < n_nodes_; ++a) {
+    if (nm_[a] <= mass_floor_) continue;
+    const auto x = vec3(&nx_[3 * a]);
+    for (int b = 0; b < n_bodies_; ++b) {
+      if (b == nbody_[a]) continue;
+      if (((x.array() >= lo[b].array() - reach) && (x.array() <= hi[b].array() + reach)).all()) {
+        contact_candidates_.push_back(a);
+        contact_x_.insert(contact_x_.end(), x.data(), x.data() + 3);
+        break;
+      }
+    }
+  }
+  const int n = static_cast<int>(contact_candidates_.size());
+  if (n < 2 || !(reach > 0.0)) return;
+  contact_grid_.build(contact_x_.data(), n, reach);
+  double energy = 0.0;
+  // Serial and in candidate order: the sums come out the same whatever the thread count.
+  for (int i = 0; i < n; ++i) {
+    const int a = contact_candidates_[i];
+    const int body_a = nbody_[a];
+    contact_grid_.for_each_within(&contact_x_[3 * i], reach, [&](int j, double d2) {
+      const int b = contact_candidates_[j];
+      const int body_b = nbody_[b];
+      if (body_b <= body_a) return;  // each pair once, from the lower body
+      const double dc = contact_distance_ * std::max(nh_[a], nh_[b]);
+      if (d2 >= dc * dc || d2 <= 0.0) return;  // coincident nodes: no direction to push along
+      const double d = std::sqrt(d2);
+      const double k = kappa * nm_[a] * nm_[b] / (nm_[a] + nm_[b]) * inv_dt2;
+      const Eigen::Vector3d f = (k * (dc - d) / d) * (vec3(&nx_[3 * a]) - vec3(&nx_[3 * b]));  // on a
+      for (int c = 0; c < 3; ++c) {
+        nf_[3 * a + c] += f[c];
+        nf_[3 * b + c] -= f[c];
+      }
+      pair_force_[pair_index(body_a, body_b)] -= f;  // on body_b by body_a
+      energy += 0.5 * k * (dc - d) * (dc - d);
+      in_contact_[a] = in_contact_[b] = 1;
+    });
+  }
+  contact_energy_ += energy;
+}
+
+std::vector<double> Simulation::take_pair_impulses() {
+  std::vector<double> out(3 * pair_impulse_.size());
+  for (std::size_t k = 0; k < pair_impulse_.size(); ++k) {
+    for (int d = 0; d < 3; ++d) out[3 * k + d] = pair_impulse_[k][d];
+    pair_impulse_[k].setZero();
+  }
+  return out;
 }
 
 void Simulation::estimate_time_step() {
@@ -619,6 +721,8 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         }
         rigid_x_[r] += dt * rigid_[r].velocity;
       }
+      // Pair contact: the same dtbar multiplies the nodal forces the pair force sums.
+      for (std::size_t k = 0; k < pair_force_.size(); ++k) pair_impulse_[k] += dtbar * pair_force_[k];
       // Nodes: momentum kick and drift.
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static)
@@ -821,6 +925,11 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("rigid_x", rx);
   s.emplace_back("rigid_v", rv);
   s.emplace_back("rigid_impulse", ri);
+  if (!pair_impulse_.empty()) {
+    std::vector<double> pi;
+    for (const auto& v : pair_impulse_) pi.insert(pi.end(), v.data(), v.data() + 3);
+    s.emplace_back("pair_impulse", pi);
+  }
   s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
                                                 double(newton_sum_), double(newton_count_)});
@@ -870,6 +979,11 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
       rigid_[r].velocity[d] = (*rv)[3 * r + d];
       rigid_impulse_[r][d] = (*ri)[3 * r + d];
     }
+  if (!pair_impulse_.empty()) {
+    if (!(v = find("pair_impulse", 3 * pair_impulse_.size()))) return false;
+    for (std::size_t k = 0; k < pair_impulse_.size(); ++k)
+      for (int d = 0; d < 3; ++d) pair_impulse_[k][d] = (*v)[3 * k + d];
+  }
   if (!(v = find("scalars", 13))) return false;
   const std::vector<double>& c = *v;
   prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);

@@ -198,6 +198,43 @@ TEST(SupportLists, MatchesBruteForceAndSkinLogic) {
   EXPECT_EQ(sl.rebuilds(), 4);
 }
 
+TEST(SupportLists, GroupsKeepBodiesApartThroughTheSkinLogic) {
+  // Two interleaved bodies (group = index parity): each list must be exactly the brute-force list
+  // restricted to the point's own group, after the first build, after a no-rebuild move (kept lists
+  // still cover every same-group node within radius) and after a rebuild.
+  std::mt19937 rng(5);
+  const int nn = 3000, np = 1200;
+  Scene sc = make_scene(rng, nn, np);
+  const double skin = 0.02;
+  std::vector<int> ng(nn), pg(np);
+  for (int i = 0; i < nn; ++i) ng[i] = i % 2;
+  for (int p = 0; p < np; ++p) pg[p] = (p / 3) % 2;
+  otm::SupportLists sl;
+  sl.set_reference(sc.X0_nodes.data(), nn, sc.X0_points.data(), np);
+  sl.set_groups(ng, pg);
+  std::vector<double> xn = sc.X0_nodes, xp = sc.X0_points;
+  auto own = [&](std::vector<int> all, int p) {
+    all.erase(std::remove_if(all.begin(), all.end(), [&](int j) { return ng[j] != pg[p]; }), all.end());
+    return all;
+  };
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  for (int p = 0; p < np; ++p)
+    ASSERT_EQ(list_of(sl, p), own(brute_list(sc, xn, xp, p, sc.radius[p] + skin), p)) << "point " << p;
+  for (double& v : xn) v += 0.4 * skin / std::sqrt(3.0);
+  EXPECT_FALSE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  for (int p = 0; p < np; ++p) {
+    const std::vector<int> have = list_of(sl, p);
+    for (int j : own(brute_list(sc, xn, xp, p, sc.radius[p]), p))
+      ASSERT_TRUE(std::binary_search(have.begin(), have.end(), j)) << "point " << p << " node " << j;
+    for (int j : have) ASSERT_EQ(ng[j], pg[p]) << "point " << p << " node " << j;
+  }
+  for (double& v : xn) v += 0.8 * skin / std::sqrt(3.0);
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  for (int p = 0; p < np; ++p)
+    ASSERT_EQ(list_of(sl, p), own(brute_list(sc, xn, xp, p, sc.radius[p] + skin), p)) << "point " << p;
+  EXPECT_THROW(sl.set_groups(std::vector<int>(nn - 1, 0), pg), std::invalid_argument);
+}
+
 TEST(SupportLists, RectBlockersUseReferencePositions) {
   std::mt19937 rng(3);
   const int nn = 4000, np = 1500;

@@ -27,6 +27,7 @@ from .errors import ResultFileError
 _LABEL_COORDINATES = {
     "rigid": "rigid body name",
     "gauge": "strain gauge name",
+    "body_pair": "pair of deformable bodies, first/second (body_contact_force is on the second by the first)",
     "xyz": "vector component",
     "xyz2": "second tensor index",
     "point": "material point index",

@@ -1,8 +1,8 @@
 """From a validated Scene to a finished result Dataset: discretise, build the kernel, step, sample.
 
-Only what the scene declares is built: no rigid bodies means no contact search, no `fracture` key
-means no erosion work, no gravity means no body force, and only the snapshot fields asked for are
-stored.
+Only what the scene declares is built: no rigid bodies means no rigid contact search, one deformable
+body means no body-to-body contact search, no `fracture` key means no erosion work, no gravity means
+no body force, and only the snapshot fields asked for are stored.
 """
 from __future__ import annotations
 
@@ -47,13 +47,19 @@ class Model:
     sim: object
     scene: Scene
     disc: object
-    body_name: str
+    body_name: str  # the first body
     rigid_names: list[str]
     gauge_names: list[str]
     gauge_directions: np.ndarray
     midspan_tracer: int | None
     crack_band: tuple[float, float] | None
     info: dict = field(default_factory=dict)
+    body_names: list[str] = field(default_factory=list)
+    #: first node and first point of each body in the concatenated arrays, and the totals after the last
+    node_offsets: list[int] = field(default_factory=list)
+    point_offsets: list[int] = field(default_factory=list)
+    #: (first, second) body names of each contact pair, in the kernel's order (body_pairs())
+    pairs: list[tuple[str, str]] = field(default_factory=list)
 
 
 def _core():
@@ -63,42 +69,108 @@ def _core():
     return core
 
 
+def _kernel_material(core, scene: Scene, body):
+    """The kernel material of one body: its scene material, epsilon resolved with the body's h."""
+    mat = scene.materials[body.material]
+    frac = mat.fracture
+    kwargs = {}
+    if frac is not None:
+        kwargs = dict(fracture=True, fracture_energy=frac.energy, epsilon=frac.epsilon_for(body.mesh.h),
+                      erosion_constant=frac.constant)
+    return core.Material(mat.density, mat.youngs_modulus, mat.poisson_ratio, **kwargs)
+
+
+def _concatenate(discs: list) -> tuple[object, list[int], list[int]]:
+    """One Discretisation of all bodies (cells renumbered) and the node and point offsets of each."""
+    from .discretise.base import Discretisation
+    if len(discs) == 1:
+        d = discs[0]
+        return d, [0, d.n_nodes], [0, d.n_points]
+    node_off = np.concatenate([[0], np.cumsum([d.n_nodes for d in discs])]).astype(int).tolist()
+    point_off = np.concatenate([[0], np.cumsum([d.n_points for d in discs])]).astype(int).tolist()
+    info = dict(discs[0].info)
+    qualities = [d.info["quality_min"] for d in discs if "quality_min" in d.info]
+    if qualities:
+        info["quality_min"] = min(qualities)  # the worst element of any body
+    joined = Discretisation(
+        node_x=np.concatenate([d.node_x for d in discs]), node_h=np.concatenate([d.node_h for d in discs]),
+        point_x=np.concatenate([d.point_x for d in discs]),
+        point_volume=np.concatenate([d.point_volume for d in discs]),
+        point_h=np.concatenate([d.point_h for d in discs]),
+        cells=np.concatenate([d.cells + off for d, off in zip(discs, node_off)]),
+        blockers=np.concatenate([d.blockers for d in discs]), info=info)
+    return joined, node_off, point_off
+
+
+def _check_body_gaps(scene: Scene, names: list[str], discs: list) -> None:
+    """Deformable bodies closer than the contact distance at t = 0 would start pre-stressed by the
+    penalty springs: an error naming both, before any computation."""
+    from scipy.spatial import cKDTree
+    factor = scene.contact.distance
+    for i in range(len(discs)):
+        for j in range(i + 1, len(discs)):
+            a, b = discs[i], discs[j]
+            reach = factor * max(a.node_h.max(), b.node_h.max())
+            tree = cKDTree(b.node_x)
+            dist, idx = tree.query(a.node_x, distance_upper_bound=reach)
+            near = np.isfinite(dist)
+            if not near.any():
+                continue
+            dc = factor * np.maximum(a.node_h[near], b.node_h[idx[near]])
+            # 1e-9 relative: bodies placed exactly one contact distance apart touch, they do not press
+            short = dist[near] < dc * (1.0 - 1e-9)
+            if short.any():
+                k = np.argmax(dc[short] - dist[near][short])
+                raise SceneError(
+                    f"bodies: {names[i]!r} and {names[j]!r} have nodes {dist[near][short][k]:.4g} m apart at t = 0, "
+                    f"closer than the contact distance contact.distance * max(h_a, h_b) = {dc[short][k]:.4g} m; "
+                    f"expected the bodies at least that far apart (the penalty springs would start compressed; "
+                    f"docs/contact.md)", key="bodies")
+
+
 def build_model(scene: Scene) -> Model:
     """Discretise the scene and set up the kernel (no time step taken)."""
     core = _core()
-    if len(scene.bodies) != 1:
-        raise SceneError(f"bodies: {len(scene.bodies)} deformable bodies given; this version simulates "
-                         f"exactly one deformable body (contact between deformable bodies is not built yet)",
-                         key="bodies")
-    body_name, body = next(iter(scene.bodies.items()))
+    names = list(scene.bodies)
+    bodies = [scene.bodies[n] for n in names]
+    body_name, body = names[0], bodies[0]
     # Nodes and points along a Hilbert curve: neighbours in space are neighbours in memory, which
-    # roughly halves the gather and scatter time on gmsh meshes (docs/performance.md).
-    disc = order_discretisation(discretise(body))
-    material_names = list(scene.materials)
-    materials = []
-    for name in material_names:
-        mat = scene.materials[name]
-        frac = mat.fracture
-        kwargs = {}
-        if frac is not None:
-            eps = frac.epsilon if frac.epsilon is not None else frac.epsilon_over_h * body.mesh.h
-            kwargs = dict(fracture=True, fracture_energy=frac.energy, epsilon=eps, erosion_constant=frac.constant)
-        materials.append(core.Material(mat.density, mat.youngs_modulus, mat.poisson_ratio, **kwargs))
-    point_material = np.full(disc.n_points, material_names.index(body.material), dtype=np.int32)
+    # roughly halves the gather and scatter time on gmsh meshes (docs/performance.md). Each body is
+    # ordered on its own and the bodies follow one another (scene order).
+    discs = [order_discretisation(discretise(b)) for b in bodies]
+    if len(discs) > 1:
+        _check_body_gaps(scene, names, discs)
+    disc, node_off, point_off = _concatenate(discs)
+    # One kernel material per body (epsilon_over_h resolves with that body's h).
+    materials = [_kernel_material(core, scene, b) for b in bodies]
+    point_body = np.repeat(np.arange(len(bodies), dtype=np.int32), np.diff(point_off))
+    node_body = np.repeat(np.arange(len(bodies), dtype=np.int32), np.diff(node_off))
 
     sim = core.Simulation(disc.node_x, disc.node_h, disc.point_x, disc.point_volume, disc.point_h,
-                          point_material, materials, scene.lme.gamma, scene.lme.support_tolerance, scene.cfl,
+                          point_body, materials, scene.lme.gamma, scene.lme.support_tolerance, scene.cfl,
                           scene.contact.penalty, ENERGY_TOLERANCE, SKIN_FRACTION)
-    sim.set_node_velocity(np.tile(np.asarray(body.velocity, dtype=float), (disc.n_nodes, 1)))
-    if body.fixed:
-        sim.set_fixed(fixed_flags(disc.node_x, body.fixed, key=f"bodies.{body_name}.fixed"))
+    sim.set_node_velocity(np.concatenate([np.tile(np.asarray(b.velocity, dtype=float), (d.n_nodes, 1))
+                                          for b, d in zip(bodies, discs)]))
+    if any(b.fixed for b in bodies):
+        sim.set_fixed(np.concatenate([fixed_flags(d.node_x, b.fixed, key=f"bodies.{n}.fixed") if b.fixed
+                                      else np.zeros(d.n_nodes, np.uint8) for n, b, d in zip(names, bodies, discs)]))
+    if len(bodies) > 1:
+        sim.set_bodies(node_body, point_body, scene.contact.distance)
     if scene.gravity:
         sim.set_gravity(np.array([0.0, 0.0, -GRAVITY_ACCELERATION]))
     if len(disc.blockers):
         sim.set_blockers(disc.blockers)
-    frac = scene.materials[body.material].fracture
-    if frac is not None and frac.region is not None:
-        sim.set_fracture_region(np.asarray(frac.region.min, float), np.asarray(frac.region.max, float))
+    # The kernel evaluates erosion in one box: the fracturing bodies must agree on it.
+    regions = {n: scene.materials[b.material].fracture.region for n, b in zip(names, bodies)
+               if scene.materials[b.material].fracture is not None}
+    distinct = {None if r is None else (tuple(r.min), tuple(r.max)) for r in regions.values()}
+    if len(distinct) > 1:
+        raise SceneError(f"materials: the fracturing bodies {sorted(regions)} have different fracture regions "
+                         f"{sorted(distinct, key=str)}; expected one region (or none) for all of them "
+                         f"(the kernel evaluates erosion in one box)", key="materials")
+    region = next(iter(distinct)) if distinct else None
+    if region is not None:
+        sim.set_fracture_region(np.asarray(region[0], float), np.asarray(region[1], float))
 
     rigid_names = []
     for name, rigid in scene.rigid.items():
@@ -122,14 +194,18 @@ def build_model(scene: Scene) -> Model:
         gauge_names.append(gauge.name)
     midspan = None
     crack_band = None
-    geometry = body.geometry
-    if geometry.type == "notched_beam":
+    beams = [b for b in bodies if b.geometry.type == "notched_beam"]
+    if beams:
+        beam = beams[0]
+        geometry = beam.geometry
         # Top face at mid-span, a quarter spacing inside so that it sits within the nodes' hull.
-        midspan = sim.add_tracer(np.array([0.0, 0.0, geometry.depth - 0.25 * body.mesh.h])) 
-        half = 0.5 * geometry.notch_width + CRACK_BAND_OVER_H * body.mesh.h
+        midspan = sim.add_tracer(np.array([0.0, 0.0, geometry.depth - 0.25 * beam.mesh.h]))
+        half = 0.5 * geometry.notch_width + CRACK_BAND_OVER_H * beam.mesh.h
         crack_band = (-half, half)
+    pairs = [(names[i], names[j]) for i, j in sim.body_pairs()] if len(bodies) > 1 else []
     return Model(sim, scene, disc, body_name, rigid_names, gauge_names,
-                 np.array(directions).reshape(-1, 3), midspan, crack_band, info=dict(disc.info))
+                 np.array(directions).reshape(-1, 3), midspan, crack_band, info=dict(disc.info),
+                 body_names=names, node_offsets=node_off, point_offsets=point_off, pairs=pairs)
 
 
 def _sample_times(scene: Scene) -> np.ndarray:
@@ -157,6 +233,8 @@ class _Recorder:
             "time", "contact_force", "rigid_position", "rigid_velocity", "kinetic_energy", "rigid_kinetic_energy",
             "strain_energy", "contact_energy", "fracture_energy", "external_work", "n_failed",
             "crack_tip_height", "gauge_strain", "midspan_z", "time_step")}
+        if model.pairs:
+            self.rows["body_contact_force"] = []
         self.snap_times: list[float] = []
         self.snap: dict[str, list] = {f: [] for f in model.scene.output.fields}
         self.last_time = 0.0
@@ -200,6 +278,9 @@ class _Recorder:
         r = self.rows
         r["time"].append(t)
         r["contact_force"].append(force)
+        if self.m.pairs:
+            pair = sim.take_pair_impulses()
+            r["body_contact_force"].append(pair / interval if interval > 0 else np.zeros_like(pair))
         r["rigid_position"].append(sim.rigid_position())
         r["rigid_velocity"].append(sim.rigid_velocity())
         r["kinetic_energy"].append(e["kinetic"])
@@ -261,6 +342,10 @@ class _Recorder:
             put("contact_force", ("time", "rigid", "xyz"), np.asarray(r["contact_force"]).reshape(-1, R, 3))
             put("rigid_position", ("time", "rigid", "xyz"), np.asarray(r["rigid_position"]).reshape(-1, R, 3))
             put("rigid_velocity", ("time", "rigid", "xyz"), np.asarray(r["rigid_velocity"]).reshape(-1, R, 3))
+        P = len(m.pairs)
+        if P:
+            put("body_contact_force", ("time", "body_pair", "xyz"),
+                np.asarray(r["body_contact_force"]).reshape(-1, P, 3))
         for name in ("kinetic_energy", "rigid_kinetic_energy", "strain_energy", "contact_energy",
                      "fracture_energy", "external_work", "time_step"):
             put(name, ("time",), r[name])
@@ -300,6 +385,8 @@ class _Recorder:
         coords = {"time": ("time", time, variables.attrs("time"))}
         if R:
             coords["rigid"] = ("rigid", np.array(m.rigid_names, dtype=object))
+        if P:
+            coords["body_pair"] = ("body_pair", np.array([f"{a}/{b}" for a, b in m.pairs], dtype=object))
         if m.gauge_names:
             coords["gauge"] = ("gauge", np.array(m.gauge_names, dtype=object))
         coords["xyz"] = ("xyz", np.array(["x", "y", "z"], dtype=object))

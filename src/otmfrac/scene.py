@@ -32,6 +32,7 @@ GRAVITY_ACCELERATION = 9.81          # m/s^2 along -z when `gravity: true`
 DEFAULT_GAMMA = 1.8                  # LME locality, beta = gamma / h^2
 DEFAULT_SUPPORT_TOLERANCE = 1.0e-6   # LME shape functions are cut where they fall below this
 DEFAULT_CONTACT_PENALTY = 0.3        # contact spring as a fraction of m_a / dt^2
+DEFAULT_CONTACT_DISTANCE = 1.0       # body-to-body contact distance over the coarser nodal spacing
 DEFAULT_EPSILON_OVER_H = 2.0         # eigen-erosion neighbourhood radius in units of h
 DEFAULT_EROSION_CONSTANT = 5.0       # C of Eq. (9): calibrated against the LEFM near-tip field (otmfrac.calibration)
 DEFAULT_SAMPLES = 200                # output.interval = end_time / DEFAULT_SAMPLES when omitted
@@ -88,9 +89,13 @@ class Lme(_Model):
 
 
 class Contact(_Model):
-    """Penalty contact between rigid and deformable bodies (extension, not in SPEC)."""
+    """Penalty contact between rigid and deformable bodies and between deformable bodies (extension, not in SPEC)."""
     penalty: Positive = Field(DEFAULT_CONTACT_PENALTY,
-                              description="contact spring stiffness as a fraction of m_a / dt^2 (1)")
+                              description="contact spring stiffness as a fraction of m_a / dt^2 (rigid) or "
+                                          "m_a m_b / ((m_a + m_b) dt^2) (between bodies) (1)")
+    distance: Annotated[Real, Field(gt=0, le=2)] = Field(
+        DEFAULT_CONTACT_DISTANCE, description="nodes of two deformable bodies repel within this distance "
+                                              "times the coarser of their nodal spacings, in (0, 2] (1)")
 
 
 class Region(_Model):
@@ -863,7 +868,11 @@ def reference_markdown() -> str:
             f"- `gravity: true`: {GRAVITY_ACCELERATION} m/s^2 along -z.",
             "- `contact.penalty` (extension, not in SPEC): the penalty spring between a rigid body and a node",
             "  a is penalty * m_a / dt^2, a dimensionless fraction of the stiffest spring the explicit step",
-            f"  tolerates; default {DEFAULT_CONTACT_PENALTY}.", "",
+            f"  tolerates; default {DEFAULT_CONTACT_PENALTY}.",
+            "- `contact.distance` (extension): with two or more deformable bodies, nodes a, b of different",
+            "  bodies closer than distance * max(h_a, h_b) repel with a spring penalty * m_a m_b / ((m_a + m_b) dt^2);",
+            "  the bodies must start at least that far apart (an error otherwise: place them one contact",
+            f"  distance apart to start touching). Default {DEFAULT_CONTACT_DISTANCE}; see docs/contact.md.", "",
             "## Size estimates (`otmfrac check`)", "",
             "- Boxes: exact lattice counts, (n_x+1)(n_y+1)(n_z+1) nodes and 6 n_x n_y n_z points,",
             "  n_i = max(1, round(L_i / h)).",

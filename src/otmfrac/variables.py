@@ -20,6 +20,10 @@ class Variable:
 TIME_SERIES: dict[str, Variable] = {
     "contact_force": Variable(("time", "rigid", "xyz"), "N",
         "force the deformable bodies exert on each rigid body (mean over the sampling interval ending at time)"),
+    "body_contact_force": Variable(("time", "body_pair", "xyz"), "N",
+        "force the first body of each pair (body_pair 'first/second') exerts on the second, by the penalty "
+        "contact between deformable bodies (mean over the sampling interval ending at time); scenes with "
+        "two or more deformable bodies", True),
     "rigid_position": Variable(("time", "rigid", "xyz"), "m", "position of each rigid body's reference point"),
     "rigid_velocity": Variable(("time", "rigid", "xyz"), "m s-1", "velocity of each rigid body"),
     "kinetic_energy": Variable(("time",), "J", "kinetic energy of the deformable bodies"),

@@ -14,9 +14,10 @@ namespace otm {
 class EigenErosion {
  public:
   // candidates: the points that may fail (fracture material, inside the fracture region).
-  // epsilon, constant, critical: per candidate.
+  // epsilon, constant, critical: per candidate. body (per candidate, may be empty): a neighbourhood
+  // holds only candidates of the point's own body.
   void configure(std::vector<int> candidates, std::vector<double> epsilon, std::vector<double> constant,
-                 std::vector<double> critical);
+                 std::vector<double> critical, std::vector<int> body = {});
   bool active() const { return !candidates_.empty(); }
   // Decides, from the state given (all points judged on the same state, so the outcome does not
   // depend on their order), which intact candidates fail now. Appends their indices to newly_failed.
@@ -28,6 +29,7 @@ class EigenErosion {
  private:
   std::vector<int> candidates_;
   std::vector<double> epsilon_, constant_, critical_;
+  std::vector<int> body_;
   std::vector<double> xc_;  // candidate positions, gathered
   CellGrid grid_;
   std::vector<std::uint8_t> decide_;

@@ -88,6 +88,9 @@ class SupportLists {
   // Replaces the planar blockers (reference configuration); the next update() rebuilds.
   // Throws std::invalid_argument for a degenerate (zero-area or non-finite) rectangle.
   void set_blockers(std::vector<Rect> rects);
+  // Group (body) of each node and point: a node supports only points of its own group. Empty
+  // vectors (the default) put everything in one group. The next update() rebuilds.
+  void set_groups(std::vector<int> node_group, std::vector<int> point_group);
   // Adds sphere blockers (reference centres, radii > 0) and removes the pairs they block
   // from the current lists at once (no rebuild needed). Throws on radius <= 0 or non-finite.
   void add_sphere_blockers(const double* centres_X0, const double* radii, int n);
@@ -122,6 +125,7 @@ class SupportLists {
   bool dirty_ = true;
   std::vector<double> node_X0_, point_X0_;
   std::vector<Rect> rects_;
+  std::vector<int> node_group_, point_group_;
   std::vector<double> rect_reach_;  // |half_edge1| + |half_edge2|: bounding-sphere radius
   std::vector<double> sphere_centre_, sphere_radius_;
   double sphere_radius_max_ = 0.0;

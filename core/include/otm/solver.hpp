@@ -1,8 +1,9 @@
 #pragma once
 // The OTM explicit scheme (Li, Habbal & Ortiz 2010) for elastic bodies with eigen-erosion and
-// frictionless contact with rigid bodies. One Simulation holds every deformable body of a scene as
-// one node set and one material-point set (bodies interact only through contact, and the supports of
-// different bodies are kept apart by the caller's blockers or by distance).
+// frictionless contact with rigid bodies and between deformable bodies. One Simulation holds every
+// deformable body of a scene as one node set and one material-point set, each node and point tagged
+// with its body (set_bodies): supports and erosion neighbourhoods stay within a body, and bodies
+// interact only through contact (docs/contact.md).
 #include <Eigen/Dense>
 #include <array>
 #include <cstdint>
@@ -59,6 +60,9 @@ class Simulation {
   void set_blockers(std::vector<Rect> rects) { blockers_ = std::move(rects); }
   void set_fracture_region(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
   int add_tracer(const Eigen::Vector3d& x);
+  // Body of each node and material point (0-based, default all 0). With two or more bodies, nodes of
+  // different bodies closer than contact_distance * max(h_a, h_b) repel (penalty, docs/contact.md).
+  void set_bodies(const int* node_body, const int* point_body, double contact_distance);
   bool initialise(Instability& error);
 
   // Fails the given material points now (a pre-existing crack, or a test), as eigen-erosion would.
@@ -92,6 +96,10 @@ class Simulation {
   Energies energies() const;
   double energy_residual() const;
   std::vector<double> take_impulses();  // 3 per rigid body, N s, since the last call
+  int n_bodies() const { return n_bodies_; }
+  // Body pairs (i < j) in the order pair_index gives; the impulse is the one body i exerted on body j.
+  std::vector<std::pair<int, int>> body_pairs() const;
+  std::vector<double> take_pair_impulses();  // 3 per body pair, N s, since the last call
   const std::vector<RigidBody>& rigid() const { return rigid_; }
   const std::vector<Eigen::Vector3d>& rigid_position() const { return rigid_x_; }
   std::array<double, n_phases> timers() const { return timers_; }
@@ -104,6 +112,7 @@ class Simulation {
   double* node_x() { return nx_.data(); }
   double* node_v() { return nv_.data(); }
   double* node_mass() { return nm_.data(); }
+  const double* node_momentum() const { return nl_.data(); }  // l_a, carried from step to step
   Eigen::Vector3d momentum_defect() const { return momentum_defect_; }
   double* point_x() { return px_.data(); }
   double* point_F() { return pF_.data(); }
@@ -120,6 +129,8 @@ class Simulation {
   bool update_stress(Instability& error);
   bool erode();  // true when points failed
   void contact_forces();
+  void body_contact_forces();  // between deformable bodies, into nf_ and pair_force_
+  int pair_index(int i, int j) const { return i * (2 * n_bodies_ - i - 1) / 2 + (j - i - 1); }  // i < j
   void estimate_time_step();
   void build_transpose();
   bool check_finite(Instability& error);
@@ -157,6 +168,15 @@ class Simulation {
   double prescribed_work_ = 0.0;
   double contact_energy_ = 0.0;
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
+  // deformable bodies
+  int n_bodies_ = 1;
+  std::vector<int> nbody_, pbody_;  // body of each node; of each point, then tracer (filled at initialise)
+  std::vector<int> tracer_nearest_;  // the material point each tracer takes its spacing and body from
+  double contact_distance_ = 1.0;    // pair contact distance over max(h_a, h_b)
+  std::vector<Eigen::Vector3d> pair_force_, pair_impulse_;  // on body j by body i, per pair (i < j)
+  std::vector<int> contact_candidates_;
+  std::vector<double> contact_x_;
+  CellGrid contact_grid_;
   // fracture
   EigenErosion erosion_;
   bool has_region_ = false;

@@ -1,0 +1,173 @@
+"""Contact between deformable bodies against 1D wave theory (docs/contact.md).
+
+Two nu = 0 bars along z meet end-on. With nu = 0 a bar is in uniaxial stress and strain at once, so
+the 1D solution holds exactly: each bar carries a compression wave of speed c = sqrt(E / rho) away
+from the interface, the interface force is constant, F = Z1 Z2 / (Z1 + Z2) dv with Z = rho c A the
+bar impedance and dv the closing speed, and the bars separate once the waves have come back from
+the free ends. Each test states what it compares and why its tolerance is what it is.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import otmfrac
+from otmfrac import runner
+from otmfrac.errors import SceneError
+from otmfrac.scene import scene_from_mapping
+
+core = pytest.importorskip("otmfrac._core")
+if not hasattr(core, "Simulation"):
+    pytest.skip("kernel not built", allow_module_level=True)
+
+STEEL = {"density": 7850.0, "youngs_modulus": 200e9, "poisson_ratio": 0.0}
+CONCRETE = {"density": 2400.0, "youngs_modulus": 30e9, "poisson_ratio": 0.0}
+SIDE = 0.02          # square cross-section (m)
+AREA = SIDE * SIDE
+H = 0.005            # the rigid-wall bar test's spacing (tests/test_kernel_elastic.py)
+SPEED = 5.0          # each bar's speed towards the other (m/s)
+
+
+def wave_speed(m):
+    return np.sqrt(m["youngs_modulus"] / m["density"])
+
+
+def impedance(m):
+    return m["density"] * wave_speed(m) * AREA
+
+
+def two_bars(lower, upper, length_lower, length_upper, end_time, *, fields=()):
+    """Bar `a` below z = 0 moving up, bar `b` above it moving down, one contact distance apart
+    (contact.distance = 1 times the coarser spacing: touching, no spring compressed at t = 0)."""
+    n_upper = round(length_upper / H)
+    gap = max(length_lower / round(length_lower / H), length_upper / n_upper)  # the lattice spacings
+    half = SIDE / 2
+    return scene_from_mapping({
+        "name": "two-bars", "end_time": end_time, "cfl": 0.3,
+        "materials": {"lower": lower, "upper": upper},
+        "bodies": {
+            "a": {"material": "lower", "mesh": {"h": H}, "velocity": [0, 0, SPEED],
+                  "geometry": {"type": "box", "min": [-half, -half, -length_lower - gap / 2], "max": [half, half, -gap / 2]}},
+            "b": {"material": "upper", "mesh": {"h": H}, "velocity": [0, 0, -SPEED],
+                  "geometry": {"type": "box", "min": [-half, -half, gap / 2], "max": [half, half, length_upper + gap / 2]}}},
+        "output": {"interval": 5e-7, "snapshots": 2 if fields else 0, "fields": list(fields)}})
+
+
+def contact_window(force, t, plateau):
+    """Samples in contact, the contact duration, and the mean force over the middle half of the
+    contact: the penalty springs make the interface force oscillate about the plateau (period ~ 11
+    steps, omega dt = sqrt(penalty)), and the time mean over many periods is what 1D theory predicts."""
+    on = np.flatnonzero(force > 0.05 * plateau)
+    middle = on[len(on) // 4: 3 * len(on) // 4]
+    return on, t[on[-1]] - t[on[0]], force[middle].mean()
+
+
+def test_identical_bars_meet_with_force_rho_c_v_a_for_2l_over_c_and_bounce_back():
+    # By symmetry the interface of two identical bars at +-v stays at rest: each bar sees a rigid
+    # wall, so the rigid-wall bar test's numbers carry over: there the plateau comes within 4 % at
+    # this h (tolerance 4 %, on the mean over the middle half of the contact, see contact_window) and
+    # the duration within 6 % (the penalty contact and four points across the bar smear the front
+    # over ~2 h; tests/test_kernel_elastic.py).
+    # Rebound: each bar's mean velocity reversed to within 5 % of v (the rigid-wall test keeps 95 % of
+    # the kinetic energy); energy residual below 1 % like there; the recorded contact force acts on
+    # `b` (positive z: the lower bar pushes the upper one up).
+    L = 0.2  # the rigid-wall test's length: a plateau long enough for the median to see it
+    c = wave_speed(STEEL)
+    ds = otmfrac.run(two_bars(STEEL, STEEL, L, L, 2.5 * L / c, fields=["velocity"]), progress=False, threads=1)
+    plateau = STEEL["density"] * c * AREA * SPEED
+    assert list(ds.body_pair.values) == ["a/b"]
+    f = ds.body_contact_force.sel(body_pair="a/b")
+    t = ds.time.values
+    on, duration, mean = contact_window(f.sel(xyz="z").values, t, plateau)
+    assert abs(mean / plateau - 1) < 0.04
+    assert abs(duration / (2 * L / c) - 1) < 0.06
+    # frictionless and aligned: the sideways components cancel to below 1e-3 of the normal force
+    # (each pair's push is along the line between its nodes, which tilts only by the tiny lateral motion)
+    assert np.abs(f.sel(xyz=["x", "y"]).values).max() < 1e-3 * plateau
+    vz = ds.velocity.isel(snapshot_time=-1).sel(xyz="z").values
+    n_a = len(vz) // 2  # same lattice: the first half of the points are bar a's
+    assert abs(vz[:n_a].mean() + SPEED) < 0.05 * SPEED
+    assert abs(vz[n_a:].mean() - SPEED) < 0.05 * SPEED
+    assert ds.energy_error.values.max() < 0.01
+
+
+def _advance_recording(model, times):
+    """Steps the kernel to each time; per interval the pair impulse, and the momentum of each body."""
+    sim = model.sim
+    off = model.node_offsets
+    impulses, momenta, reached = [], [], []
+    for t in times:
+        sim.advance(t)
+        reached.append(sim.time)  # a step may overshoot the target: the impulse is over the real interval
+        impulses.append(sim.take_pair_impulses()[0])
+        l = sim.node_momentum()
+        momenta.append([l[off[i]:off[i + 1]].sum(axis=0) for i in range(len(off) - 1)])
+    return np.asarray(reached), np.asarray(impulses), np.asarray(momenta)
+
+
+def test_steel_bar_on_concrete_bar_impedance_ratio_force_velocities_and_momentum():
+    # Steel (Z1) meets a concrete-like bar (Z2 ~ Z1 / 4.7) at a closing speed dv = 2 v. The lengths
+    # are in the ratio of the wave speeds, so both waves return to the interface together at
+    # T = 2 L1 / c1 and the bars leave with uniform velocities 2 u* -+ v, u* = v (Z1 - Z2) / (Z1 + Z2)
+    # the interface velocity while in contact (1D characteristics, as in Graff, Wave Motion in
+    # Elastic Solids, ch. 2). Tolerances: plateau 4 % and duration 6 % as for identical bars;
+    # the velocities after within 5 % of dv (the rigid-wall test's 95 % energy recovery; the spread of
+    # the discrete wave fronts leaves some energy in vibration). Momentum is exact: every pair force is
+    # applied equal and opposite and internal forces sum to zero, so the total drifts by round-off only
+    # (1e-12 of m v over ~200 steps), and body b's momentum changes by exactly the impulse recorded
+    # for the pair (same round-off). The time step is the steel's: cfl h / c_steel at t = 0, exactly.
+    L1 = 0.2
+    c1, c2 = wave_speed(STEEL), wave_speed(CONCRETE)
+    L2 = L1 * c2 / c1
+    T = 2 * L1 / c1
+    scene = two_bars(STEEL, CONCRETE, L1, L2, 1.5 * T)
+    model = runner.build_model(scene)
+    sim = model.sim
+    sim.initialise()
+    assert sim.dt_next == pytest.approx(scene.cfl * H / c1, rel=1e-12)
+    assert sim.dt_next < scene.cfl * H / c2
+    off = model.node_offsets
+    p0 = sim.node_momentum()
+    p_start = np.array([p0[off[i]:off[i + 1]].sum(axis=0) for i in range(2)])
+    times = np.arange(1, int(np.ceil(scene.end_time / scene.output.interval)) + 1) * scene.output.interval
+    t, impulses, momenta = _advance_recording(model, times)
+    force = impulses[:, 2] / np.diff(np.concatenate([[0.0], t]))
+
+    Z1, Z2 = impedance(STEEL), impedance(CONCRETE)
+    plateau = Z1 * Z2 / (Z1 + Z2) * 2 * SPEED
+    on, duration, mean = contact_window(force, t, plateau)
+    assert abs(mean / plateau - 1) < 0.04
+    assert abs(duration / T - 1) < 0.06
+
+    scale = np.abs(p_start).sum()
+    total = momenta.sum(axis=1)
+    assert np.abs(total - p_start.sum(axis=0)).max() < 1e-12 * scale
+    assert np.abs(momenta[:, 1] - p_start[1] - np.cumsum(impulses, axis=0)).max() < 1e-12 * scale
+
+    mass = sim.node_mass
+    m = [mass[off[i]:off[i + 1]].sum() for i in range(2)]
+    u_star = SPEED * (Z1 - Z2) / (Z1 + Z2)
+    v_after = momenta[-1, :, 2] / m
+    assert abs(v_after[0] - (2 * u_star - SPEED)) < 0.05 * 2 * SPEED
+    assert abs(v_after[1] - (2 * u_star + SPEED)) < 0.05 * 2 * SPEED
+    assert force[-5:].max() == 0.0  # apart for good
+    assert sim.energy_residual() < 0.01
+
+
+def test_bodies_closer_than_the_contact_distance_are_a_scene_error():
+    # Half a spacing apart with contact.distance = 1: the springs would start compressed.
+    scene = two_bars(STEEL, STEEL, 0.05, 0.05, 1e-6)
+    scene = scene_from_mapping({**scene.resolved(), "contact": {"penalty": 0.3, "distance": 2.0}})
+    with pytest.raises(SceneError, match=r"'a' and 'b' have nodes .* closer than the contact distance"):
+        runner.build_model(scene)
+
+
+def test_one_body_has_no_body_contact_search_or_variable():
+    # A scene uses only what it declares: a lone body without rigid bodies never enters the contact
+    # phase (its timer stays exactly zero) and its result has no body_contact_force.
+    scene = two_bars(STEEL, STEEL, 0.05, 0.05, 2e-6)
+    data = scene.resolved()
+    del data["bodies"]["b"]
+    ds = otmfrac.run(scene_from_mapping(data), progress=False, threads=1)
+    assert "body_contact_force" not in ds and "body_pair" not in ds.coords
+    assert ds.attrs["timer_contact"] == 0.0
