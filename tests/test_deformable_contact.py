@@ -171,3 +171,21 @@ def test_one_body_has_no_body_contact_search_or_variable():
     ds = otmfrac.run(scene_from_mapping(data), progress=False, threads=1)
     assert "body_contact_force" not in ds and "body_pair" not in ds.coords
     assert ds.attrs["timer_contact"] == 0.0
+
+
+def test_striker_scene_steps_with_the_steel_time_step():
+    # The stiff scene of issue 5 (experiments/scenes/striker_hsc.yaml): the global minimum over the
+    # points at t = 0 must be the steel striker's cfl h / c_P (P-wave speed with nu = 0.3), below the
+    # concrete's everywhere; a few steps run with the energy residual at round-off (no contact yet).
+    from pathlib import Path
+    scene = otmfrac.load_scene(Path(__file__).resolve().parents[1] / "experiments/scenes/striker_hsc.yaml")
+    model = runner.build_model(scene)
+    sim = model.sim
+    sim.initialise()
+    steel, hsc = scene.materials["steel"], scene.materials["hsc"]
+    assert sim.dt_next == pytest.approx(scene.cfl * scene.bodies["striker"].mesh.h / steel.p_wave_speed, rel=1e-12)
+    beam_h_min = model.disc.point_h[:model.point_offsets[1]].min()
+    assert sim.dt_next < scene.cfl * beam_h_min / hsc.p_wave_speed
+    sim.advance(5 * sim.dt_next)
+    assert sim.energy_residual() < 1e-9
+    assert model.pairs == [("beam", "striker")]

@@ -113,14 +113,16 @@ int Simulation::add_tracer(const Eigen::Vector3d& x) {
   return static_cast<int>(ph_.size()) - n_points_ - 1;
 }
 
-void Simulation::set_bodies(const int* node_body, const int* point_body, double contact_distance) {
+void Simulation::set_bodies(const int* node_body, const int* point_body, const std::vector<double>& body_spacing,
+                            double contact_distance) {
   nbody_.assign(node_body, node_body + n_nodes_);
   pbody_.assign(point_body, point_body + n_points_);
-  n_bodies_ = 1;
-  for (int b : nbody_) n_bodies_ = std::max(n_bodies_, b + 1);
-  for (int b : pbody_) n_bodies_ = std::max(n_bodies_, b + 1);
-  contact_distance_ = contact_distance;
+  n_bodies_ = static_cast<int>(body_spacing.size());
   const int n_pairs = n_bodies_ * (n_bodies_ - 1) / 2;
+  pair_distance_.resize(n_pairs);
+  for (int i = 0; i < n_bodies_; ++i)
+    for (int j = i + 1; j < n_bodies_; ++j)
+      pair_distance_[pair_index(i, j)] = contact_distance * std::max(body_spacing[i], body_spacing[j]);
   pair_force_.assign(n_pairs, Eigen::Vector3d::Zero());
   pair_impulse_.assign(n_pairs, Eigen::Vector3d::Zero());
 }
@@ -551,8 +553,8 @@ void Simulation::contact_forces() {
 }
 
 void Simulation::body_contact_forces() {
-  // Node-to-node repulsion between bodies (docs/contact.md): nodes a, b of different bodies closer
-  // than d_c = contact_distance * max(h_a, h_b) push each other apart along x_a - x_b with the
+  // Node-to-node repulsion between bodies (docs/contact.md): nodes a, b of bodies i, j closer than
+  // the pair's d_c = contact_distance * max(h_i, h_j) push each other apart along x_a - x_b with the
   // force k_ab (d_c - d), potential k_ab (d_c - d)^2 / 2. k_ab = kappa m_ab / dt0^2 with the reduced
   // mass m_ab = m_a m_b / (m_a + m_b): the pair alone oscillates at omega dt0 = sqrt(kappa), as a
   // node on a rigid body does. Each pair's forces are equal and opposite: momentum is exact.
@@ -561,7 +563,6 @@ void Simulation::body_contact_forces() {
   for (auto& f : pair_force_) f.setZero();
   // Only nodes inside another body's bounding box (grown by the largest contact distance) can touch
   // it: the search covers the contact zone, not the bodies.
-  double h_max = 0.0;
   std::vector<Eigen::Vector3d> lo(n_bodies_, Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()));
   std::vector<Eigen::Vector3d> hi(n_bodies_, Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity()));
   for (int a = 0; a < n_nodes_; ++a) {
@@ -569,9 +570,8 @@ void Simulation::body_contact_forces() {
     const auto x = vec3(&nx_[3 * a]);
     lo[nbody_[a]] = lo[nbody_[a]].cwiseMin(x);
     hi[nbody_[a]] = hi[nbody_[a]].cwiseMax(x);
-    h_max = std::max(h_max, nh_[a]);
   }
-  const double reach = contact_distance_ * h_max;
+  const double reach = *std::max_element(pair_distance_.begin(), pair_distance_.end());
   contact_candidates_.clear();
   contact_x_.clear();
   for (int a = 0; a < n_nodes_; ++a) {
@@ -598,7 +598,8 @@ void Simulation::body_contact_forces() {
       const int b = contact_candidates_[j];
       const int body_b = nbody_[b];
       if (body_b <= body_a) return;  // each pair once, from the lower body
-      const double dc = contact_distance_ * std::max(nh_[a], nh_[b]);
+      const int pair = pair_index(body_a, body_b);
+      const double dc = pair_distance_[pair];
       if (d2 >= dc * dc || d2 <= 0.0) return;  // coincident nodes: no direction to push along
       const double d = std::sqrt(d2);
       const double k = kappa * nm_[a] * nm_[b] / (nm_[a] + nm_[b]) * inv_dt2;
@@ -607,7 +608,7 @@ void Simulation::body_contact_forces() {
         nf_[3 * a + c] += f[c];
         nf_[3 * b + c] -= f[c];
       }
-      pair_force_[pair_index(body_a, body_b)] -= f;  // on body_b by body_a
+      pair_force_[pair] -= f;  // on body_b by body_a
       energy += 0.5 * k * (dc - d) * (dc - d);
       in_contact_[a] = in_contact_[b] = 1;
     });

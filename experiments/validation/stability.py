@@ -1,7 +1,7 @@
 """Stiff and extreme cases: each either runs with a bounded energy residual or stops with the
 documented instability error (exit status 3 from the CLI). Prints a Markdown table.
 
-    python experiments/validation/stability.py [--threads 2] [--quick]
+    python experiments/validation/stability.py [--threads 2] [--case SUBSTRING]
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ from otmfrac.errors import InstabilityError
 SCENES = Path(__file__).resolve().parents[1] / "scenes"
 BAR = SCENES / "bar_impact.yaml"
 BEAM = SCENES / "drop_weight_hsc.yaml"
+STRIKER = SCENES / "striker_hsc.yaml"  # h = 15 mm, 0.3 ms, as COARSE_BEAM
 COARSE_BEAM = ["bodies.beam.mesh.h=0.015", "bodies.beam.mesh.h_far=0.02", "end_time=3e-4"]
 
 CASES = [
@@ -30,16 +31,21 @@ CASES = [
     ("beam, impact 2.64 m/s", BEAM, COARSE_BEAM),
     ("beam, impact 7 m/s", BEAM, COARSE_BEAM + ["rigid.hammer.velocity=[0, 0, -7]"]),
     ("beam, impact 20 m/s", BEAM, COARSE_BEAM + ["rigid.hammer.velocity=[0, 0, -20]"]),
+    # stiff: the time step is the steel's, contact between deformable bodies of 6.5x different stiffness
+    ("deformable steel striker on the beam, 2.64 m/s", STRIKER, []),
 ]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--case", default="", help="run only the cases whose label contains this")
     args = ap.parse_args()
     print("| case | outcome | max energy residual | time step (s) | failed points | wall (s) |")
     print("| --- | --- | --- | --- | --- | --- |")
     for label, path, overrides in CASES:
+        if args.case not in label:
+            continue
         scene = otmfrac.load_scene(path, overrides)
         start = time.perf_counter()
         try:

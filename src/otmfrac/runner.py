@@ -102,30 +102,27 @@ def _concatenate(discs: list) -> tuple[object, list[int], list[int]]:
     return joined, node_off, point_off
 
 
-def _check_body_gaps(scene: Scene, names: list[str], discs: list) -> None:
+def _contact_spacing(body, disc) -> float:
+    """The spacing a body's contact distance scales with: the box lattice's coarsest spacing, the
+    beam's mesh.h (the refined zone round the notch, where the striker lands)."""
+    return float(disc.info["h"]) if body.geometry.type == "box" else float(body.mesh.h)
+
+
+def _check_body_gaps(scene: Scene, names: list[str], bodies: list, discs: list) -> None:
     """Deformable bodies closer than the contact distance at t = 0 would start pre-stressed by the
     penalty springs: an error naming both, before any computation."""
     from scipy.spatial import cKDTree
-    factor = scene.contact.distance
     for i in range(len(discs)):
         for j in range(i + 1, len(discs)):
-            a, b = discs[i], discs[j]
-            reach = factor * max(a.node_h.max(), b.node_h.max())
-            tree = cKDTree(b.node_x)
-            dist, idx = tree.query(a.node_x, distance_upper_bound=reach)
-            near = np.isfinite(dist)
-            if not near.any():
-                continue
-            dc = factor * np.maximum(a.node_h[near], b.node_h[idx[near]])
+            dc = scene.contact.distance * max(_contact_spacing(bodies[i], discs[i]), _contact_spacing(bodies[j], discs[j]))
+            dist, _ = cKDTree(discs[j].node_x).query(discs[i].node_x, distance_upper_bound=dc)
             # 1e-9 relative: bodies placed exactly one contact distance apart touch, they do not press
-            short = dist[near] < dc * (1.0 - 1e-9)
-            if short.any():
-                k = np.argmax(dc[short] - dist[near][short])
+            if dist.min() < dc * (1.0 - 1e-9):
                 raise SceneError(
-                    f"bodies: {names[i]!r} and {names[j]!r} have nodes {dist[near][short][k]:.4g} m apart at t = 0, "
-                    f"closer than the contact distance contact.distance * max(h_a, h_b) = {dc[short][k]:.4g} m; "
-                    f"expected the bodies at least that far apart (the penalty springs would start compressed; "
-                    f"docs/contact.md)", key="bodies")
+                    f"bodies: {names[i]!r} and {names[j]!r} have nodes {dist.min():.4g} m apart at t = 0, "
+                    f"closer than the contact distance contact.distance * max(h_{names[i]}, h_{names[j]}) = "
+                    f"{dc:.4g} m; expected the bodies at least that far apart (the penalty springs would start "
+                    f"compressed; docs/contact.md)", key="bodies")
 
 
 def build_model(scene: Scene) -> Model:
@@ -139,7 +136,7 @@ def build_model(scene: Scene) -> Model:
     # ordered on its own and the bodies follow one another (scene order).
     discs = [order_discretisation(discretise(b)) for b in bodies]
     if len(discs) > 1:
-        _check_body_gaps(scene, names, discs)
+        _check_body_gaps(scene, names, bodies, discs)
     disc, node_off, point_off = _concatenate(discs)
     # One kernel material per body (epsilon_over_h resolves with that body's h).
     materials = [_kernel_material(core, scene, b) for b in bodies]
@@ -155,7 +152,8 @@ def build_model(scene: Scene) -> Model:
         sim.set_fixed(np.concatenate([fixed_flags(d.node_x, b.fixed, key=f"bodies.{n}.fixed") if b.fixed
                                       else np.zeros(d.n_nodes, np.uint8) for n, b, d in zip(names, bodies, discs)]))
     if len(bodies) > 1:
-        sim.set_bodies(node_body, point_body, scene.contact.distance)
+        sim.set_bodies(node_body, point_body, [_contact_spacing(b, d) for b, d in zip(bodies, discs)],
+                       scene.contact.distance)
     if scene.gravity:
         sim.set_gravity(np.array([0.0, 0.0, -GRAVITY_ACCELERATION]))
     if len(disc.blockers):

@@ -95,7 +95,8 @@ class Contact(_Model):
                                           "m_a m_b / ((m_a + m_b) dt^2) (between bodies) (1)")
     distance: Annotated[Real, Field(gt=0, le=2)] = Field(
         DEFAULT_CONTACT_DISTANCE, description="nodes of two deformable bodies repel within this distance "
-                                              "times the coarser of their nodal spacings, in (0, 2] (1)")
+                                              "times the coarser of the two bodies' spacings (box: its lattice "
+                                              "spacing; notched beam: mesh.h), in (0, 2] (1)")
 
 
 class Region(_Model):
@@ -870,7 +871,8 @@ def reference_markdown() -> str:
             "  a is penalty * m_a / dt^2, a dimensionless fraction of the stiffest spring the explicit step",
             f"  tolerates; default {DEFAULT_CONTACT_PENALTY}.",
             "- `contact.distance` (extension): with two or more deformable bodies, nodes a, b of different",
-            "  bodies closer than distance * max(h_a, h_b) repel with a spring penalty * m_a m_b / ((m_a + m_b) dt^2);",
+            "  bodies i, j closer than distance * max(h_i, h_j) (h: a box's lattice spacing, a beam's mesh.h)",
+            "  repel with a spring penalty * m_a m_b / ((m_a + m_b) dt^2);",
             "  the bodies must start at least that far apart (an error otherwise: place them one contact",
             f"  distance apart to start touching). Default {DEFAULT_CONTACT_DISTANCE}; see docs/contact.md.", "",
             "## Size estimates (`otmfrac check`)", "",

@@ -60,9 +60,11 @@ class Simulation {
   void set_blockers(std::vector<Rect> rects) { blockers_ = std::move(rects); }
   void set_fracture_region(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
   int add_tracer(const Eigen::Vector3d& x);
-  // Body of each node and material point (0-based, default all 0). With two or more bodies, nodes of
-  // different bodies closer than contact_distance * max(h_a, h_b) repel (penalty, docs/contact.md).
-  void set_bodies(const int* node_body, const int* point_body, double contact_distance);
+  // Body of each node and material point (0-based, default all 0) and each body's nodal spacing.
+  // With two or more bodies, nodes of bodies i and j closer than contact_distance * max(h_i, h_j)
+  // repel (penalty, docs/contact.md).
+  void set_bodies(const int* node_body, const int* point_body, const std::vector<double>& body_spacing,
+                  double contact_distance);
   bool initialise(Instability& error);
 
   // Fails the given material points now (a pre-existing crack, or a test), as eigen-erosion would.
@@ -172,7 +174,7 @@ class Simulation {
   int n_bodies_ = 1;
   std::vector<int> nbody_, pbody_;  // body of each node; of each point, then tracer (filled at initialise)
   std::vector<int> tracer_nearest_;  // the material point each tracer takes its spacing and body from
-  double contact_distance_ = 1.0;    // pair contact distance over max(h_a, h_b)
+  std::vector<double> pair_distance_;  // contact distance of each body pair (m)
   std::vector<Eigen::Vector3d> pair_force_, pair_impulse_;  // on body j by body i, per pair (i < j)
   std::vector<int> contact_candidates_;
   std::vector<double> contact_x_;
