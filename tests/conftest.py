@@ -64,4 +64,21 @@ def kernel_ready() -> bool:
     return hasattr(core, "Simulation")
 
 
+def stop_after_checkpoints(monkeypatch, n: int) -> list:
+    """Makes the n-th restart-file write stop the run as Ctrl-C at the next callback would (after
+    writing it). Returns the list that collects each written checkpoint's next_sample; undo with
+    monkeypatch.undo() or by setting checkpoint.write_checkpoint back."""
+    from otmfrac import checkpoint as ck
+    original = ck.write_checkpoint
+    written: list = []
+
+    def stop(path, state):
+        original(path, state)
+        written.append(state.next_sample)
+        if len(written) == n:
+            raise KeyboardInterrupt
+    monkeypatch.setattr(ck, "write_checkpoint", stop)
+    return written
+
+
 requires_kernel = pytest.mark.skipif(not kernel_ready(), reason="otmfrac._core.Simulation not built yet")

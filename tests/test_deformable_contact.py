@@ -189,3 +189,28 @@ def test_striker_scene_steps_with_the_steel_time_step():
     sim.advance(5 * sim.dt_next)
     assert sim.energy_residual() < 1e-9
     assert model.pairs == [("beam", "striker")]
+
+
+def test_stopped_and_restarted_two_body_run_gives_the_same_file(tmp_path, monkeypatch):
+    # Checkpoint/restart carries the body-pair impulses and series: a run stopped after its second
+    # checkpoint (mid-contact) and restarted must write the uninterrupted run's file bit for bit.
+    import yaml
+    from otmfrac import checkpoint as ck
+    from otmfrac import cli, io
+    monkeypatch.setattr(io, "git_commit", lambda: "0" * 40)
+    path = tmp_path / "bars.yaml"
+    path.write_text(yaml.safe_dump(two_bars(STEEL, CONCRETE, 0.05, 0.035, 2e-5).resolved()))
+    args = ["--set", "output.interval=1e-6", "--threads", "1", "--quiet", "--checkpoint-every", "5e-6"]
+    ref, out = tmp_path / "ref.nc", tmp_path / "stopped.nc"
+    assert cli.main(["run", str(path), "-o", str(ref)] + args) == 0
+    from conftest import stop_after_checkpoints
+    original = ck.write_checkpoint
+    stop_after_checkpoints(monkeypatch, 2)
+    assert cli.main(["run", str(path), "-o", str(out)] + args) == 130
+    monkeypatch.setattr(ck, "write_checkpoint", original)
+    assert cli.main(["run", str(path), "-o", str(out), "--restart"] + args[:-2]) == 0
+    a, b = io.read_result(ref), io.read_result(out)
+    assert float(np.abs(a.body_contact_force).max()) > 0  # the pair was in contact
+    rows = io.compare_results(a, b)
+    assert "body_contact_force" in {r["name"] for r in rows}
+    assert [r for r in rows if r["status"] != "identical"] == []

@@ -12,7 +12,7 @@ import time
 import numpy as np
 import pytest
 
-from conftest import SCENES, requires_kernel
+from conftest import SCENES, requires_kernel, stop_after_checkpoints
 from otmfrac import checkpoint as ck
 from otmfrac import cli, io
 
@@ -110,14 +110,7 @@ def test_stopped_and_restarted_run_gives_the_same_file(tmp_path, monkeypatch, ca
 
     out = tmp_path / "stopped.nc"
     original = ck.write_checkpoint
-    written = []
-
-    def stop_after_second(path, state):
-        original(path, state)
-        written.append(state.next_sample)
-        if len(written) == 2:
-            raise KeyboardInterrupt                      # as Ctrl-C at the next callback would
-    monkeypatch.setattr(ck, "write_checkpoint", stop_after_second)
+    written = stop_after_checkpoints(monkeypatch, 2)
     assert cli.main(["run", BAR, "-o", str(out)] + BAR_ARGS + every) == 130
     assert not out.exists() and ck.restart_path(out).is_file()
     saved = ck.read_checkpoint(ck.restart_path(out))
@@ -207,14 +200,7 @@ def test_restart_with_erosion_is_identical(tmp_path, monkeypatch, capsys):
     ref, out = tmp_path / "ref.nc", tmp_path / "out.nc"
     assert cli.main(["run", scene, "-o", str(ref)] + args) == 0
     original = ck.write_checkpoint
-    count = []
-
-    def stop_after_second(path, state):
-        original(path, state)
-        count.append(1)
-        if len(count) == 2:
-            raise KeyboardInterrupt
-    monkeypatch.setattr(ck, "write_checkpoint", stop_after_second)
+    stop_after_checkpoints(monkeypatch, 2)
     assert cli.main(["run", scene, "-o", str(out)] + args) == 130
     saved = ck.read_checkpoint(ck.restart_path(out))
     assert saved.rows["n_failed"][-1] > 0

@@ -57,6 +57,16 @@ inline Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(const
   return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(p);
 }
 
+// The impulses accumulated per body as a flat array, the accumulators reset.
+std::vector<double> drain(std::vector<Eigen::Vector3d>& acc) {
+  std::vector<double> out(3 * acc.size());
+  for (std::size_t k = 0; k < acc.size(); ++k) {
+    for (int d = 0; d < 3; ++d) out[3 * k + d] = acc[k][d];
+    acc[k].setZero();
+  }
+  return out;
+}
+
 }  // namespace
 
 double Energies::largest() const {
@@ -616,14 +626,7 @@ void Simulation::body_contact_forces() {
   contact_energy_ += energy;
 }
 
-std::vector<double> Simulation::take_pair_impulses() {
-  std::vector<double> out(3 * pair_impulse_.size());
-  for (std::size_t k = 0; k < pair_impulse_.size(); ++k) {
-    for (int d = 0; d < 3; ++d) out[3 * k + d] = pair_impulse_[k][d];
-    pair_impulse_[k].setZero();
-  }
-  return out;
-}
+std::vector<double> Simulation::take_pair_impulses() { return drain(pair_impulse_); }
 
 void Simulation::estimate_time_step() {
   // dt = cfl * min_p h_p lambda_min,p / c_p: the nodal spacing around each point, shrunk by its
@@ -1044,14 +1047,7 @@ double Simulation::energy_residual() const {
   return scale > 0.0 ? std::abs(e.total() - energy0_) / scale : 0.0;
 }
 
-std::vector<double> Simulation::take_impulses() {
-  std::vector<double> out(3 * rigid_.size());
-  for (std::size_t r = 0; r < rigid_.size(); ++r) {
-    for (int d = 0; d < 3; ++d) out[3 * r + d] = rigid_impulse_[r][d];
-    rigid_impulse_[r].setZero();
-  }
-  return out;
-}
+std::vector<double> Simulation::take_impulses() { return drain(rigid_impulse_); }
 
 double Simulation::mean_support_size() const {
   const int* off = supports_.offsets();
