@@ -188,24 +188,26 @@ PYBIND11_MODULE(_core, m) {
       .def("add_tracer", &Simulation::add_tracer)
       .def("set_bodies",
            [](Simulation& s, CArray<int> node_body, CArray<int> point_body, std::vector<double> body_spacing,
-              double contact_distance) {
+              CArray<int> triangles) {
              const int* nb = checked(node_body, s.n_nodes(), 1, "node_body");
              const int* pb = checked(point_body, s.n_points(), 1, "point_body");
-             for (py::ssize_t i = 0; i < node_body.size(); ++i)
-               if (nb[i] < 0) throw py::value_error("node_body: expected body indices >= 0");
-             for (py::ssize_t i = 0; i < point_body.size(); ++i)
-               if (pb[i] < 0) throw py::value_error("point_body: expected body indices >= 0");
              const int n_bodies = static_cast<int>(body_spacing.size());
              for (py::ssize_t i = 0; i < node_body.size(); ++i)
-               if (nb[i] >= n_bodies) throw py::value_error("node_body: index beyond body_spacing");
+               if (nb[i] < 0 || nb[i] >= n_bodies) throw py::value_error("node_body: expected indices into body_spacing");
              for (py::ssize_t i = 0; i < point_body.size(); ++i)
-               if (pb[i] >= n_bodies) throw py::value_error("point_body: index beyond body_spacing");
+               if (pb[i] < 0 || pb[i] >= n_bodies) throw py::value_error("point_body: expected indices into body_spacing");
              for (double h : body_spacing)
                if (!(h > 0.0)) throw py::value_error("body_spacing: expected spacings > 0");
-             if (!(contact_distance > 0.0)) throw py::value_error("contact_distance: expected a value > 0");
-             s.set_bodies(nb, pb, body_spacing, contact_distance);
+             const py::ssize_t nt = triangles.size() / 3;
+             const int* tri = checked(triangles, nt, 3, "triangles");
+             for (py::ssize_t i = 0; i < 3 * nt; ++i)
+               if (tri[i] < 0 || tri[i] >= s.n_nodes()) throw py::value_error("triangles: node index out of range");
+             for (py::ssize_t i = 0; i < nt; ++i)
+               if (nb[tri[3 * i]] != nb[tri[3 * i + 1]] || nb[tri[3 * i]] != nb[tri[3 * i + 2]])
+                 throw py::value_error("triangles: a triangle's nodes belong to different bodies");
+             s.set_bodies(nb, pb, body_spacing, tri, static_cast<int>(nt));
            },
-           py::arg("node_body"), py::arg("point_body"), py::arg("body_spacing"), py::arg("contact_distance"))
+           py::arg("node_body"), py::arg("point_body"), py::arg("body_spacing"), py::arg("triangles"))
       .def_property_readonly("n_bodies", &Simulation::n_bodies)
       .def("body_pairs", &Simulation::body_pairs)
       .def("take_pair_impulses",

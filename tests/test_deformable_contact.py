@@ -37,37 +37,40 @@ def impedance(m):
 
 
 def two_bars(lower, upper, length_lower, length_upper, end_time, *, fields=()):
-    """Bar `a` below z = 0 moving up, bar `b` above it moving down, one contact distance apart
-    (contact.distance = 1 times the coarser spacing: touching, no spring compressed at t = 0)."""
-    n_upper = round(length_upper / H)
-    gap = max(length_lower / round(length_lower / H), length_upper / n_upper)  # the lattice spacings
+    """Bar `a` below z = 0 moving up, bar `b` above it moving down, touching at z = 0."""
     half = SIDE / 2
     return scene_from_mapping({
         "name": "two-bars", "end_time": end_time, "cfl": 0.3,
         "materials": {"lower": lower, "upper": upper},
         "bodies": {
             "a": {"material": "lower", "mesh": {"h": H}, "velocity": [0, 0, SPEED],
-                  "geometry": {"type": "box", "min": [-half, -half, -length_lower - gap / 2], "max": [half, half, -gap / 2]}},
+                  "geometry": {"type": "box", "min": [-half, -half, -length_lower], "max": [half, half, 0.0]}},
             "b": {"material": "upper", "mesh": {"h": H}, "velocity": [0, 0, -SPEED],
-                  "geometry": {"type": "box", "min": [-half, -half, gap / 2], "max": [half, half, length_upper + gap / 2]}}},
+                  "geometry": {"type": "box", "min": [-half, -half, 0.0], "max": [half, half, length_upper]}}},
         "output": {"interval": 5e-7, "snapshots": 2 if fields else 0, "fields": list(fields)}})
 
 
 def contact_window(force, t, plateau):
-    """Samples in contact, the contact duration, and the mean force over the middle half of the
-    contact: the penalty springs make the interface force oscillate about the plateau (period ~ 11
-    steps, omega dt = sqrt(penalty)), and the time mean over many periods is what 1D theory predicts."""
+    """Samples in contact, the contact duration and the mean force over the middle half of the contact.
+    The penalty springs make the interface force oscillate about the plateau (period ~ 11 steps,
+    omega dt = sqrt(penalty), ~4 us here) and the discrete wave fronts smear its rise and fall over a
+    few h / c: the plateau is the time mean over many periods, and the duration is the width at half
+    the plateau of the force averaged over 4 us (unbiased by the symmetric smear of the front)."""
     on = np.flatnonzero(force > 0.05 * plateau)
     middle = on[len(on) // 4: 3 * len(on) // 4]
-    return on, t[on[-1]] - t[on[0]], force[middle].mean()
+    dt = np.median(np.diff(t))
+    window = max(1, int(round(4e-6 / dt)))
+    smooth = np.convolve(force, np.ones(window) / window, mode="same")
+    half = np.flatnonzero(smooth > 0.5 * plateau)
+    return on, t[half[-1]] - t[half[0]], force[middle].mean()
 
 
 def test_identical_bars_meet_with_force_rho_c_v_a_for_2l_over_c_and_bounce_back():
     # By symmetry the interface of two identical bars at +-v stays at rest: each bar sees a rigid
-    # wall, so the rigid-wall bar test's numbers carry over: there the plateau comes within 4 % at
-    # this h (tolerance 4 %, on the mean over the middle half of the contact, see contact_window) and
-    # the duration within 6 % (the penalty contact and four points across the bar smear the front
-    # over ~2 h; tests/test_kernel_elastic.py).
+    # wall, so the rigid-wall bar test's accuracy carries over: there the plateau comes within 4 % at
+    # this h (tests/test_kernel_elastic.py). Tolerance 4 % on the plateau (the mean over the middle
+    # half of the contact) and on the duration (half-height width, see contact_window): the front is
+    # smeared over ~2 h, h / L = 2.5 %, symmetrically at the rise and the fall.
     # Rebound: each bar's mean velocity reversed to within 5 % of v (the rigid-wall test keeps 95 % of
     # the kinetic energy); energy residual below 1 % like there; the recorded contact force acts on
     # `b` (positive z: the lower bar pushes the upper one up).
@@ -80,10 +83,10 @@ def test_identical_bars_meet_with_force_rho_c_v_a_for_2l_over_c_and_bounce_back(
     t = ds.time.values
     on, duration, mean = contact_window(f.sel(xyz="z").values, t, plateau)
     assert abs(mean / plateau - 1) < 0.04
-    assert abs(duration / (2 * L / c) - 1) < 0.06
-    # frictionless and aligned: the sideways components cancel to below 1e-3 of the normal force
-    # (each pair's push is along the line between its nodes, which tilts only by the tiny lateral motion)
-    assert np.abs(f.sel(xyz=["x", "y"]).values).max() < 1e-3 * plateau
+    assert abs(duration / (2 * L / c) - 1) < 0.04
+    # frictionless on a flat face: the push is along the face normal, which tilts only as the face
+    # bulges (Poisson-free, so by the lattice's shear alone): sideways below 2 % of the plateau
+    assert np.abs(f.sel(xyz=["x", "y"]).values).max() < 0.02 * plateau
     vz = ds.velocity.isel(snapshot_time=-1).sel(xyz="z").values
     n_a = len(vz) // 2  # same lattice: the first half of the points are bar a's
     assert abs(vz[:n_a].mean() + SPEED) < 0.05 * SPEED
@@ -110,7 +113,7 @@ def test_steel_bar_on_concrete_bar_impedance_ratio_force_velocities_and_momentum
     # are in the ratio of the wave speeds, so both waves return to the interface together at
     # T = 2 L1 / c1 and the bars leave with uniform velocities 2 u* -+ v, u* = v (Z1 - Z2) / (Z1 + Z2)
     # the interface velocity while in contact (1D characteristics, as in Graff, Wave Motion in
-    # Elastic Solids, ch. 2). Tolerances: plateau 4 % and duration 6 % as for identical bars;
+    # Elastic Solids, ch. 2). Tolerances: plateau and duration 4 % as for identical bars;
     # the velocities after within 5 % of dv (the rigid-wall test's 95 % energy recovery; the spread of
     # the discrete wave fronts leaves some energy in vibration). Momentum is exact: every pair force is
     # applied equal and opposite and internal forces sum to zero, so the total drifts by round-off only
@@ -137,7 +140,7 @@ def test_steel_bar_on_concrete_bar_impedance_ratio_force_velocities_and_momentum
     plateau = Z1 * Z2 / (Z1 + Z2) * 2 * SPEED
     on, duration, mean = contact_window(force, t, plateau)
     assert abs(mean / plateau - 1) < 0.04
-    assert abs(duration / T - 1) < 0.06
+    assert abs(duration / T - 1) < 0.04
 
     scale = np.abs(p_start).sum()
     total = momenta.sum(axis=1)
@@ -154,12 +157,35 @@ def test_steel_bar_on_concrete_bar_impedance_ratio_force_velocities_and_momentum
     assert sim.energy_residual() < 0.01
 
 
-def test_bodies_closer_than_the_contact_distance_are_a_scene_error():
-    # Half a spacing apart with contact.distance = 1: the springs would start compressed.
-    scene = two_bars(STEEL, STEEL, 0.05, 0.05, 1e-6)
-    scene = scene_from_mapping({**scene.resolved(), "contact": {"penalty": 0.3, "distance": 2.0}})
-    with pytest.raises(SceneError, match=r"'a' and 'b' have nodes .* closer than the contact distance"):
-        runner.build_model(scene)
+def test_bars_meshed_at_different_spacings_meet_like_matched_ones():
+    # Identical steel bars, one at h = 5 mm and one at 10 mm: the faces do not match (the fine face
+    # has nodes between the coarse one's), which node-to-surface contact handles as a flat face
+    # (docs/contact.md). The 1D answer is that of the identical bars, with the same tolerances (4 %
+    # on plateau and duration); the rebound keeps 95 % of the kinetic energy as against the wall; the
+    # sideways force stays below 5 % of the plateau (the coarse face's triangles tilt as it bulges).
+    L = 0.2
+    c = wave_speed(STEEL)
+    data = two_bars(STEEL, STEEL, L, L, 2.5 * L / c).resolved()
+    data["bodies"]["b"]["mesh"].update(h=2 * H, h_far=2 * H)
+    ds = otmfrac.run(scene_from_mapping(data), progress=False, threads=1)
+    plateau = STEEL["density"] * c * AREA * SPEED
+    f = ds.body_contact_force.sel(body_pair="a/b")
+    on, duration, mean = contact_window(f.sel(xyz="z").values, ds.time.values, plateau)
+    assert abs(mean / plateau - 1) < 0.04
+    assert abs(duration / (2 * L / c) - 1) < 0.04
+    assert np.abs(f.sel(xyz=["x", "y"]).values).max() < 0.05 * plateau
+    ke = ds.kinetic_energy.values
+    assert ke[-1] > 0.95 * ke[0]
+    assert ds.energy_error.values.max() < 0.01
+
+
+def test_overlapping_bodies_are_a_scene_error():
+    # Bar b moved 1 mm into bar a: the penalty springs would start compressed; the scene check names
+    # both bodies and the overlap before anything is discretised.
+    data = two_bars(STEEL, STEEL, 0.05, 0.05, 1e-6).resolved()
+    data["bodies"]["b"]["geometry"]["min"][2] = -0.001
+    with pytest.raises(SceneError, match=r"bodies.b: overlaps body 'a' by 0.001 m"):
+        scene_from_mapping(data)
 
 
 def test_one_body_has_no_body_contact_search_or_variable():

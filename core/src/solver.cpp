@@ -57,6 +57,43 @@ inline Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(const
   return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(p);
 }
 
+// Closest point of the triangle (p0, p1, p2) to x and its barycentric weights w (Ericson,
+// Real-Time Collision Detection, 5.1.5: the Voronoi region of x among vertices, edges and face).
+Eigen::Vector3d closest_on_triangle(const Eigen::Vector3d& x, const Eigen::Vector3d& p0, const Eigen::Vector3d& p1,
+                                    const Eigen::Vector3d& p2, Eigen::Vector3d& w) {
+  const Eigen::Vector3d e1 = p1 - p0, e2 = p2 - p0, r0 = x - p0;
+  const double d1 = e1.dot(r0), d2 = e2.dot(r0);
+  if (d1 <= 0.0 && d2 <= 0.0) { w = {1, 0, 0}; return p0; }
+  const Eigen::Vector3d r1 = x - p1;
+  const double d3 = e1.dot(r1), d4 = e2.dot(r1);
+  if (d3 >= 0.0 && d4 <= d3) { w = {0, 1, 0}; return p1; }
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
+    const double s = d1 / (d1 - d3);
+    w = {1 - s, s, 0};
+    return p0 + s * e1;
+  }
+  const Eigen::Vector3d r2 = x - p2;
+  const double d5 = e1.dot(r2), d6 = e2.dot(r2);
+  if (d6 >= 0.0 && d5 <= d6) { w = {0, 0, 1}; return p2; }
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
+    const double s = d2 / (d2 - d6);
+    w = {1 - s, 0, s};
+    return p0 + s * e2;
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+    const double s = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    w = {0, 1 - s, s};
+    return p1 + s * (p2 - p1);
+  }
+  const double denom = 1.0 / (va + vb + vc);
+  const double v = vb * denom, u = vc * denom;
+  w = {1 - v - u, v, u};
+  return p0 + v * e1 + u * e2;
+}
+
 // The impulses accumulated per body as a flat array, the accumulators reset.
 std::vector<double> drain(std::vector<Eigen::Vector3d>& acc) {
   std::vector<double> out(3 * acc.size());
@@ -124,15 +161,21 @@ int Simulation::add_tracer(const Eigen::Vector3d& x) {
 }
 
 void Simulation::set_bodies(const int* node_body, const int* point_body, const std::vector<double>& body_spacing,
-                            double contact_distance) {
+                            const int* triangles, int n_triangles) {
   nbody_.assign(node_body, node_body + n_nodes_);
   pbody_.assign(point_body, point_body + n_points_);
   n_bodies_ = static_cast<int>(body_spacing.size());
   const int n_pairs = n_bodies_ * (n_bodies_ - 1) / 2;
-  pair_distance_.resize(n_pairs);
-  for (int i = 0; i < n_bodies_; ++i)
-    for (int j = i + 1; j < n_bodies_; ++j)
-      pair_distance_[pair_index(i, j)] = contact_distance * std::max(body_spacing[i], body_spacing[j]);
+  // A node deeper than half a spacing behind the closest face has not crossed it in one step: it is
+  // near the opposite face of a thin part, or inside from the start, and is not pushed.
+  body_depth_.resize(n_bodies_);
+  for (int b = 0; b < n_bodies_; ++b) body_depth_[b] = 0.5 * body_spacing[b];
+  tri_.assign(triangles, triangles + 3 * n_triangles);
+  std::vector<std::uint8_t> on_surface(n_nodes_, 0);
+  for (int v : tri_) on_surface[v] = 1;
+  surface_nodes_.clear();
+  for (int a = 0; a < n_nodes_; ++a)
+    if (on_surface[a]) surface_nodes_.push_back(a);
   pair_force_.assign(n_pairs, Eigen::Vector3d::Zero());
   pair_impulse_.assign(n_pairs, Eigen::Vector3d::Zero());
 }
@@ -563,65 +606,105 @@ void Simulation::contact_forces() {
 }
 
 void Simulation::body_contact_forces() {
-  // Node-to-node repulsion between bodies (docs/contact.md): nodes a, b of bodies i, j closer than
-  // the pair's d_c = contact_distance * max(h_i, h_j) push each other apart along x_a - x_b with the
-  // force k_ab (d_c - d), potential k_ab (d_c - d)^2 / 2. k_ab = kappa m_ab / dt0^2 with the reduced
-  // mass m_ab = m_a m_b / (m_a + m_b): the pair alone oscillates at omega dt0 = sqrt(kappa), as a
-  // node on a rigid body does. Each pair's forces are equal and opposite: momentum is exact.
+  // Node-to-surface penalty between bodies (docs/contact.md): a surface node a of one body that has
+  // crossed a boundary triangle t of another body, by g < 0 along t's outward normal n, is pushed
+  // out with f_a = -k g n, and the triangle's nodes take -w_k f_a (w the barycentric weights of the
+  // closest point, summing to 1): equal and opposite, so momentum is exact. k = kappa m_r / dt0^2
+  // with m_r the reduced mass of a and the triangle's mass at the contact point: the pair alone
+  // oscillates at omega dt0 = sqrt(kappa), as a node on a rigid body does. Energy k g^2 / 2.
   const double kappa = settings_.contact_penalty;
   const double inv_dt2 = 1.0 / (contact_dt_ * contact_dt_);
   for (auto& f : pair_force_) f.setZero();
-  // Only nodes inside another body's bounding box (grown by the largest contact distance) can touch
-  // it: the search covers the contact zone, not the bodies.
+  const int n_tri = static_cast<int>(tri_.size() / 3);
+  if (n_tri == 0) return;
+  // Only surface nodes and triangles near another body's bounding box (grown by the deepest
+  // penetration looked for) can touch it: the search covers the contact zone, not the bodies.
   std::vector<Eigen::Vector3d> lo(n_bodies_, Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()));
   std::vector<Eigen::Vector3d> hi(n_bodies_, Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity()));
-  for (int a = 0; a < n_nodes_; ++a) {
-    if (nm_[a] <= mass_floor_) continue;
+  for (int a : surface_nodes_) {
     const auto x = vec3(&nx_[3 * a]);
     lo[nbody_[a]] = lo[nbody_[a]].cwiseMin(x);
     hi[nbody_[a]] = hi[nbody_[a]].cwiseMax(x);
   }
-  const double reach = *std::max_element(pair_distance_.begin(), pair_distance_.end());
+  const double depth = *std::max_element(body_depth_.begin(), body_depth_.end());
+  auto near_other = [&](const Eigen::Vector3d& x, int own) {
+    for (int b = 0; b < n_bodies_; ++b)
+      if (b != own && ((x.array() >= lo[b].array() - depth) && (x.array() <= hi[b].array() + depth)).all()) return true;
+    return false;
+  };
   contact_candidates_.clear();
+  for (int a : surface_nodes_)
+    if (nm_[a] > mass_floor_ && near_other(vec3(&nx_[3 * a]), nbody_[a])) contact_candidates_.push_back(a);
+  if (contact_candidates_.empty()) return;
+  contact_tris_.clear();
   contact_x_.clear();
-  for (int a = 0; a < n_nodes_; ++a) {
-    if (nm_[a] <= mass_floor_) continue;
-    const auto x = vec3(&nx_[3 * a]);
-    for (int b = 0; b < n_bodies_; ++b) {
-      if (b == nbody_[a]) continue;
-      if (((x.array() >= lo[b].array() - reach) && (x.array() <= hi[b].array() + reach)).all()) {
-        contact_candidates_.push_back(a);
-        contact_x_.insert(contact_x_.end(), x.data(), x.data() + 3);
-        break;
-      }
-    }
+  double reach = 0.0;  // centroid to farthest vertex
+  for (int t = 0; t < n_tri; ++t) {
+    const int* v = &tri_[3 * t];
+    const Eigen::Vector3d c = (vec3(&nx_[3 * v[0]]) + vec3(&nx_[3 * v[1]]) + vec3(&nx_[3 * v[2]])) / 3.0;
+    if (!near_other(c, nbody_[v[0]])) continue;
+    for (int k = 0; k < 3; ++k) reach = std::max(reach, (vec3(&nx_[3 * v[k]]) - c).norm());
+    contact_tris_.push_back(t);
+    contact_x_.insert(contact_x_.end(), c.data(), c.data() + 3);
   }
-  const int n = static_cast<int>(contact_candidates_.size());
-  if (n < 2 || !(reach > 0.0)) return;
+  const int n = static_cast<int>(contact_tris_.size());
+  if (n == 0) return;
+  reach += depth;
   contact_grid_.build(contact_x_.data(), n, reach);
   double energy = 0.0;
-  // Serial and in candidate order: the sums come out the same whatever the thread count.
-  for (int i = 0; i < n; ++i) {
-    const int a = contact_candidates_[i];
+  std::vector<int> best_tri(n_bodies_);
+  std::vector<double> best_d2(n_bodies_), best_gap(n_bodies_);
+  std::vector<Eigen::Vector3d> best_w(n_bodies_), best_n(n_bodies_);
+  // Serial and in node order: the sums come out the same whatever the thread count.
+  for (int a : contact_candidates_) {
     const int body_a = nbody_[a];
-    contact_grid_.for_each_within(&contact_x_[3 * i], reach, [&](int j, double d2) {
-      const int b = contact_candidates_[j];
-      const int body_b = nbody_[b];
-      if (body_b <= body_a) return;  // each pair once, from the lower body
-      const int pair = pair_index(body_a, body_b);
-      const double dc = pair_distance_[pair];
-      if (d2 >= dc * dc || d2 <= 0.0) return;  // coincident nodes: no direction to push along
-      const double d = std::sqrt(d2);
-      const double k = kappa * nm_[a] * nm_[b] / (nm_[a] + nm_[b]) * inv_dt2;
-      const Eigen::Vector3d f = (k * (dc - d) / d) * (vec3(&nx_[3 * a]) - vec3(&nx_[3 * b]));  // on a
-      for (int c = 0; c < 3; ++c) {
-        nf_[3 * a + c] += f[c];
-        nf_[3 * b + c] -= f[c];
-      }
-      pair_force_[pair] -= f;  // on body_b by body_a
-      energy += 0.5 * k * (dc - d) * (dc - d);
-      in_contact_[a] = in_contact_[b] = 1;
+    const Eigen::Vector3d xa = vec3(&nx_[3 * a]);
+    std::fill(best_tri.begin(), best_tri.end(), -1);
+    std::fill(best_d2.begin(), best_d2.end(), std::numeric_limits<double>::infinity());
+    // The closest triangle of each other body decides: inside that body when a lies behind it.
+    contact_grid_.for_each_within(xa.data(), reach, [&](int i, double) {
+      const int t = contact_tris_[i];
+      const int* v = &tri_[3 * t];
+      const int body_t = nbody_[v[0]];
+      if (body_t == body_a) return;
+      Eigen::Vector3d w;
+      const Eigen::Vector3d q = closest_on_triangle(xa, vec3(&nx_[3 * v[0]]), vec3(&nx_[3 * v[1]]),
+                                                    vec3(&nx_[3 * v[2]]), w);
+      const double d2 = (xa - q).squaredNorm();
+      if (d2 >= best_d2[body_t]) return;
+      Eigen::Vector3d nrm = (vec3(&nx_[3 * v[1]]) - vec3(&nx_[3 * v[0]])).cross(vec3(&nx_[3 * v[2]]) - vec3(&nx_[3 * v[0]]));
+      const double len = nrm.norm();
+      if (!(len > 0.0)) return;
+      nrm /= len;
+      best_d2[body_t] = d2;
+      best_tri[body_t] = t;
+      best_gap[body_t] = (xa - q).dot(nrm);
+      best_w[body_t] = w;
+      best_n[body_t] = nrm;
     });
+    for (int body_t = 0; body_t < n_bodies_; ++body_t) {
+      const int t = best_tri[body_t];
+      const double g = best_gap[body_t];
+      if (t < 0 || g >= 0.0 || -g > body_depth_[body_t]) continue;
+      const int* v = &tri_[3 * t];
+      const Eigen::Vector3d& w = best_w[body_t];
+      const double m_t = w[0] * nm_[v[0]] + w[1] * nm_[v[1]] + w[2] * nm_[v[2]];
+      if (!(m_t > mass_floor_)) continue;
+      const double k = kappa * nm_[a] * m_t / (nm_[a] + m_t) * inv_dt2;
+      const Eigen::Vector3d f = (-k * g) * best_n[body_t];  // on a, out of the other body
+      for (int c = 0; c < 3; ++c) nf_[3 * a + c] += f[c];
+      for (int j = 0; j < 3; ++j) {
+        for (int c = 0; c < 3; ++c) nf_[3 * v[j] + c] -= w[j] * f[c];
+        if (w[j] > 0.0) in_contact_[v[j]] = 1;
+      }
+      in_contact_[a] = 1;
+      // On the higher-numbered body of the pair by the lower one.
+      if (body_a > body_t)
+        pair_force_[pair_index(body_t, body_a)] += f;
+      else
+        pair_force_[pair_index(body_a, body_t)] -= f;
+      energy += 0.5 * k * g * g;
+    }
   }
   contact_energy_ += energy;
 }

@@ -3,10 +3,8 @@
 # (P-wave speed 5.86 km/s against the concrete's 3.81 km/s) and the contact is between deformable
 # bodies of very different stiffness (6.5x) and density (3.3x). Coarse (h = 15 mm) and short: a
 # stability case (experiments/validation/stability.py), not a reproduction of the experiment.
-# The striker is a 60 x 90 x 300 mm steel block (12.7 kg) at the hammer's 2.64 m/s, its lowest node
-# 25 um farther from the nearest beam node than the contact distance (contact.distance * 15 mm, the
-# coarser spacing; the gmsh top-face nodes are offset sideways from the striker's): contact begins
-# after ~10 us, unloaded. At another h the striker's z must be moved (otmfrac names the gap needed).
+# The striker is a 60 x 90 x 300 mm steel block (12.7 kg) at the hammer's 2.64 m/s, touching the
+# beam's top face at t = 0 (node-to-surface contact, docs/contact.md).
 name: striker-hsc
 description: "Deformable steel striker on the notched HSC beam (contact between deformable bodies), coarse"
 end_time: 3.0e-4
@@ -33,7 +31,7 @@ bodies:
     mesh: {h: 0.015, h_far: 0.02, refine_halfwidth: 0.03}
   striker:
     material: steel
-    geometry: {type: box, min: [-0.03, -0.045, 0.1149], max: [0.03, 0.045, 0.4149]}
+    geometry: {type: box, min: [-0.03, -0.045, 0.1], max: [0.03, 0.045, 0.4]}
     mesh: {h: 0.015}
     velocity: [0.0, 0.0, -2.64]
 rigid:

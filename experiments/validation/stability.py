@@ -33,6 +33,7 @@ CASES = [
     ("beam, impact 20 m/s", BEAM, COARSE_BEAM + ["rigid.hammer.velocity=[0, 0, -20]"]),
     # stiff: the time step is the steel's, contact between deformable bodies of 6.5x different stiffness
     ("deformable steel striker on the beam, 2.64 m/s", STRIKER, []),
+    ("deformable steel striker on the beam, 2.64 m/s, no fracture", STRIKER, ["materials.hsc.fracture=null"]),
 ]
 
 

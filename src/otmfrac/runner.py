@@ -103,26 +103,23 @@ def _concatenate(discs: list) -> tuple[object, list[int], list[int]]:
 
 
 def _contact_spacing(body, disc) -> float:
-    """The spacing a body's contact distance scales with: the box lattice's coarsest spacing, the
-    beam's mesh.h (the refined zone round the notch, where the striker lands)."""
+    """A body's nodal spacing for the contact (the deepest penetration looked for is half of it): the
+    box lattice's coarsest spacing, the beam's mesh.h (the refined zone round the notch)."""
     return float(disc.info["h"]) if body.geometry.type == "box" else float(body.mesh.h)
 
 
-def _check_body_gaps(scene: Scene, names: list[str], bodies: list, discs: list) -> None:
-    """Deformable bodies closer than the contact distance at t = 0 would start pre-stressed by the
-    penalty springs: an error naming both, before any computation."""
-    from scipy.spatial import cKDTree
-    for i in range(len(discs)):
-        for j in range(i + 1, len(discs)):
-            dc = scene.contact.distance * max(_contact_spacing(bodies[i], discs[i]), _contact_spacing(bodies[j], discs[j]))
-            dist, _ = cKDTree(discs[j].node_x).query(discs[i].node_x, distance_upper_bound=dc)
-            # 1e-9 relative: bodies placed exactly one contact distance apart touch, they do not press
-            if dist.min() < dc * (1.0 - 1e-9):
-                raise SceneError(
-                    f"bodies: {names[i]!r} and {names[j]!r} have nodes {dist.min():.4g} m apart at t = 0, "
-                    f"closer than the contact distance contact.distance * max(h_{names[i]}, h_{names[j]}) = "
-                    f"{dc:.4g} m; expected the bodies at least that far apart (the penalty springs would start "
-                    f"compressed; docs/contact.md)", key="bodies")
+def boundary_triangles(cells: np.ndarray, node_x: np.ndarray) -> np.ndarray:
+    """The faces of a tetrahedral mesh that belong to one tetrahedron only, each ordered so that
+    (x1 - x0) x (x2 - x0) points out of the body (away from the tetrahedron's fourth vertex)."""
+    faces = np.concatenate([cells[:, [0, 1, 2]], cells[:, [0, 1, 3]], cells[:, [0, 2, 3]], cells[:, [1, 2, 3]]])
+    opposite = np.concatenate([cells[:, 3], cells[:, 2], cells[:, 1], cells[:, 0]])
+    _, first, count = np.unique(np.sort(faces, axis=1), axis=0, return_index=True, return_counts=True)
+    keep = first[count == 1]
+    tri, opp = faces[keep], opposite[keep]
+    x0, x1, x2 = node_x[tri[:, 0]], node_x[tri[:, 1]], node_x[tri[:, 2]]
+    inward = np.einsum("ij,ij->i", np.cross(x1 - x0, x2 - x0), node_x[opp] - x0) > 0
+    tri[inward] = tri[inward][:, [0, 2, 1]]
+    return np.ascontiguousarray(tri, dtype=np.int32)
 
 
 def build_model(scene: Scene) -> Model:
@@ -135,8 +132,6 @@ def build_model(scene: Scene) -> Model:
     # roughly halves the gather and scatter time on gmsh meshes (docs/performance.md). Each body is
     # ordered on its own and the bodies follow one another (scene order).
     discs = [order_discretisation(discretise(b)) for b in bodies]
-    if len(discs) > 1:
-        _check_body_gaps(scene, names, bodies, discs)
     disc, node_off, point_off = _concatenate(discs)
     # One kernel material per body (epsilon_over_h resolves with that body's h).
     materials = [_kernel_material(core, scene, b) for b in bodies]
@@ -152,8 +147,8 @@ def build_model(scene: Scene) -> Model:
         sim.set_fixed(np.concatenate([fixed_flags(d.node_x, b.fixed, key=f"bodies.{n}.fixed") if b.fixed
                                       else np.zeros(d.n_nodes, np.uint8) for n, b, d in zip(names, bodies, discs)]))
     if len(bodies) > 1:
-        sim.set_bodies(node_body, point_body, [_contact_spacing(b, d) for b, d in zip(bodies, discs)],
-                       scene.contact.distance)
+        triangles = np.concatenate([boundary_triangles(d.cells, d.node_x) + off for d, off in zip(discs, node_off)])
+        sim.set_bodies(node_body, point_body, [_contact_spacing(b, d) for b, d in zip(bodies, discs)], triangles)
     if scene.gravity:
         sim.set_gravity(np.array([0.0, 0.0, -GRAVITY_ACCELERATION]))
     if len(disc.blockers):

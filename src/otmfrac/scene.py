@@ -32,7 +32,6 @@ GRAVITY_ACCELERATION = 9.81          # m/s^2 along -z when `gravity: true`
 DEFAULT_GAMMA = 1.8                  # LME locality, beta = gamma / h^2
 DEFAULT_SUPPORT_TOLERANCE = 1.0e-6   # LME shape functions are cut where they fall below this
 DEFAULT_CONTACT_PENALTY = 0.3        # contact spring as a fraction of m_a / dt^2
-DEFAULT_CONTACT_DISTANCE = 1.0       # body-to-body contact distance over the coarser nodal spacing
 DEFAULT_EPSILON_OVER_H = 2.0         # eigen-erosion neighbourhood radius in units of h
 DEFAULT_EROSION_CONSTANT = 5.0       # C of Eq. (9): calibrated against the LEFM near-tip field (otmfrac.calibration)
 DEFAULT_SAMPLES = 200                # output.interval = end_time / DEFAULT_SAMPLES when omitted
@@ -92,11 +91,7 @@ class Contact(_Model):
     """Penalty contact between rigid and deformable bodies and between deformable bodies (extension, not in SPEC)."""
     penalty: Positive = Field(DEFAULT_CONTACT_PENALTY,
                               description="contact spring stiffness as a fraction of m_a / dt^2 (rigid) or "
-                                          "m_a m_b / ((m_a + m_b) dt^2) (between bodies) (1)")
-    distance: Annotated[Real, Field(gt=0, le=2)] = Field(
-        DEFAULT_CONTACT_DISTANCE, description="nodes of two deformable bodies repel within this distance "
-                                              "times the coarser of the two bodies' spacings (box: its lattice "
-                                              "spacing; notched beam: mesh.h), in (0, 2] (1)")
+                                          "m_a m_t / ((m_a + m_t) dt^2) (node on another body's face) (1)")
 
 
 class Region(_Model):
@@ -575,6 +570,16 @@ def _cylinder_penetration(cyl: Cylinder, lo: np.ndarray, hi: np.ndarray) -> floa
     return low * scale
 
 
+def body_overlap(a: Box | NotchedBeam, b: Box | NotchedBeam) -> float:
+    """How deep two deformable bodies interpenetrate (m; <= 0: apart or touching): the largest,
+    over pairs of their boxes (parts()), of the smallest overlap along an axis."""
+    depth = -math.inf
+    for lo_a, hi_a in a.parts():
+        for lo_b, hi_b in b.parts():
+            depth = max(depth, float(np.min(np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b))))
+    return depth
+
+
 def rigid_penetration(shape: Cylinder | Plane, geometry: Box | NotchedBeam) -> float:
     """Deepest interpenetration (m) of a rigid shape and a body at rest in their initial positions."""
     worst = -math.inf
@@ -676,6 +681,15 @@ def _check_scene(scene: Scene) -> list[tuple[str, str]]:
                 problems.append((f"rigid.{name}", f"overlaps body {body_name!r} by {depth:.4g} m at t = 0; "
                                                   f"expected the shapes at most touching "
                                                   f"(tolerance {OVERLAP_TOLERANCE:g} m)"))
+
+    intact = [n for n in scene.bodies if not any(p[0].startswith(f"bodies.{n}.geometry") for p in problems)]
+    for i, first in enumerate(intact):
+        for second in intact[i + 1:]:
+            depth = body_overlap(scene.bodies[first].geometry, scene.bodies[second].geometry)
+            if depth > OVERLAP_TOLERANCE:
+                problems.append((f"bodies.{second}", f"overlaps body {first!r} by {depth:.4g} m at t = 0; expected "
+                                                     f"deformable bodies at most touching (tolerance "
+                                                     f"{OVERLAP_TOLERANCE:g} m)"))
 
     names = [g.name for g in scene.gauges]
     for i, gauge in enumerate(scene.gauges):
@@ -852,8 +866,9 @@ def reference_markdown() -> str:
             "- `fixed[i]`: `max` >= `min`; components a subset of x, y, z; at discretisation time a fixed box",
             "  that holds no node is an error.",
             "- rigid cylinder: axis non-zero, radius and length > 0; plane: normal non-zero; mass > 0 when given.",
-            f"- A rigid body overlapping a deformable body at t = 0 by more than {OVERLAP_TOLERANCE:g} m is an",
-            "  error naming both (touching is allowed). Overlap is computed analytically: the notched beam is",
+            "- A rigid body overlapping a deformable body, or two deformable bodies overlapping, at t = 0 by",
+            f"  more than {OVERLAP_TOLERANCE:g} m is an error naming both (touching is allowed). Overlap is",
+            "  computed analytically: the notched beam is",
             "  the union of three boxes (left of the slot, right of it, the ligament above it).",
             "- A gauge lies inside or on the surface of a body (within mesh.h/2), has a non-zero direction",
             "  and a unique name.",
@@ -870,11 +885,9 @@ def reference_markdown() -> str:
             "- `contact.penalty` (extension, not in SPEC): the penalty spring between a rigid body and a node",
             "  a is penalty * m_a / dt^2, a dimensionless fraction of the stiffest spring the explicit step",
             f"  tolerates; default {DEFAULT_CONTACT_PENALTY}.",
-            "- `contact.distance` (extension): with two or more deformable bodies, nodes a, b of different",
-            "  bodies i, j closer than distance * max(h_i, h_j) (h: a box's lattice spacing, a beam's mesh.h)",
-            "  repel with a spring penalty * m_a m_b / ((m_a + m_b) dt^2);",
-            "  the bodies must start at least that far apart (an error otherwise: place them one contact",
-            f"  distance apart to start touching). Default {DEFAULT_CONTACT_DISTANCE}; see docs/contact.md.", "",
+            "- Between deformable bodies (two or more in `bodies`): a surface node that has crossed a",
+            "  boundary triangle of another body is pushed out with the spring penalty * m_a m_t / ((m_a + m_t) dt^2),",
+            "  m_t the triangle's mass at the contact point (docs/contact.md). Bodies may touch at t = 0, not overlap.", "",
             "## Size estimates (`otmfrac check`)", "",
             "- Boxes: exact lattice counts, (n_x+1)(n_y+1)(n_z+1) nodes and 6 n_x n_y n_z points,",
             "  n_i = max(1, round(L_i / h)).",

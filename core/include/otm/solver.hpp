@@ -60,11 +60,12 @@ class Simulation {
   void set_blockers(std::vector<Rect> rects) { blockers_ = std::move(rects); }
   void set_fracture_region(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
   int add_tracer(const Eigen::Vector3d& x);
-  // Body of each node and material point (0-based, default all 0) and each body's nodal spacing.
-  // With two or more bodies, nodes of bodies i and j closer than contact_distance * max(h_i, h_j)
-  // repel (penalty, docs/contact.md).
+  // Body of each node and material point (0-based, default all 0), each body's nodal spacing, and
+  // the boundary triangles of all bodies (node indices, counter-clockwise seen from outside). With
+  // two or more bodies, a surface node that crosses another body's triangle is pushed back out
+  // (node-to-surface penalty, docs/contact.md).
   void set_bodies(const int* node_body, const int* point_body, const std::vector<double>& body_spacing,
-                  double contact_distance);
+                  const int* triangles, int n_triangles);
   bool initialise(Instability& error);
 
   // Fails the given material points now (a pre-existing crack, or a test), as eigen-erosion would.
@@ -174,10 +175,11 @@ class Simulation {
   int n_bodies_ = 1;
   std::vector<int> nbody_, pbody_;  // body of each node; of each point, then tracer (filled at initialise)
   std::vector<int> tracer_nearest_;  // the material point each tracer takes its spacing and body from
-  std::vector<double> pair_distance_;  // contact distance of each body pair (m)
+  std::vector<double> body_depth_;     // deepest penetration looked for, per body (m)
+  std::vector<int> tri_, surface_nodes_, contact_tris_;  // boundary triangles (3 nodes each); their nodes
   std::vector<Eigen::Vector3d> pair_force_, pair_impulse_;  // on body j by body i, per pair (i < j)
-  std::vector<int> contact_candidates_;
-  std::vector<double> contact_x_;
+  std::vector<int> contact_candidates_;  // surface nodes near another body, this step
+  std::vector<double> contact_x_;         // centroids of contact_tris_
   CellGrid contact_grid_;
   // fracture
   EigenErosion erosion_;
