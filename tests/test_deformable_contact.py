@@ -240,3 +240,21 @@ def test_stopped_and_restarted_two_body_run_gives_the_same_file(tmp_path, monkey
     rows = io.compare_results(a, b)
     assert "body_contact_force" in {r["name"] for r in rows}
     assert [r for r in rows if r["status"] != "identical"] == []
+
+
+def test_boundary_triangles_close_the_box_and_face_outwards():
+    # The contact surface of a body is its tetrahedra's unshared faces: for a box lattice their areas
+    # add up to the box's surface area (to round-off) and every normal points away from the box's
+    # centre (the outward orientation the kernel's sign of penetration relies on).
+    from otmfrac.discretise import discretise
+    scene = two_bars(STEEL, STEEL, 0.05, 0.03, 1e-6)
+    body = scene.bodies["a"]
+    disc = discretise(body)
+    tri = runner.boundary_triangles(disc.cells, disc.node_x)
+    x0, x1, x2 = (disc.node_x[tri[:, k]] for k in range(3))
+    normal = np.cross(x1 - x0, x2 - x0)
+    ext = np.asarray(body.geometry.max) - np.asarray(body.geometry.min)
+    surface = 2 * (ext[0] * ext[1] + ext[1] * ext[2] + ext[0] * ext[2])
+    assert 0.5 * np.linalg.norm(normal, axis=1).sum() == pytest.approx(surface, rel=1e-12)
+    centre = 0.5 * (np.asarray(body.geometry.max) + np.asarray(body.geometry.min))
+    assert (np.einsum("ij,ij->i", normal, (x0 + x1 + x2) / 3 - centre) > 0).all()
