@@ -202,7 +202,9 @@ def test_one_body_has_no_body_contact_search_or_variable():
 def test_striker_scene_steps_with_the_steel_time_step():
     # The stiff scene of issue 5 (experiments/scenes/striker_hsc.yaml): the global minimum over the
     # points at t = 0 must be the steel striker's cfl h / c_P (P-wave speed with nu = 0.3), below the
-    # concrete's everywhere; a few steps run with the energy residual at round-off (no contact yet).
+    # concrete's everywhere. The striker touches the beam at t = 0: after a few steps the beam pushes
+    # it up (positive z on beam/striker) and the energy residual is at the level of the bar tests
+    # (below 1e-2).
     from pathlib import Path
     scene = otmfrac.load_scene(Path(__file__).resolve().parents[1] / "experiments/scenes/striker_hsc.yaml")
     model = runner.build_model(scene)
@@ -213,7 +215,8 @@ def test_striker_scene_steps_with_the_steel_time_step():
     beam_h_min = model.disc.point_h[:model.point_offsets[1]].min()
     assert sim.dt_next < scene.cfl * beam_h_min / hsc.p_wave_speed
     sim.advance(5 * sim.dt_next)
-    assert sim.energy_residual() < 1e-9
+    assert sim.take_pair_impulses()[0][2] > 0
+    assert sim.energy_residual() < 1e-2
     assert model.pairs == [("beam", "striker")]
 
 

@@ -627,14 +627,14 @@ void Simulation::body_contact_forces() {
     hi[nbody_[a]] = hi[nbody_[a]].cwiseMax(x);
   }
   const double depth = *std::max_element(body_depth_.begin(), body_depth_.end());
-  auto near_other = [&](const Eigen::Vector3d& x, int own) {
+  auto near_other = [&](const Eigen::Vector3d& x, int own, double margin) {
     for (int b = 0; b < n_bodies_; ++b)
-      if (b != own && ((x.array() >= lo[b].array() - depth) && (x.array() <= hi[b].array() + depth)).all()) return true;
+      if (b != own && ((x.array() >= lo[b].array() - margin) && (x.array() <= hi[b].array() + margin)).all()) return true;
     return false;
   };
   contact_candidates_.clear();
   for (int a : surface_nodes_)
-    if (nm_[a] > mass_floor_ && near_other(vec3(&nx_[3 * a]), nbody_[a])) contact_candidates_.push_back(a);
+    if (nm_[a] > mass_floor_ && near_other(vec3(&nx_[3 * a]), nbody_[a], depth)) contact_candidates_.push_back(a);
   if (contact_candidates_.empty()) return;
   contact_tris_.clear();
   contact_x_.clear();
@@ -642,8 +642,11 @@ void Simulation::body_contact_forces() {
   for (int t = 0; t < n_tri; ++t) {
     const int* v = &tri_[3 * t];
     const Eigen::Vector3d c = (vec3(&nx_[3 * v[0]]) + vec3(&nx_[3 * v[1]]) + vec3(&nx_[3 * v[2]])) / 3.0;
-    if (!near_other(c, nbody_[v[0]])) continue;
-    for (int k = 0; k < 3; ++k) reach = std::max(reach, (vec3(&nx_[3 * v[k]]) - c).norm());
+    double extent = 0.0;
+    for (int k = 0; k < 3; ++k) extent = std::max(extent, (vec3(&nx_[3 * v[k]]) - c).norm());
+    // A triangle reaching into the zone counts, even with its centroid outside.
+    if (!near_other(c, nbody_[v[0]], depth + extent)) continue;
+    reach = std::max(reach, extent);
     contact_tris_.push_back(t);
     contact_x_.insert(contact_x_.end(), c.data(), c.data() + 3);
   }
