@@ -127,7 +127,7 @@ def build_model(scene: Scene) -> Model:
     core = _core()
     names = list(scene.bodies)
     bodies = [scene.bodies[n] for n in names]
-    body_name, body = names[0], bodies[0]
+    body_name = names[0]
     # Nodes and points along a Hilbert curve: neighbours in space are neighbours in memory, which
     # roughly halves the gather and scatter time on gmsh meshes (docs/performance.md). Each body is
     # ordered on its own and the bodies follow one another (scene order).
