@@ -186,6 +186,37 @@ PYBIND11_MODULE(_core, m) {
              if (!s.fail_points(points, e)) raise_instability(e);
            })
       .def("add_tracer", &Simulation::add_tracer)
+      .def("set_bodies",
+           [](Simulation& s, CArray<int> node_body, CArray<int> point_body, std::vector<double> body_spacing,
+              CArray<int> triangles) {
+             const int* nb = checked(node_body, s.n_nodes(), 1, "node_body");
+             const int* pb = checked(point_body, s.n_points(), 1, "point_body");
+             const int n_bodies = static_cast<int>(body_spacing.size());
+             for (py::ssize_t i = 0; i < node_body.size(); ++i)
+               if (nb[i] < 0 || nb[i] >= n_bodies) throw py::value_error("node_body: expected indices into body_spacing");
+             for (py::ssize_t i = 0; i < point_body.size(); ++i)
+               if (pb[i] < 0 || pb[i] >= n_bodies) throw py::value_error("point_body: expected indices into body_spacing");
+             for (double h : body_spacing)
+               if (!(h > 0.0)) throw py::value_error("body_spacing: expected spacings > 0");
+             const py::ssize_t nt = triangles.size() / 3;
+             const int* tri = checked(triangles, nt, 3, "triangles");
+             for (py::ssize_t i = 0; i < 3 * nt; ++i)
+               if (tri[i] < 0 || tri[i] >= s.n_nodes()) throw py::value_error("triangles: node index out of range");
+             for (py::ssize_t i = 0; i < nt; ++i)
+               if (nb[tri[3 * i]] != nb[tri[3 * i + 1]] || nb[tri[3 * i]] != nb[tri[3 * i + 2]])
+                 throw py::value_error("triangles: a triangle's nodes belong to different bodies");
+             s.set_bodies(nb, pb, body_spacing, tri, static_cast<int>(nt));
+           },
+           py::arg("node_body"), py::arg("point_body"), py::arg("body_spacing"), py::arg("triangles"))
+      .def_property_readonly("n_bodies", &Simulation::n_bodies)
+      .def("body_pairs", &Simulation::body_pairs)
+      .def("take_pair_impulses",
+           [](Simulation& s) {
+             std::vector<double> v = s.take_pair_impulses();
+             py::array_t<double> out({static_cast<py::ssize_t>(v.size() / 3), py::ssize_t(3)});
+             std::copy(v.begin(), v.end(), out.mutable_data());
+             return out;
+           })
       .def("initialise",
            [](Simulation& s) {
              otm::Instability e;
@@ -326,6 +357,12 @@ PYBIND11_MODULE(_core, m) {
         auto& s = o.cast<Simulation&>();
         return view(o, s.node_v(), {s.n_nodes(), 3});
       })
+      .def("node_momentum",
+           [](const Simulation& s) {
+             py::array_t<double> out({static_cast<py::ssize_t>(s.n_nodes()), py::ssize_t(3)});
+             std::copy(s.node_momentum(), s.node_momentum() + 3 * s.n_nodes(), out.mutable_data());
+             return out;
+           })
       .def_property_readonly("node_mass", [](py::object o) {
         auto& s = o.cast<Simulation&>();
         return view(o, s.node_mass(), {s.n_nodes()});

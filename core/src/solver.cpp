@@ -42,6 +42,9 @@ constexpr std::int8_t failed_cutting = 1, failed_isolated = 2;
 constexpr double abrupt_mass_loss = 0.5;
 // Depth of the contact zone that does not erode, in nodal spacings from the rigid body's surface.
 constexpr double contact_exempt_spacings = 1.0;
+// A point counts as supported by a node in contact with another deformable body when that node's
+// shape function there exceeds this (the whole support).
+constexpr double body_contact_exempt_weight = 1e-9;
 
 struct PhaseTimer {
   std::array<double, n_phases>& acc;
@@ -57,6 +60,53 @@ inline Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(double* p) 
 }
 inline Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(const double* p) {
   return Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(p);
+}
+
+// Closest point of the triangle (p0, p1, p2) to x and its barycentric weights w (Ericson,
+// Real-Time Collision Detection, 5.1.5: the Voronoi region of x among vertices, edges and face).
+Eigen::Vector3d closest_on_triangle(const Eigen::Vector3d& x, const Eigen::Vector3d& p0, const Eigen::Vector3d& p1,
+                                    const Eigen::Vector3d& p2, Eigen::Vector3d& w) {
+  const Eigen::Vector3d e1 = p1 - p0, e2 = p2 - p0, r0 = x - p0;
+  const double d1 = e1.dot(r0), d2 = e2.dot(r0);
+  if (d1 <= 0.0 && d2 <= 0.0) { w = {1, 0, 0}; return p0; }
+  const Eigen::Vector3d r1 = x - p1;
+  const double d3 = e1.dot(r1), d4 = e2.dot(r1);
+  if (d3 >= 0.0 && d4 <= d3) { w = {0, 1, 0}; return p1; }
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0) {
+    const double s = d1 / (d1 - d3);
+    w = {1 - s, s, 0};
+    return p0 + s * e1;
+  }
+  const Eigen::Vector3d r2 = x - p2;
+  const double d5 = e1.dot(r2), d6 = e2.dot(r2);
+  if (d6 >= 0.0 && d5 <= d6) { w = {0, 0, 1}; return p2; }
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0) {
+    const double s = d2 / (d2 - d6);
+    w = {1 - s, 0, s};
+    return p0 + s * e2;
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0) {
+    const double s = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    w = {0, 1 - s, s};
+    return p1 + s * (p2 - p1);
+  }
+  const double denom = 1.0 / (va + vb + vc);
+  const double v = vb * denom, u = vc * denom;
+  w = {1 - v - u, v, u};
+  return p0 + v * e1 + u * e2;
+}
+
+// The impulses accumulated per body as a flat array, the accumulators reset.
+std::vector<double> drain(std::vector<Eigen::Vector3d>& acc) {
+  std::vector<double> out(3 * acc.size());
+  for (std::size_t k = 0; k < acc.size(); ++k) {
+    for (int d = 0; d < 3; ++d) out[3 * k + d] = acc[k][d];
+    acc[k].setZero();
+  }
+  return out;
 }
 
 }  // namespace
@@ -111,7 +161,35 @@ int Simulation::add_tracer(const Eigen::Vector3d& x) {
     if (d2 < best_d2) { best_d2 = d2; best = p; }
   }
   ph_.push_back(ph_[best]);
+  tracer_nearest_.push_back(best);  // and the body of that point
   return static_cast<int>(ph_.size()) - n_points_ - 1;
+}
+
+void Simulation::set_bodies(const int* node_body, const int* point_body, const std::vector<double>& body_spacing,
+                            const int* triangles, int n_triangles) {
+  nbody_.assign(node_body, node_body + n_nodes_);
+  pbody_.assign(point_body, point_body + n_points_);
+  n_bodies_ = static_cast<int>(body_spacing.size());
+  const int n_pairs = n_bodies_ * (n_bodies_ - 1) / 2;
+  // A node deeper than half a spacing behind the closest face has not crossed it in one step: it is
+  // near the opposite face of a thin part, or inside from the start, and is not pushed.
+  body_depth_.resize(n_bodies_);
+  for (int b = 0; b < n_bodies_; ++b) body_depth_[b] = 0.5 * body_spacing[b];
+  tri_.assign(triangles, triangles + 3 * n_triangles);
+  std::vector<std::uint8_t> on_surface(n_nodes_, 0);
+  for (int v : tri_) on_surface[v] = 1;
+  surface_nodes_.clear();
+  for (int a = 0; a < n_nodes_; ++a)
+    if (on_surface[a]) surface_nodes_.push_back(a);
+  pair_force_.assign(n_pairs, Eigen::Vector3d::Zero());
+  pair_impulse_.assign(n_pairs, Eigen::Vector3d::Zero());
+}
+
+std::vector<std::pair<int, int>> Simulation::body_pairs() const {
+  std::vector<std::pair<int, int>> out;
+  for (int i = 0; i < n_bodies_; ++i)
+    for (int j = i + 1; j < n_bodies_; ++j) out.emplace_back(i, j);
+  return out;
 }
 
 bool Simulation::initialise(Instability& error) {
@@ -146,10 +224,16 @@ bool Simulation::initialise(Instability& error) {
   skin_ = settings_.skin_fraction * h_min;
   supports_.set_reference(nX0_.data(), n_nodes_, pX0_.data(), n_all_);
   supports_.set_blockers(blockers_);
+  if (n_bodies_ > 1) {
+    pbody_.resize(n_points_);
+    for (int t : tracer_nearest_) pbody_.push_back(pbody_[t]);
+    supports_.set_groups(nbody_, pbody_);
+  }
 
   // Eigen-erosion candidates: fracture materials, inside the region when one is given.
   std::vector<int> cand;
   std::vector<double> eps, cst, gc;
+  std::vector<int> cand_body;
   for (int p = 0; p < n_points_; ++p) {
     const Material& m = materials_[pmat_[p]];
     if (!m.fracture) continue;
@@ -158,6 +242,7 @@ bool Simulation::initialise(Instability& error) {
       if ((X.array() < region_lo_.array()).any() || (X.array() > region_hi_.array()).any()) continue;
     }
     cand.push_back(p);
+    if (n_bodies_ > 1) cand_body.push_back(pbody_[p]);
     eps.push_back(m.epsilon);
     cst.push_back(m.erosion_constant);
     gc.push_back(m.fracture_energy);
@@ -165,7 +250,7 @@ bool Simulation::initialise(Instability& error) {
   // Any point of a fracture material may be cut off by a crack, inside the region or not.
   can_isolate_.assign(n_all_, 0);
   for (int p = 0; p < n_points_; ++p) can_isolate_[p] = materials_[pmat_[p]].fracture ? 1 : 0;
-  erosion_.configure(std::move(cand), std::move(eps), std::move(cst), std::move(gc));
+  erosion_.configure(std::move(cand), std::move(eps), std::move(cst), std::move(gc), std::move(cand_body));
 
   {
     PhaseTimer t{timers_, phase_search};
@@ -469,6 +554,15 @@ bool Simulation::erode() {
     for (int p : erosion_.candidates())
       if (body.clearance(vec3(&px_[3 * p])) < contact_exempt_spacings * ph_[p]) exempt_[p] = 1;
   }
+  // Between deformable bodies the contact surface is a mesh face, not a shape: points supported by a
+  // node in contact with another body are its contact zone.
+  for (int a = 0; a < n_nodes_ && !in_contact_.empty(); ++a) {
+    if (!in_contact_[a]) continue;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int e = t_entries_[j];
+      if (N_[e] > body_contact_exempt_weight) exempt_[entry_point_[e]] = 1;
+    }
+  }
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
   if (newly_failed_.empty()) return false;
   const std::vector<int> old_offsets(supports_.offsets(), supports_.offsets() + n_all_ + 1);
@@ -493,7 +587,7 @@ bool Simulation::erode() {
 }
 
 void Simulation::contact_forces() {
-  if (rigid_.empty()) return;
+  if (rigid_.empty() && n_bodies_ < 2) return;
   PhaseTimer t{timers_, phase_contact};
   // Penalty kappa m_a / dt0^2 (dt0 the first step): the contact spring has omega dt = sqrt(kappa) dt/dt0
   // whatever the mesh and material, so the user tunes nothing and the step stays stable.
@@ -527,6 +621,10 @@ void Simulation::contact_forces() {
     // Exactly what the nodes received, reversed: the rigid body feels the opposite.
     rigid_force_[r] = -Eigen::Vector3d(fx, fy, fz);
     contact_energy_ += energy;
+  }
+  if (n_bodies_ > 1) {
+    in_contact_.assign(n_nodes_, 0);
+    body_contact_forces();
   }
 }
 
@@ -562,6 +660,115 @@ double Simulation::gershgorin_omega2() {
   }
   return omega2;
 }
+
+void Simulation::body_contact_forces() {
+  // Node-to-surface penalty between bodies (docs/contact.md): a surface node a of one body that has
+  // crossed a boundary triangle t of another body, by g < 0 along t's outward normal n, is pushed
+  // out with f_a = -k g n, and the triangle's nodes take -w_k f_a (w the barycentric weights of the
+  // closest point, summing to 1): equal and opposite, so momentum is exact. k = kappa m_r / dt0^2
+  // with m_r the reduced mass of a and the triangle's mass at the contact point: the pair alone
+  // oscillates at omega dt0 = sqrt(kappa), as a node on a rigid body does. Energy k g^2 / 2.
+  const double kappa = settings_.contact_penalty;
+  const double inv_dt2 = 1.0 / (contact_dt_ * contact_dt_);
+  for (auto& f : pair_force_) f.setZero();
+  const int n_tri = static_cast<int>(tri_.size() / 3);
+  if (n_tri == 0) return;
+  // Only surface nodes and triangles near another body's bounding box (grown by the deepest
+  // penetration looked for) can touch it: the search covers the contact zone, not the bodies.
+  std::vector<Eigen::Vector3d> lo(n_bodies_, Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity()));
+  std::vector<Eigen::Vector3d> hi(n_bodies_, Eigen::Vector3d::Constant(-std::numeric_limits<double>::infinity()));
+  for (int a : surface_nodes_) {
+    const auto x = vec3(&nx_[3 * a]);
+    lo[nbody_[a]] = lo[nbody_[a]].cwiseMin(x);
+    hi[nbody_[a]] = hi[nbody_[a]].cwiseMax(x);
+  }
+  const double depth = *std::max_element(body_depth_.begin(), body_depth_.end());
+  auto near_other = [&](const Eigen::Vector3d& x, int own, double margin) {
+    for (int b = 0; b < n_bodies_; ++b)
+      if (b != own && ((x.array() >= lo[b].array() - margin) && (x.array() <= hi[b].array() + margin)).all()) return true;
+    return false;
+  };
+  contact_candidates_.clear();
+  for (int a : surface_nodes_)
+    if (nm_[a] > mass_floor_ && near_other(vec3(&nx_[3 * a]), nbody_[a], depth)) contact_candidates_.push_back(a);
+  if (contact_candidates_.empty()) return;
+  contact_tris_.clear();
+  contact_x_.clear();
+  double reach = 0.0;  // centroid to farthest vertex
+  for (int t = 0; t < n_tri; ++t) {
+    const int* v = &tri_[3 * t];
+    const Eigen::Vector3d c = (vec3(&nx_[3 * v[0]]) + vec3(&nx_[3 * v[1]]) + vec3(&nx_[3 * v[2]])) / 3.0;
+    double extent = 0.0;
+    for (int k = 0; k < 3; ++k) extent = std::max(extent, (vec3(&nx_[3 * v[k]]) - c).norm());
+    // A triangle reaching into the zone counts, even with its centroid outside.
+    if (!near_other(c, nbody_[v[0]], depth + extent)) continue;
+    reach = std::max(reach, extent);
+    contact_tris_.push_back(t);
+    contact_x_.insert(contact_x_.end(), c.data(), c.data() + 3);
+  }
+  const int n = static_cast<int>(contact_tris_.size());
+  if (n == 0) return;
+  reach += depth;
+  contact_grid_.build(contact_x_.data(), n, reach);
+  double energy = 0.0;
+  std::vector<int> best_tri(n_bodies_);
+  std::vector<double> best_d2(n_bodies_), best_gap(n_bodies_);
+  std::vector<Eigen::Vector3d> best_w(n_bodies_), best_n(n_bodies_);
+  // Serial and in node order: the sums come out the same whatever the thread count.
+  for (int a : contact_candidates_) {
+    const int body_a = nbody_[a];
+    const Eigen::Vector3d xa = vec3(&nx_[3 * a]);
+    std::fill(best_tri.begin(), best_tri.end(), -1);
+    std::fill(best_d2.begin(), best_d2.end(), std::numeric_limits<double>::infinity());
+    // The closest triangle of each other body decides: inside that body when a lies behind it.
+    contact_grid_.for_each_within(xa.data(), reach, [&](int i, double) {
+      const int t = contact_tris_[i];
+      const int* v = &tri_[3 * t];
+      const int body_t = nbody_[v[0]];
+      if (body_t == body_a) return;
+      Eigen::Vector3d w;
+      const Eigen::Vector3d q = closest_on_triangle(xa, vec3(&nx_[3 * v[0]]), vec3(&nx_[3 * v[1]]),
+                                                    vec3(&nx_[3 * v[2]]), w);
+      const double d2 = (xa - q).squaredNorm();
+      if (d2 >= best_d2[body_t]) return;
+      Eigen::Vector3d nrm = (vec3(&nx_[3 * v[1]]) - vec3(&nx_[3 * v[0]])).cross(vec3(&nx_[3 * v[2]]) - vec3(&nx_[3 * v[0]]));
+      const double len = nrm.norm();
+      if (!(len > 0.0)) return;
+      nrm /= len;
+      best_d2[body_t] = d2;
+      best_tri[body_t] = t;
+      best_gap[body_t] = (xa - q).dot(nrm);
+      best_w[body_t] = w;
+      best_n[body_t] = nrm;
+    });
+    for (int body_t = 0; body_t < n_bodies_; ++body_t) {
+      const int t = best_tri[body_t];
+      const double g = best_gap[body_t];
+      if (t < 0 || g >= 0.0 || -g > body_depth_[body_t]) continue;
+      const int* v = &tri_[3 * t];
+      const Eigen::Vector3d& w = best_w[body_t];
+      const double m_t = w[0] * nm_[v[0]] + w[1] * nm_[v[1]] + w[2] * nm_[v[2]];
+      if (!(m_t > mass_floor_)) continue;
+      const double k = kappa * nm_[a] * m_t / (nm_[a] + m_t) * inv_dt2;
+      const Eigen::Vector3d f = (-k * g) * best_n[body_t];  // on a, out of the other body
+      for (int c = 0; c < 3; ++c) nf_[3 * a + c] += f[c];
+      for (int j = 0; j < 3; ++j) {
+        for (int c = 0; c < 3; ++c) nf_[3 * v[j] + c] -= w[j] * f[c];
+        if (w[j] > 0.0) in_contact_[v[j]] = 1;
+      }
+      in_contact_[a] = 1;
+      // On the higher-numbered body of the pair by the lower one.
+      if (body_a > body_t)
+        pair_force_[pair_index(body_t, body_a)] += f;
+      else
+        pair_force_[pair_index(body_a, body_t)] -= f;
+      energy += 0.5 * k * g * g;
+    }
+  }
+  contact_energy_ += energy;
+}
+
+std::vector<double> Simulation::take_pair_impulses() { return drain(pair_impulse_); }
 
 void Simulation::estimate_time_step() {
   // dt = cfl * min_p h_p lambda_min,p / c_p: the nodal spacing around each point, shrunk by its
@@ -641,6 +848,8 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         }
         rigid_x_[r] += dt * rigid_[r].velocity;
       }
+      // Pair contact: the same dtbar multiplies the nodal forces the pair force sums.
+      for (std::size_t k = 0; k < pair_force_.size(); ++k) pair_impulse_[k] += dtbar * pair_force_[k];
       // Nodes: momentum kick and drift.
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static)
@@ -843,6 +1052,11 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("rigid_x", rx);
   s.emplace_back("rigid_v", rv);
   s.emplace_back("rigid_impulse", ri);
+  if (!pair_impulse_.empty()) {
+    std::vector<double> pi;
+    for (const auto& v : pair_impulse_) pi.insert(pi.end(), v.data(), v.data() + 3);
+    s.emplace_back("pair_impulse", pi);
+  }
   s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
                                                 double(newton_sum_), double(newton_count_)});
@@ -893,6 +1107,11 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
       rigid_[r].velocity[d] = (*rv)[3 * r + d];
       rigid_impulse_[r][d] = (*ri)[3 * r + d];
     }
+  if (!pair_impulse_.empty()) {
+    if (!(v = find("pair_impulse", 3 * pair_impulse_.size()))) return false;
+    for (std::size_t k = 0; k < pair_impulse_.size(); ++k)
+      for (int d = 0; d < 3; ++d) pair_impulse_[k][d] = (*v)[3 * k + d];
+  }
   if (!(v = find("scalars", 13))) return false;
   const std::vector<double>& c = *v;
   prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);
@@ -952,14 +1171,7 @@ double Simulation::energy_residual() const {
   return scale > 0.0 ? std::abs(e.total() - energy0_) / scale : 0.0;
 }
 
-std::vector<double> Simulation::take_impulses() {
-  std::vector<double> out(3 * rigid_.size());
-  for (std::size_t r = 0; r < rigid_.size(); ++r) {
-    for (int d = 0; d < 3; ++d) out[3 * r + d] = rigid_impulse_[r][d];
-    rigid_impulse_[r].setZero();
-  }
-  return out;
-}
+std::vector<double> Simulation::take_impulses() { return drain(rigid_impulse_); }
 
 double Simulation::mean_support_size() const {
   const int* off = supports_.offsets();

@@ -1,8 +1,9 @@
 #pragma once
 // The OTM explicit scheme (Li, Habbal & Ortiz 2010) for elastic bodies with eigen-erosion and
-// frictionless contact with rigid bodies. One Simulation holds every deformable body of a scene as
-// one node set and one material-point set (bodies interact only through contact, and the supports of
-// different bodies are kept apart by the caller's blockers or by distance).
+// frictionless contact with rigid bodies and between deformable bodies. One Simulation holds every
+// deformable body of a scene as one node set and one material-point set, each node and point tagged
+// with its body (set_bodies): supports and erosion neighbourhoods stay within a body, and bodies
+// interact only through contact (docs/contact.md).
 #include <Eigen/Dense>
 #include <array>
 #include <cstdint>
@@ -59,6 +60,12 @@ class Simulation {
   void set_blockers(std::vector<Rect> rects) { blockers_ = std::move(rects); }
   void set_fracture_region(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
   int add_tracer(const Eigen::Vector3d& x);
+  // Body of each node and material point (0-based, default all 0), each body's nodal spacing, and
+  // the boundary triangles of all bodies (node indices, counter-clockwise seen from outside). With
+  // two or more bodies, a surface node that crosses another body's triangle is pushed back out
+  // (node-to-surface penalty, docs/contact.md).
+  void set_bodies(const int* node_body, const int* point_body, const std::vector<double>& body_spacing,
+                  const int* triangles, int n_triangles);
   bool initialise(Instability& error);
 
   // Fails the given material points now (a pre-existing crack, or a test), as eigen-erosion would.
@@ -92,6 +99,10 @@ class Simulation {
   Energies energies() const;
   double energy_residual() const;
   std::vector<double> take_impulses();  // 3 per rigid body, N s, since the last call
+  int n_bodies() const { return n_bodies_; }
+  // Body pairs (i < j) in the order pair_index gives; the impulse is the one body i exerted on body j.
+  std::vector<std::pair<int, int>> body_pairs() const;
+  std::vector<double> take_pair_impulses();  // 3 per body pair, N s, since the last call
   const std::vector<RigidBody>& rigid() const { return rigid_; }
   const std::vector<Eigen::Vector3d>& rigid_position() const { return rigid_x_; }
   std::array<double, n_phases> timers() const { return timers_; }
@@ -104,6 +115,7 @@ class Simulation {
   double* node_x() { return nx_.data(); }
   double* node_v() { return nv_.data(); }
   double* node_mass() { return nm_.data(); }
+  const double* node_momentum() const { return nl_.data(); }  // l_a, carried from step to step
   Eigen::Vector3d momentum_defect() const { return momentum_defect_; }
   double* point_x() { return px_.data(); }
   double* point_F() { return pF_.data(); }
@@ -120,6 +132,8 @@ class Simulation {
   bool update_stress(Instability& error);
   bool erode();  // true when points failed
   void contact_forces();
+  void body_contact_forces();  // between deformable bodies, into nf_ and pair_force_
+  int pair_index(int i, int j) const { return i * (2 * n_bodies_ - i - 1) / 2 + (j - i - 1); }  // i < j
   void estimate_time_step();
   double gershgorin_omega2();
   void build_transpose();
@@ -160,6 +174,16 @@ class Simulation {
   double gershgorin_omega2_0_ = 0.0;  // Gershgorin bound of the intact initial state (erosion only)
   double gershgorin_dt_0_ = 0.0;      // its step (spacing estimate, without cfl)
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
+  // deformable bodies
+  int n_bodies_ = 1;
+  std::vector<int> nbody_, pbody_;  // body of each node; of each point, then tracer (filled at initialise)
+  std::vector<int> tracer_nearest_;  // the material point each tracer takes its spacing and body from
+  std::vector<double> body_depth_;     // deepest penetration looked for, per body (m)
+  std::vector<int> tri_, surface_nodes_, contact_tris_;  // boundary triangles (3 nodes each); their nodes
+  std::vector<Eigen::Vector3d> pair_force_, pair_impulse_;  // on body j by body i, per pair (i < j)
+  std::vector<int> contact_candidates_;  // surface nodes near another body, this step
+  std::vector<double> contact_x_;         // centroids of contact_tris_
+  CellGrid contact_grid_;
   // fracture
   EigenErosion erosion_;
   bool has_region_ = false;
@@ -168,6 +192,7 @@ class Simulation {
   int n_failed_ = 0;
   long n_isolated_ = 0;  // failed because a crack cut all their supports
   std::vector<std::uint8_t> can_isolate_, exempt_;
+  std::vector<std::uint8_t> in_contact_;  // node in contact with another deformable body (this step)
 
   std::vector<int> newly_failed_, changed_;
   // time
