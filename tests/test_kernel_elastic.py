@@ -106,7 +106,8 @@ def test_bar_impact_force_plateau_duration_rebound_and_energy():
         assert abs(impulse - mass * (vz_end + v)) < 0.02 * mass * v
 
 
-def _free_free_period(h):
+def _free_free_period(h, lme=None):
+    # lme: an optional scene `lme` block (experiments/benchmarks/lme_defaults_study.py varies it).
     # First longitudinal mode of a free-free nu = 0 bar: u = U cos(pi z / L) sin(omega t),
     # omega = pi c / L. Started from the velocity field of that mode, the end node velocity goes
     # through zero at T/4 = L / (2 c); measure it by linear interpolation between samples.
@@ -116,7 +117,7 @@ def _free_free_period(h):
         "materials": {"steel": {"density": 7850.0, "youngs_modulus": 200e9, "poisson_ratio": 0.0}},
         "bodies": {"bar": {"material": "steel", "geometry": {"type": "box", "min": [0, 0, 0], "max": [a, a, L]},
                            "mesh": {"h": h}}},
-        "output": {"interval": 1e-7}})
+        "output": {"interval": 1e-7}, **({"lme": lme} if lme else {})})
     model = runner.build_model(scene)
     sim = model.sim
     X = model.disc.node_x

@@ -39,6 +39,9 @@ constexpr double crack_blocker_fraction = 0.65;
 constexpr std::int8_t failed_cutting = 1, failed_isolated = 2;
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
+// Node loops with less work than this run on one thread (a fork/join costs some microseconds idle
+// and milliseconds when the other core is busy).
+constexpr int parallel_node_threshold = 50000;
 constexpr double contact_exempt_weight = 1e-9;  // the whole support of a contact node, about 2.8 h at gamma 1.8
 
 struct PhaseTimer {
@@ -130,7 +133,8 @@ bool Simulation::initialise(Instability& error) {
   w_.assign(n_points_, 0.0);
   wt_.assign(n_points_, 0.0);
   stretch_.assign(n_points_, 1.0);
-  pvel_.assign(3 * n_points_, 0.0);
+  carry_.assign(carry_stride * static_cast<std::size_t>(n_points_), 0.0);  // velocities 0 until the first step
+  for (int p = 0; p < n_points_; ++p) carry_[carry_stride * static_cast<std::size_t>(p)] = pm_[p];
   grad2_.assign(n_points_, 0.0);
   grad2_0_.clear();
   failed_.assign(n_all_, 0);
@@ -322,76 +326,91 @@ void Simulation::build_transpose() {
   transpose_built_for_ = layout_;
 }
 
+namespace {
+
+// One node's sums over its node -> entry list (ascending point order, so the same bits whatever the
+// thread count): mass m = sum_p m_p N_ap, the momentum the points carry q = sum_p m_p N_ap v_p and,
+// when with_force, the internal force f = -sum_p V_p sigma_p grad N_ap. `carry` holds per point the
+// mass, velocity, volume (0 for a failed point, whose stress is zero anyway) and stress
+// (Simulation::carry_stride doubles) so that an entry touches two cache lines of point data
+// instead of six separate arrays.
+template <bool with_force>
+inline void node_sums(int a, const int* t_offsets, const int* t_entries, const int* entry_point, const double* N,
+                      const double* dN, const double* carry, double& m, double q[3], double f[3]) {
+  double m_ = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
+  for (int j = t_offsets[a]; j < t_offsets[a + 1]; ++j) {
+    const int e = t_entries[j];
+    const double* c = &carry[Simulation::carry_stride * static_cast<std::size_t>(entry_point[e])];
+    const double w = c[0] * N[e];
+    m_ += w;
+    q0 += w * c[1];
+    q1 += w * c[2];
+    q2 += w * c[3];
+    if (!with_force) continue;
+    const double* s = c + 5;
+    const double* dn = &dN[3 * static_cast<std::size_t>(e)];
+    const double v = c[4];
+    f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
+    f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
+    f2 -= v * (s[6] * dn[0] + s[7] * dn[1] + s[8] * dn[2]);
+  }
+  m = m_;
+  q[0] = q0;
+  q[1] = q1;
+  q[2] = q2;
+  if (with_force) {
+    f[0] = f0;
+    f[1] = f1;
+    f[2] = f2;
+  }
+}
+
+}  // namespace
+
 void Simulation::project_momentum(std::vector<double>& out) {
   PhaseTimer t{timers_, phase_gather};
   if (transpose_built_for_ != layout_) build_transpose();
-  out.assign(3 * n_nodes_, 0.0);
+  out.resize(3 * n_nodes_);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
-    double q0 = 0.0, q1 = 0.0, q2 = 0.0;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      const int p = entry_point_[e];
-      const double w = pm_[p] * N_[e];
-      q0 += w * pvel_[3 * p];
-      q1 += w * pvel_[3 * p + 1];
-      q2 += w * pvel_[3 * p + 2];
-    }
-    if (fixed_[a] & 1u) q0 = 0.0;
-    if (fixed_[a] & 2u) q1 = 0.0;
-    if (fixed_[a] & 4u) q2 = 0.0;
-    out[3 * a] = q0;
-    out[3 * a + 1] = q1;
-    out[3 * a + 2] = q2;
+    double m, q[3];
+    node_sums<false>(a, t_offsets_.data(), t_entries_.data(), entry_point_.data(), N_.data(), dN_.data(),
+                     carry_.data(), m, q, nullptr);
+    for (int d = 0; d < 3; ++d) out[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
   }
 }
 
 // Mass, the momentum the points carry (into q_new_) and the internal + gravity force in one pass over
-// the node -> entry lists, summed in the same order as the separate passes would (same bits).
+// the node -> entry lists.
 void Simulation::assemble_nodal() {
   PhaseTimer t{timers_, phase_scatter};
   if (transpose_built_for_ != layout_) build_transpose();
   q_new_.resize(3 * n_nodes_);
+  // Volume and stress into the carry array (mass and velocity are there already).
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
+  for (int p = 0; p < n_points_; ++p) {
+    double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+    c[4] = failed_[p] ? 0.0 : pV_[p];
+    for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
+  }
   const Eigen::Vector3d g = gravity_;
   const bool grav = has_gravity_;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
-    double m = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      const int p = entry_point_[e];
-      const double w = pm_[p] * N_[e];
-      m += w;
-      q0 += w * pvel_[3 * p];
-      q1 += w * pvel_[3 * p + 1];
-      q2 += w * pvel_[3 * p + 2];
-      if (failed_[p]) continue;
-      const double* s = &sigma_[9 * p];
-      const double* dn = &dN_[3 * e];
-      const double v = pV_[p];
-      f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
-      f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
-      f2 -= v * (s[6] * dn[0] + s[7] * dn[1] + s[8] * dn[2]);
-    }
+    double m, q[3], f[3];
+    node_sums<true>(a, t_offsets_.data(), t_entries_.data(), entry_point_.data(), N_.data(), dN_.data(),
+                    carry_.data(), m, q, f);
     nm_[a] = m;
-    if (fixed_[a] & 1u) q0 = 0.0;
-    if (fixed_[a] & 2u) q1 = 0.0;
-    if (fixed_[a] & 4u) q2 = 0.0;
-    q_new_[3 * a] = q0;
-    q_new_[3 * a + 1] = q1;
-    q_new_[3 * a + 2] = q2;
-    if (grav) {
-      f0 += m * g[0];
-      f1 += m * g[1];
-      f2 += m * g[2];
+    for (int d = 0; d < 3; ++d) {
+      q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
+      nf_[3 * a + d] = grav ? f[d] + m * g[d] : f[d];
     }
-    nf_[3 * a] = f0;
-    nf_[3 * a + 1] = f1;
-    nf_[3 * a + 2] = f2;
   }
 }
 
@@ -493,14 +512,20 @@ void Simulation::contact_forces() {
   const double kappa = settings_.contact_penalty;
   contact_energy_ = 0.0;
   in_contact_.assign(n_nodes_, 0);
+  // The force on each node in parallel, the totals summed afterwards in node order: a reduction
+  // clause would sum in an order that depends on the thread count (and a free rigid body's motion
+  // would then too). Small node sets run on one thread: the fork/join costs more than the loop.
+  contact_force_.resize(3 * static_cast<std::size_t>(n_nodes_));
+  contact_spring_.resize(n_nodes_);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     RigidBody body = rigid_[r];
     body.point = rigid_x_[r];
-    double fx = 0.0, fy = 0.0, fz = 0.0, energy = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(+ : fx, fy, fz, energy)
+#pragma omp parallel for schedule(static) if (n_nodes_ > parallel_node_threshold)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
+      contact_spring_[a] = 0.0;
+      for (int d = 0; d < 3; ++d) contact_force_[3 * a + d] = 0.0;
       if (nm_[a] <= mass_floor_) continue;
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(&nx_[3 * a]), n);
@@ -508,13 +533,18 @@ void Simulation::contact_forces() {
       in_contact_[a] = 1;
       const double k = kappa * nm_[a] / (dt * dt);
       const Eigen::Vector3d f = k * depth * n;
-      nf_[3 * a] += f[0];
-      nf_[3 * a + 1] += f[1];
-      nf_[3 * a + 2] += f[2];
-      fx += f[0];
-      fy += f[1];
-      fz += f[2];
-      energy += 0.5 * k * depth * depth;
+      for (int d = 0; d < 3; ++d) {
+        nf_[3 * a + d] += f[d];
+        contact_force_[3 * a + d] = f[d];
+      }
+      contact_spring_[a] = 0.5 * k * depth * depth;
+    }
+    double fx = 0.0, fy = 0.0, fz = 0.0, energy = 0.0;
+    for (int a = 0; a < n_nodes_; ++a) {  // zeros where not in contact: adding them changes no bit
+      fx += contact_force_[3 * a];
+      fy += contact_force_[3 * a + 1];
+      fz += contact_force_[3 * a + 2];
+      energy += contact_spring_[a];
     }
     // Exactly what the nodes received, reversed: the rigid body feels the opposite.
     rigid_force_[r] = -Eigen::Vector3d(fx, fy, fz);
@@ -544,6 +574,9 @@ void Simulation::estimate_time_step() {
   if (n_failed_ > 0) {
     const int* off = supports_.offsets();
     gsum_.assign(n_points_, 0.0);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static)
+#endif
     for (int p = 0; p < n_points_; ++p) {
       if (failed_[p]) continue;
       double sum = 0.0;
@@ -663,9 +696,10 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         px_[3 * p + 1] += uy;
         px_[3 * p + 2] += uz;
         if (p < n_points_) {
-          pvel_[3 * p] = ux * inv_dt;
-          pvel_[3 * p + 1] = uy * inv_dt;
-          pvel_[3 * p + 2] = uz * inv_dt;
+          double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+          c[1] = ux * inv_dt;
+          c[2] = uy * inv_dt;
+          c[3] = uz * inv_dt;
         }
         auto F = mat3(&pF_[9 * p]);
         const Eigen::Matrix3d Fn = dF * F;

@@ -6,6 +6,11 @@
 //
 //   bench_step [--points 80000[,160000,...]] [--steps 8] [--threads 2] [--repeat 3]
 //              [--order lex|morton|hilbert|random] [--gamma 1.8] [--tol 1e-6] [--skin 0.3]
+//              [--fracture G_c]
+//
+// --fracture G_c (J/m^2, default 0 = off) makes the bar's material erode (Eq. 9, epsilon 2 h, C = 5) and
+// fails a band of points one cell thick at mid-length before the run, so that the paths a cracked
+// body takes (erosion pass, isolation check, the Gershgorin time-step bound) are timed too.
 //
 // --order permutes nodes and points of the lattice before the Simulation sees them: `lex` is the
 // order discretise/box.py produces (x-major lattice order), `random` a shuffle (the worst case, what
@@ -14,7 +19,9 @@
 //
 // Beside every run a fixed reference kernel (a streaming 3x3 matrix product over an array as large as
 // the point set, repeated) is timed, so that `ratio` = step time / reference time cancels most of the
-// machine's load: compare ratios between builds, raw milliseconds only within one command.
+// machine's load: compare ratios between builds, raw milliseconds only within one command. `cpu` is the
+// process's CPU time (user + system, all threads) per step: on a machine shared with other jobs it
+// does not count the time the scheduler gave them, so on one thread it is the steadier A/B measure.
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -207,6 +214,12 @@ std::uint64_t fnv1a(const double* x, std::size_t n, std::uint64_t h = 1469598103
   return h;
 }
 
+double cpu_seconds() {
+  struct rusage ru;
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_utime.tv_sec + ru.ru_stime.tv_sec + 1e-6 * (ru.ru_utime.tv_usec + ru.ru_stime.tv_usec);
+}
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const std::size_t n = v.size();
@@ -233,7 +246,7 @@ int main(int argc, char** argv) {
   std::vector<long> sizes = {80000};
   int steps = 8, threads = 2, repeat = 3;
   std::string order = "lex";
-  double gamma = 1.8, tol = 1e-6, skin = 0.3;  // skin: Verlet skin / h, the runner's SKIN_FRACTION
+  double gamma = 1.8, tol = 1e-6, skin = 0.3, fracture = 0.0;  // skin: Verlet skin / h, the runner's SKIN_FRACTION
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -247,6 +260,7 @@ int main(int argc, char** argv) {
       else if (a == "--gamma") gamma = std::stod(v);
       else if (a == "--tol") tol = std::stod(v);
       else if (a == "--skin") skin = std::stod(v);
+      else if (a == "--fracture") fracture = std::stod(v);
       else throw std::invalid_argument("unknown option " + a);
     }
   } catch (const std::exception& e) {
@@ -269,16 +283,23 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "bench_step: %s\n", e.what());
       return 2;
     }
-    std::vector<double> per_step, ratios;
+    std::vector<double> per_step, ratios, cpu_per_step;
     std::array<std::vector<double>, otm::n_phases> phase_runs;  // per repeat; the median is printed
     double newton = 0.0, support = 0.0, init_s = 0.0;
     long rebuilds = 0;
+    int n_failed = 0;
     std::uint64_t state_hash = 0;
     for (int r = 0; r < repeat; ++r) {
       otm::Material m;
       m.density = 2368.0;
       m.youngs_modulus = 31e9;
       m.poisson_ratio = 0.2;
+      if (fracture > 0.0) {
+        m.fracture = true;
+        m.fracture_energy = fracture;
+        m.epsilon = 2.0 * h;
+        m.erosion_constant = 5.0;
+      }
       otm::SolverSettings s;
       s.lme.gamma = gamma;
       s.lme.support_tolerance = tol;
@@ -300,14 +321,26 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "bench_step: initialise failed: %s\n", err.cause.c_str());
         return 1;
       }
+      if (fracture > 0.0) {
+        const double mid = 0.5 * 4 * n * h;
+        std::vector<int> band;
+        for (int p = 0; p < L.n_points; ++p)
+          if (std::abs(L.point_x[3 * p] - mid) < 0.5 * h) band.push_back(p);
+        if (!sim.fail_points(band, err)) {
+          std::fprintf(stderr, "bench_step: fail_points failed: %s\n", err.cause.c_str());
+          return 1;
+        }
+      }
       init_s = std::chrono::duration<double>(Clock::now() - ti).count();
       const auto t0 = sim.timers();
+      const double cpu0 = cpu_seconds();
       const auto start = Clock::now();
       if (!sim.advance(sim.dt_next() * (steps - 0.5), nullptr, 1000000, err)) {
         std::fprintf(stderr, "bench_step: advance failed: %s\n", err.cause.c_str());
         return 1;
       }
       const double wall = std::chrono::duration<double>(Clock::now() - start).count() / sim.step();
+      cpu_per_step.push_back((cpu_seconds() - cpu0) / sim.step());
       const double ref = reference_kernel(L.n_points);
       per_step.push_back(wall);
       ratios.push_back(wall / ref);
@@ -316,6 +349,7 @@ int main(int argc, char** argv) {
       newton = sim.newton_mean();
       support = sim.mean_support_size();
       rebuilds = sim.support_rebuilds();
+      n_failed = sim.n_failed();
       state_hash = fnv1a(sim.node_x(), 3 * static_cast<std::size_t>(L.n_nodes));
       state_hash = fnv1a(sim.point_F(), 9 * static_cast<std::size_t>(L.n_points), state_hash);
     }
@@ -325,9 +359,9 @@ int main(int argc, char** argv) {
     std::printf("points %d nodes %d threads %d order %s gamma %.2f skin %.2f: %.1f ms/step (runs:", L.n_points,
                 L.n_nodes, threads, order.c_str(), gamma, skin, ms);
     for (double t : per_step) std::printf(" %.1f", t * 1e3);
-    std::printf("), %.3f us/point/step, ratio %.3f, Newton %.2f/point/step, support %.1f nodes, rebuilds %ld, "
-                "initialise %.2f s, peak RSS %.0f MB, state hash %016llx\n",
-                ms * 1e3 / L.n_points, median(ratios), newton, support, rebuilds, init_s, ru.ru_maxrss / 1024.0,
+    std::printf("), %.3f us/point/step, cpu %.1f ms/step, ratio %.3f, Newton %.2f/point/step, support %.1f nodes, rebuilds %ld, "
+                "failed %d, initialise %.2f s, peak RSS %.0f MB, state hash %016llx\n",
+                ms * 1e3 / L.n_points, median(cpu_per_step) * 1e3, median(ratios), newton, support, rebuilds, n_failed, init_s, ru.ru_maxrss / 1024.0,
                 static_cast<unsigned long long>(state_hash));
     std::printf("  phases (ms/step):");
     for (int k = 0; k < otm::n_phases; ++k) std::printf(" %s %.1f", otm::phase_names[k], median(phase_runs[k]) * 1e3);

@@ -7,6 +7,7 @@
 #include <array>
 #include <cstdint>
 #include <functional>
+#include <new>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,21 @@
 #include "otm/rigid.hpp"
 
 namespace otm {
+
+// Cache-line aligned storage for arrays whose rows are read as whole lines (the carry array).
+template <class T>
+struct CacheAligned {
+  using value_type = T;
+  CacheAligned() = default;
+  template <class U>
+  CacheAligned(const CacheAligned<U>&) {}
+  T* allocate(std::size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t(64))); }
+  void deallocate(T* p, std::size_t) { ::operator delete(p, std::align_val_t(64)); }
+  template <class U>
+  bool operator==(const CacheAligned<U>&) const { return true; }
+  template <class U>
+  bool operator!=(const CacheAligned<U>&) const { return false; }
+};
 
 struct SolverSettings {
   LmeSettings lme;
@@ -47,6 +63,8 @@ extern const char* const phase_names[n_phases];
 
 class Simulation {
  public:
+  // Doubles per point in the carry array of the nodal sums (14 used; 16 keeps rows on cache lines).
+  static constexpr int carry_stride = 16;
   Simulation(const double* node_x, const double* node_h, int n_nodes, const double* point_x,
              const double* point_volume, const double* point_h, const int* point_material, int n_points,
              std::vector<Material> materials, SolverSettings settings);
@@ -137,7 +155,9 @@ class Simulation {
   std::vector<std::uint8_t> fixed_;
   // material points (then tracers)
   std::vector<double> grad2_, grad2_0_, gsum_;
-  std::vector<double> pvel_, q_old_, q_new_, m_old_;  // point velocities of the last step; momentum projections
+  // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.
+  std::vector<double, CacheAligned<double>> carry_;
+  std::vector<double> q_old_, q_new_, m_old_;  // momentum projections
   Eigen::Vector3d momentum_defect_ = Eigen::Vector3d::Zero();  // max |grad N_a|^2 per point, now and at t = 0
   std::vector<double> pX0_, px_, pF_, pV_, pV0_, pm_, ph_, lambda_, sigma_, w_, wt_, stretch_;
   std::vector<int> pmat_;
@@ -156,6 +176,7 @@ class Simulation {
   std::vector<Eigen::Vector3d> rigid_x_, rigid_x0_, rigid_force_, rigid_impulse_;
   double prescribed_work_ = 0.0;
   double contact_energy_ = 0.0;
+  std::vector<double> contact_force_, contact_spring_;  // per node, for the body being processed
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
   // fracture
   EigenErosion erosion_;
