@@ -11,6 +11,8 @@
 // Taylor step from the initial velocity.
 #include "otm/solver.hpp"
 
+#include "otm/parallel.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -39,9 +41,6 @@ constexpr double crack_blocker_fraction = 0.65;
 constexpr std::int8_t failed_cutting = 1, failed_isolated = 2;
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
-// Node loops with less work than this run on one thread (a fork/join costs some microseconds idle
-// and milliseconds when the other core is busy).
-constexpr int parallel_node_threshold = 50000;
 constexpr double contact_exempt_weight = 1e-9;  // the whole support of a contact node, about 2.8 h at gamma 1.8
 
 struct PhaseTimer {
@@ -249,13 +248,13 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   if (N_.size() < nnz) { N_.resize(nnz); dN_.resize(3 * nnz); }
   long newton = 0;
   std::vector<int> bad;
+  const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel reduction(+ : newton)
+#pragma omp parallel reduction(+ : newton) if (n_eval >= parallel_min_heavy)
 #endif
   {
     std::vector<double> dx(3 * std::max(1, supports_.max_count()));
     std::vector<int> bad_local;
-    const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(dynamic, 256) nowait
 #endif
@@ -372,7 +371,7 @@ void Simulation::project_momentum(std::vector<double>& out) {
   if (transpose_built_for_ != layout_) build_transpose();
   out.resize(3 * n_nodes_);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_min_heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double m, q[3];
@@ -390,7 +389,7 @@ void Simulation::assemble_nodal() {
   q_new_.resize(3 * n_nodes_);
   // Volume and stress into the carry array (mass and velocity are there already).
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_min_cheap)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
@@ -400,7 +399,7 @@ void Simulation::assemble_nodal() {
   const Eigen::Vector3d g = gravity_;
   const bool grav = has_gravity_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_min_heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double m, q[3], f[3];
@@ -418,7 +417,7 @@ bool Simulation::update_stress(Instability& error) {
   PhaseTimer t{timers_, phase_stress};
   int bad = -1;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_min_heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
@@ -521,7 +520,7 @@ void Simulation::contact_forces() {
     RigidBody body = rigid_[r];
     body.point = rigid_x_[r];
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ > parallel_node_threshold)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_min_cheap)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
       contact_spring_[a] = 0.0;
@@ -557,7 +556,7 @@ void Simulation::estimate_time_step() {
   // smallest principal stretch, over the P-wave speed at its current density.
   double dt = std::numeric_limits<double>::infinity();
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(min : dt)
+#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_min_cheap)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
@@ -575,7 +574,7 @@ void Simulation::estimate_time_step() {
     const int* off = supports_.offsets();
     gsum_.assign(n_points_, 0.0);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_min_heavy)
 #endif
     for (int p = 0; p < n_points_; ++p) {
       if (failed_[p]) continue;
@@ -588,7 +587,7 @@ void Simulation::estimate_time_step() {
     }
     double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : omega2)
+#pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_min_heavy)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
       if (nm_[a] <= mass_floor_ || fixed_[a] == 7) continue;
@@ -654,7 +653,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       }
       // Nodes: momentum kick and drift.
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (N >= parallel_min_cheap)
 #endif
       for (int a = 0; a < N; ++a) {
         const double m = nm_[a];
@@ -677,7 +676,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       const int* idx = supports_.indices();
       const double inv_dt = 1.0 / dt;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_all_ >= parallel_min_heavy)
 #endif
       for (int p = 0; p < n_all_; ++p) {
         double ux = 0, uy = 0, uz = 0;

@@ -1,0 +1,63 @@
+"""Results do not depend on the number of OpenMP threads (issue 6).
+
+Every parallel loop of the kernel writes per point or per node; sums over a node's points run over the
+node -> entry list in ascending point order, the contact totals are summed in node order after the
+parallel pass, and the remaining reductions are min / max (exact in any order). So one and two threads
+must give bitwise the same run, and the test compares with array_equal, not a tolerance.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import otmfrac
+from otmfrac import runner
+
+core = pytest.importorskip("otmfrac._core")
+if not hasattr(core, "Simulation"):
+    pytest.skip("kernel not built", allow_module_level=True)
+
+
+def _run(threads: int):
+    # A concrete bar, 8,640 points (above the kernel's 8,192-item threshold for running the point
+    # loops in parallel), whose halves move apart at 1 m/s so that eigen-erosion fails points in the
+    # fracture region at mid-length (G_c = 100 J/m^2 is low on purpose), pressed onto a fixed floor and
+    # hit by a free 0.5 kg cylinder at 2 m/s, so that the contact sums decide the hammer's motion.
+    core.set_num_threads(threads)
+    scene = otmfrac.scene.scene_from_mapping({
+        "name": "threads", "end_time": 1.5e-5,
+        "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2,
+                            "fracture": {"model": "eigenerosion", "energy": 100.0,
+                                         "region": {"min": [-0.02, -1, -1], "max": [0.02, 1, 1]}}}},
+        "bodies": {"bar": {"material": "c", "geometry": {"type": "box", "min": [-0.12, 0, 0], "max": [0.12, 0.1, 0.06]},
+                           "mesh": {"h": 0.01}}},
+        "rigid": {"floor": {"shape": {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]}},
+                  "hammer": {"shape": {"type": "cylinder", "center": [0.05, 0.05, 0.07], "axis": [0, 1, 0],
+                                       "radius": 0.01, "length": 0.12}, "mass": 0.5, "velocity": [0, 0, -2.0]}}})
+    model = runner.build_model(scene)
+    sim = model.sim
+    nodes = model.disc.node_x
+    v = np.zeros_like(nodes)
+    v[:, 0] = np.where(nodes[:, 0] > 0, 1.0, -1.0)
+    v[:, 2] = -1.0
+    sim.set_node_velocity(v)
+    sim.initialise()
+    sim.advance(1.5e-5)
+    return {"node_x": sim.node_x.copy(), "node_v": sim.node_v.copy(), "point_F": sim.point_F.copy(),
+            "failed": sim.point_failed.copy(), "impulses": np.asarray(sim.take_impulses()),
+            "hammer": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step}
+
+
+def test_one_and_two_threads_give_bitwise_the_same_run():
+    before = core.get_max_threads()
+    try:
+        one, two = _run(1), _run(2)
+    finally:
+        core.set_num_threads(before)
+    # The run must exercise what it claims to: points eroded (not all) and the hammer in contact.
+    assert 0 < one["n_failed"] < one["failed"].size // 2
+    assert np.abs(one["impulses"]).max() > 0
+    assert one["step"] == two["step"]
+    for key in ("node_x", "node_v", "point_F", "failed", "impulses", "hammer"):
+        # equal_nan: failed points cut off from every node may carry NaN in F in both runs alike
+        assert np.array_equal(one[key], two[key], equal_nan=True), key
