@@ -140,7 +140,7 @@ def _free_free_period(h, lme=None):
 
 @pytest.mark.slow
 def test_vibration_period_converges_with_h():
-    # Error of the first free-free period at three resolutions. The LME interpolant with gamma 1.8 is
+    # Error of the first free-free period at three resolutions. The LME interpolant (default gamma 3) is
     # smooth and consistent, so the dispersion error of a smooth mode falls like h^2; we fit the
     # log-log slope and require at least 1.5 (the leapfrog time error is O(dt^2) = O(h^2) too, so the
     # observed order cannot exceed ~2 by much; we allow up to 3 for pre-asymptotic noise).

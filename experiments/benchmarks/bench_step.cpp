@@ -5,7 +5,7 @@
 // Phases are medians over the repeats, like the step time.
 //
 //   bench_step [--points 80000[,160000,...]] [--steps 8] [--threads 2] [--repeat 3]
-//              [--order lex|morton|hilbert|random] [--gamma 1.8] [--tol 1e-6] [--skin 0.3]
+//              [--order lex|morton|hilbert|random] [--gamma 3] [--tol 1e-4] [--skin 0.1]
 //              [--fracture G_c]
 //
 // --fracture G_c (J/m^2, default 0 = off) makes the bar's material erode (Eq. 9, epsilon 2 h, C = 5) and
@@ -246,7 +246,7 @@ int main(int argc, char** argv) {
   std::vector<long> sizes = {80000};
   int steps = 8, threads = 2, repeat = 3;
   std::string order = "lex";
-  double gamma = 1.8, tol = 1e-6, skin = 0.3, fracture = 0.0;  // skin: Verlet skin / h, the runner's SKIN_FRACTION
+  double gamma = 3.0, tol = 1e-4, skin = 0.1, fracture = 0.0;  // the scene defaults; skin = the runner's SKIN_FRACTION
   try {
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];

@@ -29,8 +29,12 @@ from .errors import SceneError
 # ---------------------------------------------------------------------------------------------
 DEFAULT_CFL = 0.3
 GRAVITY_ACCELERATION = 9.81          # m/s^2 along -z when `gravity: true`
-DEFAULT_GAMMA = 1.8                  # LME locality, beta = gamma / h^2
-DEFAULT_SUPPORT_TOLERANCE = 1.0e-6   # LME shape functions are cut where they fall below this
+# LME locality (beta = gamma / h^2) and the cut of the shape functions, chosen from the accuracy-
+# against-cost study in docs/performance.md: against gamma 1.8 / 1e-6, 21 instead of 79 nodes per
+# point (0.38 of the step's cost) and smaller errors of the free-free period, the bar-impact plateau
+# and its duration.
+DEFAULT_GAMMA = 3.0
+DEFAULT_SUPPORT_TOLERANCE = 1.0e-4   # LME shape functions are cut where they fall below this
 DEFAULT_CONTACT_PENALTY = 0.3        # contact spring as a fraction of m_a / dt^2
 DEFAULT_EPSILON_OVER_H = 2.0         # eigen-erosion neighbourhood radius in units of h
 DEFAULT_EROSION_CONSTANT = 5.0       # C of Eq. (9): calibrated against the LEFM near-tip field (otmfrac.calibration)
@@ -48,11 +52,11 @@ NODES_PER_SURFACE_UNIT = 1.43
 POINTS_PER_VOLUME_UNIT = 3.56
 POINTS_PER_SURFACE_UNIT = 3.55
 GRADING_SLOPE_ESTIMATE = 0.25        # dh/d|x| of the beam mesher's size field (notched_beam.GRADING_SLOPE)
-CANDIDATE_NODES_PER_POINT = 150      # candidate nodes per point at gamma 1.8, tolerance 1e-6, skin 0.1 h (measured 120-150)
+CANDIDATE_NODES_PER_POINT = 40       # at gamma 3, tolerance 1e-4, skin 0.1 h: a ball of 1.85 h holds 27 lattice nodes; gmsh meshes are denser
 BYTES_PER_SUPPORT_ENTRY = 4 + 8 * 4 + 8  # node index, N and grad N, node->entry transpose and entry->point
 BYTES_PER_POINT_STATE = 48 * 8       # x, x0, F, F_old, stress, volume, h, energy, flags... (doubles)
 BYTES_PER_NODE_STATE = 20 * 8        # x, x0, v, force, mass, h, fixed flags... (doubles)
-SECONDS_PER_POINT_STEP = 5.0e-6      # single-thread cost of one point and step, measured at 81k points (docs/performance.md)
+SECONDS_PER_POINT_STEP = 2.0e-6      # single-thread cost of one point and step at the default LME, measured at 81k points (docs/performance.md)
 
 
 # ---------------------------------------------------------------------------------------------
