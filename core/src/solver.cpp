@@ -339,8 +339,12 @@ inline void node_sums(int a, const int* t_offsets, const int* t_entries, const i
   double m_ = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
   for (int j = t_offsets[a]; j < t_offsets[a + 1]; ++j) {
     const int e = t_entries[j];
+    // A candidate outside the support radius has N = grad N = 0 and would add exact zeros: skip it
+    // before touching the point's data (a third of the candidates at the default skin).
+    const double n = N[e];
+    if (n == 0.0) continue;
     const double* c = &carry[Simulation::carry_stride * static_cast<std::size_t>(entry_point[e])];
-    const double w = c[0] * N[e];
+    const double w = c[0] * n;
     m_ += w;
     q0 += w * c[1];
     q1 += w * c[2];
@@ -682,8 +686,9 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         double ux = 0, uy = 0, uz = 0;
         Eigen::Matrix3d dF = Eigen::Matrix3d::Identity();
         for (int e = off[p]; e < off[p + 1]; ++e) {
-          const double* u = &ndx_[3 * idx[e]];
           const double n = N_[e];
+          if (n == 0.0) continue;  // outside the support radius: N = grad N = 0, adds exact zeros
+          const double* u = &ndx_[3 * idx[e]];
           const double* g = &dN_[3 * e];
           ux += n * u[0];
           uy += n * u[1];
