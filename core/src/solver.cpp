@@ -41,6 +41,8 @@ constexpr double crack_blocker_fraction = 0.65;
 constexpr std::int8_t failed_cutting = 1, failed_isolated = 2;
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
+// Newton iterations per step for the shape functions of a failed point (see evaluate_shape_functions).
+constexpr int failed_point_max_iterations = 4;
 constexpr double contact_exempt_weight = 1e-9;  // the whole support of a contact node, about 2.8 h at gamma 1.8
 
 struct PhaseTimer {
@@ -255,6 +257,12 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   {
     std::vector<double> dx(3 * std::max(1, supports_.max_count()));
     std::vector<int> bad_local;
+    // A failed point only carries its mass and momentum: its N must sum to one (true at any lambda),
+    // exact linear reproduction does not matter. Next to a crack its support is often degenerate and
+    // the solve would run to max_iterations every step; capped, lambda still improves from step to
+    // step through the warm start.
+    LmeSettings failed_lme = settings_.lme;
+    failed_lme.max_iterations = std::min(failed_lme.max_iterations, failed_point_max_iterations);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(dynamic, 256) nowait
 #endif
@@ -268,8 +276,9 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
         dx[3 * j + 1] = x[1] - xa[1];
         dx[3 * j + 2] = x[2] - xa[2];
       }
-      const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], settings_.lme, &lambda_[3 * p], &N_[begin],
-                                       &dN_[3 * begin]);
+      const bool failed_point = p < n_points_ && failed_[p];
+      const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
+                                       &N_[begin], &dN_[3 * begin]);
       newton += r.iterations;
       if (p < n_points_) {
         double g2 = 0.0;
