@@ -12,6 +12,7 @@
 #include <omp.h>
 #endif
 
+#include "otm/parallel.hpp"
 #include "otm/solver.hpp"
 
 namespace py = pybind11;
@@ -81,6 +82,17 @@ PYBIND11_MODULE(_core, m) {
 #else
     (void)n;
 #endif
+  });
+  m.def("set_parallel_thresholds", [](int heavy, int cheap) {
+    // Loops over fewer items run on one thread (otm/parallel.hpp); for tests and benchmarks.
+    if (heavy < 1 || cheap < 1)
+      throw py::value_error("set_parallel_thresholds: heavy = " + std::to_string(heavy) + ", cheap = " +
+                            std::to_string(cheap) + "; expected integers >= 1");
+    otm::parallel_thresholds.heavy = heavy;
+    otm::parallel_thresholds.cheap = cheap;
+  }, py::arg("heavy"), py::arg("cheap"));
+  m.def("get_parallel_thresholds", []() {
+    return py::make_tuple(otm::parallel_thresholds.heavy, otm::parallel_thresholds.cheap);
   });
   m.def("get_max_threads", []() {
 #ifdef OTM_HAVE_OPENMP

@@ -19,10 +19,11 @@ if not hasattr(core, "Simulation"):
 
 
 def _run(threads: int):
-    # A concrete bar, 8,640 points (above the kernel's 8,192-item threshold for running the point
-    # loops in parallel), whose halves move apart at 1 m/s so that eigen-erosion fails points in the
+    # A concrete bar of 8,640 points whose halves move apart at 1 m/s so that eigen-erosion fails points in the
     # fracture region at mid-length (G_c = 100 J/m^2 is low on purpose), pressed onto a fixed floor and
-    # hit by a free 0.5 kg cylinder at 2 m/s, so that the contact sums decide the hammer's motion.
+    # hit on its whole top face by a free 0.5 kg plate at 2 m/s: the contact totals decide the plate's
+    # motion, and they sum over nodes that lie in both threads' halves of the node order. (With a
+    # reduction clause in place of the ordered sum, the impulses differed between 1 and 2 threads.)
     core.set_num_threads(threads)
     scene = otmfrac.scene.scene_from_mapping({
         "name": "threads", "end_time": 1.5e-5,
@@ -32,8 +33,8 @@ def _run(threads: int):
         "bodies": {"bar": {"material": "c", "geometry": {"type": "box", "min": [-0.12, 0, 0], "max": [0.12, 0.1, 0.06]},
                            "mesh": {"h": 0.01}}},
         "rigid": {"floor": {"shape": {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]}},
-                  "hammer": {"shape": {"type": "cylinder", "center": [0.05, 0.05, 0.07], "axis": [0, 1, 0],
-                                       "radius": 0.01, "length": 0.12}, "mass": 0.5, "velocity": [0, 0, -2.0]}}})
+                  "plate": {"shape": {"type": "plane", "point": [0, 0, 0.06], "normal": [0, 0, -1]},
+                            "mass": 0.5, "velocity": [0, 0, -2.0]}}})
     model = runner.build_model(scene)
     sim = model.sim
     nodes = model.disc.node_x
@@ -45,19 +46,23 @@ def _run(threads: int):
     sim.advance(1.5e-5)
     return {"node_x": sim.node_x.copy(), "node_v": sim.node_v.copy(), "point_F": sim.point_F.copy(),
             "failed": sim.point_failed.copy(), "impulses": np.asarray(sim.take_impulses()),
-            "hammer": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step}
+            "rigid_x": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step}
 
 
 def test_one_and_two_threads_give_bitwise_the_same_run():
-    before = core.get_max_threads()
+    # Thresholds 1, 1: every loop of the kernel runs in parallel at two threads, however few its
+    # items (by default loops below 8,192 or 65,536 items run on one thread, see otm/parallel.hpp).
+    before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
+    core.set_parallel_thresholds(1, 1)
     try:
         one, two = _run(1), _run(2)
     finally:
         core.set_num_threads(before)
-    # The run must exercise what it claims to: points eroded (not all) and the hammer in contact.
+        core.set_parallel_thresholds(*thresholds)
+    # The run must exercise what it claims to: points eroded (not all) and the plate in contact.
     assert 0 < one["n_failed"] < one["failed"].size // 2
-    assert np.abs(one["impulses"]).max() > 0
+    assert np.abs(one["impulses"][1]).max() > 0  # the plate (rigid body 1) took an impulse
     assert one["step"] == two["step"]
-    for key in ("node_x", "node_v", "point_F", "failed", "impulses", "hammer"):
+    for key in ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x"):
         # equal_nan: failed points cut off from every node may carry NaN in F in both runs alike
         assert np.array_equal(one[key], two[key], equal_nan=True), key

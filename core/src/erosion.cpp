@@ -41,7 +41,7 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   grid_.build(xc_.data(), n, max_epsilon_);
   double max_ratio = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : max_ratio) if (n >= parallel_min_heavy)
+#pragma omp parallel for schedule(static) reduction(max : max_ratio) if (n >= parallel_thresholds.heavy)
 #endif
   for (int i = 0; i < n; ++i) {
     decide_[i] = 0;

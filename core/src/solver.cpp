@@ -252,7 +252,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   std::vector<int> bad;
   const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel reduction(+ : newton) if (n_eval >= parallel_min_heavy)
+#pragma omp parallel reduction(+ : newton) if (n_eval >= parallel_thresholds.heavy)
 #endif
   {
     std::vector<double> dx(3 * std::max(1, supports_.max_count()));
@@ -384,7 +384,7 @@ void Simulation::project_momentum(std::vector<double>& out) {
   if (transpose_built_for_ != layout_) build_transpose();
   out.resize(3 * n_nodes_);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_min_heavy)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double m, q[3];
@@ -402,7 +402,7 @@ void Simulation::assemble_nodal() {
   q_new_.resize(3 * n_nodes_);
   // Volume and stress into the carry array (mass and velocity are there already).
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_points_ >= parallel_min_cheap)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.cheap)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
@@ -412,7 +412,7 @@ void Simulation::assemble_nodal() {
   const Eigen::Vector3d g = gravity_;
   const bool grav = has_gravity_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_min_heavy)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double m, q[3], f[3];
@@ -430,7 +430,7 @@ bool Simulation::update_stress(Instability& error) {
   PhaseTimer t{timers_, phase_stress};
   int bad = -1;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_points_ >= parallel_min_heavy)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
@@ -533,7 +533,7 @@ void Simulation::contact_forces() {
     RigidBody body = rigid_[r];
     body.point = rigid_x_[r];
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_min_cheap)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
       contact_spring_[a] = 0.0;
@@ -569,7 +569,7 @@ void Simulation::estimate_time_step() {
   // smallest principal stretch, over the P-wave speed at its current density.
   double dt = std::numeric_limits<double>::infinity();
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_min_cheap)
+#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.cheap)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
@@ -587,7 +587,7 @@ void Simulation::estimate_time_step() {
     const int* off = supports_.offsets();
     gsum_.assign(n_points_, 0.0);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_points_ >= parallel_min_heavy)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
     for (int p = 0; p < n_points_; ++p) {
       if (failed_[p]) continue;
@@ -600,7 +600,7 @@ void Simulation::estimate_time_step() {
     }
     double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_min_heavy)
+#pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
       if (nm_[a] <= mass_floor_ || fixed_[a] == 7) continue;
@@ -666,7 +666,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       }
       // Nodes: momentum kick and drift.
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (N >= parallel_min_cheap)
+#pragma omp parallel for schedule(static) if (N >= parallel_thresholds.cheap)
 #endif
       for (int a = 0; a < N; ++a) {
         const double m = nm_[a];
@@ -689,7 +689,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       const int* idx = supports_.indices();
       const double inv_dt = 1.0 / dt;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_all_ >= parallel_min_heavy)
+#pragma omp parallel for schedule(static) if (n_all_ >= parallel_thresholds.heavy)
 #endif
       for (int p = 0; p < n_all_; ++p) {
         double ux = 0, uy = 0, uz = 0;

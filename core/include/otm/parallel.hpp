@@ -7,7 +7,13 @@
 // (the time-step estimate, the nodal kick, the contact test).
 namespace otm {
 
-constexpr int parallel_min_heavy = 8192;
-constexpr int parallel_min_cheap = 65536;
+struct ParallelThresholds {
+  int heavy = 8192;
+  int cheap = 65536;
+};
+
+// Process-wide; changed only by tests (tests/test_threads.py sets 1, 1 so that every loop of a small
+// scene runs in parallel) and benchmarks, never during a step.
+inline ParallelThresholds parallel_thresholds;
 
 }  // namespace otm
