@@ -11,6 +11,8 @@
 // Taylor step from the initial velocity.
 #include "otm/solver.hpp"
 
+#include "otm/parallel.hpp"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -45,6 +47,8 @@ constexpr double contact_exempt_spacings = 1.0;
 // A point counts as supported by a node in contact with another deformable body when that node's
 // shape function there exceeds this (the whole support).
 constexpr double body_contact_exempt_weight = 1e-9;
+// Newton iterations per step for the shape functions of a failed point (see evaluate_shape_functions).
+constexpr int failed_point_max_iterations = 4;
 
 struct PhaseTimer {
   std::array<double, n_phases>& acc;
@@ -210,7 +214,8 @@ bool Simulation::initialise(Instability& error) {
   w_.assign(n_points_, 0.0);
   wt_.assign(n_points_, 0.0);
   stretch_.assign(n_points_, 1.0);
-  pvel_.assign(3 * n_points_, 0.0);
+  carry_.assign(carry_stride * static_cast<std::size_t>(n_points_), 0.0);  // velocities 0 until the first step
+  for (int p = 0; p < n_points_; ++p) carry_[carry_stride * static_cast<std::size_t>(p)] = pm_[p];
   grad2_.assign(n_points_, 0.0);
   grad2_0_.clear();
   failed_.assign(n_all_, 0);
@@ -337,13 +342,19 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   if (N_.size() < nnz) { N_.resize(nnz); dN_.resize(3 * nnz); }
   long newton = 0;
   std::vector<int> bad;
+  const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel reduction(+ : newton)
+#pragma omp parallel reduction(+ : newton) if (n_eval >= parallel_thresholds.heavy)
 #endif
   {
     std::vector<double> dx(3 * std::max(1, supports_.max_count()));
     std::vector<int> bad_local;
-    const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
+    // A failed point only carries its mass and momentum: its N must sum to one (true at any lambda),
+    // exact linear reproduction does not matter. Next to a crack its support is often degenerate and
+    // the solve would run to max_iterations every step; capped, lambda still improves from step to
+    // step through the warm start.
+    LmeSettings failed_lme = settings_.lme;
+    failed_lme.max_iterations = std::min(failed_lme.max_iterations, failed_point_max_iterations);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(dynamic, 256) nowait
 #endif
@@ -357,8 +368,9 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
         dx[3 * j + 1] = x[1] - xa[1];
         dx[3 * j + 2] = x[2] - xa[2];
       }
-      const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], settings_.lme, &lambda_[3 * p], &N_[begin],
-                                       &dN_[3 * begin]);
+      const bool failed_point = p < n_points_ && failed_[p];
+      const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
+                                       &N_[begin], &dN_[3 * begin]);
       newton += r.iterations;
       if (p < n_points_) {
         double g2 = 0.0;
@@ -414,76 +426,95 @@ void Simulation::build_transpose() {
   transpose_built_for_ = layout_;
 }
 
+namespace {
+
+// One node's sums over its node -> entry list (ascending point order, so the same bits whatever the
+// thread count): mass m = sum_p m_p N_ap, the momentum the points carry q = sum_p m_p N_ap v_p and,
+// when with_force, the internal force f = -sum_p V_p sigma_p grad N_ap. `carry` holds per point the
+// mass, velocity, volume (0 for a failed point, whose stress is zero anyway) and stress
+// (Simulation::carry_stride doubles) so that an entry touches two cache lines of point data
+// instead of six separate arrays.
+template <bool with_force>
+inline void node_sums(int a, const int* t_offsets, const int* t_entries, const int* entry_point, const double* N,
+                      const double* dN, const double* carry, double& m, double q[3], double f[3]) {
+  double m_ = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
+  for (int j = t_offsets[a]; j < t_offsets[a + 1]; ++j) {
+    const int e = t_entries[j];
+    // A candidate outside the support radius has N = grad N = 0 and would add exact zeros: skip it
+    // before touching the point's data (a third of the candidates at the default skin).
+    const double n = N[e];
+    if (n == 0.0) continue;
+    const double* c = &carry[Simulation::carry_stride * static_cast<std::size_t>(entry_point[e])];
+    const double w = c[0] * n;
+    m_ += w;
+    q0 += w * c[1];
+    q1 += w * c[2];
+    q2 += w * c[3];
+    if (!with_force) continue;
+    const double* s = c + 5;
+    const double* dn = &dN[3 * static_cast<std::size_t>(e)];
+    const double v = c[4];
+    f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
+    f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
+    f2 -= v * (s[6] * dn[0] + s[7] * dn[1] + s[8] * dn[2]);
+  }
+  m = m_;
+  q[0] = q0;
+  q[1] = q1;
+  q[2] = q2;
+  if (with_force) {
+    f[0] = f0;
+    f[1] = f1;
+    f[2] = f2;
+  }
+}
+
+}  // namespace
+
 void Simulation::project_momentum(std::vector<double>& out) {
   PhaseTimer t{timers_, phase_gather};
   if (transpose_built_for_ != layout_) build_transpose();
-  out.assign(3 * n_nodes_, 0.0);
+  out.resize(3 * n_nodes_);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
-    double q0 = 0.0, q1 = 0.0, q2 = 0.0;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      const int p = entry_point_[e];
-      const double w = pm_[p] * N_[e];
-      q0 += w * pvel_[3 * p];
-      q1 += w * pvel_[3 * p + 1];
-      q2 += w * pvel_[3 * p + 2];
-    }
-    if (fixed_[a] & 1u) q0 = 0.0;
-    if (fixed_[a] & 2u) q1 = 0.0;
-    if (fixed_[a] & 4u) q2 = 0.0;
-    out[3 * a] = q0;
-    out[3 * a + 1] = q1;
-    out[3 * a + 2] = q2;
+    double m, q[3];
+    node_sums<false>(a, t_offsets_.data(), t_entries_.data(), entry_point_.data(), N_.data(), dN_.data(),
+                     carry_.data(), m, q, nullptr);
+    for (int d = 0; d < 3; ++d) out[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
   }
 }
 
 // Mass, the momentum the points carry (into q_new_) and the internal + gravity force in one pass over
-// the node -> entry lists, summed in the same order as the separate passes would (same bits).
+// the node -> entry lists.
 void Simulation::assemble_nodal() {
   PhaseTimer t{timers_, phase_scatter};
   if (transpose_built_for_ != layout_) build_transpose();
   q_new_.resize(3 * n_nodes_);
+  // Volume and stress into the carry array (mass and velocity are there already).
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.cheap)
+#endif
+  for (int p = 0; p < n_points_; ++p) {
+    double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+    c[4] = failed_[p] ? 0.0 : pV_[p];
+    for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
+  }
   const Eigen::Vector3d g = gravity_;
   const bool grav = has_gravity_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
-    double m = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      const int p = entry_point_[e];
-      const double w = pm_[p] * N_[e];
-      m += w;
-      q0 += w * pvel_[3 * p];
-      q1 += w * pvel_[3 * p + 1];
-      q2 += w * pvel_[3 * p + 2];
-      if (failed_[p]) continue;
-      const double* s = &sigma_[9 * p];
-      const double* dn = &dN_[3 * e];
-      const double v = pV_[p];
-      f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
-      f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
-      f2 -= v * (s[6] * dn[0] + s[7] * dn[1] + s[8] * dn[2]);
-    }
+    double m, q[3], f[3];
+    node_sums<true>(a, t_offsets_.data(), t_entries_.data(), entry_point_.data(), N_.data(), dN_.data(),
+                    carry_.data(), m, q, f);
     nm_[a] = m;
-    if (fixed_[a] & 1u) q0 = 0.0;
-    if (fixed_[a] & 2u) q1 = 0.0;
-    if (fixed_[a] & 4u) q2 = 0.0;
-    q_new_[3 * a] = q0;
-    q_new_[3 * a + 1] = q1;
-    q_new_[3 * a + 2] = q2;
-    if (grav) {
-      f0 += m * g[0];
-      f1 += m * g[1];
-      f2 += m * g[2];
+    for (int d = 0; d < 3; ++d) {
+      q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
+      nf_[3 * a + d] = grav ? f[d] + m * g[d] : f[d];
     }
-    nf_[3 * a] = f0;
-    nf_[3 * a + 1] = f1;
-    nf_[3 * a + 2] = f2;
   }
 }
 
@@ -491,7 +522,7 @@ bool Simulation::update_stress(Instability& error) {
   PhaseTimer t{timers_, phase_stress};
   int bad = -1;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
@@ -596,27 +627,38 @@ void Simulation::contact_forces() {
   const double dt = contact_dt_;
   const double kappa = settings_.contact_penalty;
   contact_energy_ = 0.0;
+  // The force on each node in parallel, the totals summed afterwards in node order: a reduction
+  // clause would sum in an order that depends on the thread count (and a free rigid body's motion
+  // would then too). Small node sets run on one thread: the fork/join costs more than the loop.
+  contact_force_.resize(3 * static_cast<std::size_t>(n_nodes_));
+  contact_spring_.resize(n_nodes_);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     RigidBody body = rigid_[r];
     body.point = rigid_x_[r];
-    double fx = 0.0, fy = 0.0, fz = 0.0, energy = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(+ : fx, fy, fz, energy)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
+      contact_spring_[a] = 0.0;
+      for (int d = 0; d < 3; ++d) contact_force_[3 * a + d] = 0.0;
       if (nm_[a] <= mass_floor_) continue;
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(&nx_[3 * a]), n);
       if (depth <= 0.0) continue;
       const double k = kappa * nm_[a] / (dt * dt);
       const Eigen::Vector3d f = k * depth * n;
-      nf_[3 * a] += f[0];
-      nf_[3 * a + 1] += f[1];
-      nf_[3 * a + 2] += f[2];
-      fx += f[0];
-      fy += f[1];
-      fz += f[2];
-      energy += 0.5 * k * depth * depth;
+      for (int d = 0; d < 3; ++d) {
+        nf_[3 * a + d] += f[d];
+        contact_force_[3 * a + d] = f[d];
+      }
+      contact_spring_[a] = 0.5 * k * depth * depth;
+    }
+    double fx = 0.0, fy = 0.0, fz = 0.0, energy = 0.0;
+    for (int a = 0; a < n_nodes_; ++a) {  // zeros where not in contact: adding them changes no bit
+      fx += contact_force_[3 * a];
+      fy += contact_force_[3 * a + 1];
+      fz += contact_force_[3 * a + 2];
+      energy += contact_spring_[a];
     }
     // Exactly what the nodes received, reversed: the rigid body feels the opposite.
     rigid_force_[r] = -Eigen::Vector3d(fx, fy, fz);
@@ -633,6 +675,9 @@ double Simulation::gershgorin_omega2() {
   // R_a = sum_p V_p M_p |grad N_ap| sum_b |grad N_bp|.
   const int* off = supports_.offsets();
   gsum_.assign(n_points_, 0.0);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
+#endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
     double sum = 0.0;
@@ -644,7 +689,7 @@ double Simulation::gershgorin_omega2() {
   }
   double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : omega2)
+#pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     if (nm_[a] <= mass_floor_ || fixed_[a] == 7) continue;
@@ -775,7 +820,7 @@ void Simulation::estimate_time_step() {
   // smallest principal stretch, over the P-wave speed at its current density.
   double dt = std::numeric_limits<double>::infinity();
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(min : dt)
+#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.cheap)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
@@ -852,7 +897,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       for (std::size_t k = 0; k < pair_force_.size(); ++k) pair_impulse_[k] += dtbar * pair_force_[k];
       // Nodes: momentum kick and drift.
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (N >= parallel_thresholds.cheap)
 #endif
       for (int a = 0; a < N; ++a) {
         const double m = nm_[a];
@@ -875,14 +920,15 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       const int* idx = supports_.indices();
       const double inv_dt = 1.0 / dt;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (n_all_ >= parallel_thresholds.heavy)
 #endif
       for (int p = 0; p < n_all_; ++p) {
         double ux = 0, uy = 0, uz = 0;
         Eigen::Matrix3d dF = Eigen::Matrix3d::Identity();
         for (int e = off[p]; e < off[p + 1]; ++e) {
-          const double* u = &ndx_[3 * idx[e]];
           const double n = N_[e];
+          if (n == 0.0) continue;  // outside the support radius: N = grad N = 0, adds exact zeros
+          const double* u = &ndx_[3 * idx[e]];
           const double* g = &dN_[3 * e];
           ux += n * u[0];
           uy += n * u[1];
@@ -894,9 +940,10 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         px_[3 * p + 1] += uy;
         px_[3 * p + 2] += uz;
         if (p < n_points_) {
-          pvel_[3 * p] = ux * inv_dt;
-          pvel_[3 * p + 1] = uy * inv_dt;
-          pvel_[3 * p + 2] = uz * inv_dt;
+          double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+          c[1] = ux * inv_dt;
+          c[2] = uy * inv_dt;
+          c[3] = uz * inv_dt;
         }
         auto F = mat3(&pF_[9 * p]);
         const Eigen::Matrix3d Fn = dF * F;

@@ -1,0 +1,19 @@
+#pragma once
+// When a loop is worth an OpenMP team. Loops over fewer items than these run on one thread: a
+// fork/join costs microseconds on idle cores but up to a scheduler time slice (milliseconds) when
+// another process holds one of them, which made a 2,000-point scene five times slower on two threads
+// than on one (docs/performance.md). "Heavy" loops do about a microsecond per item (shape functions,
+// stress, the update, the nodal sums, the erosion neighbourhoods), "cheap" ones a few nanoseconds
+// (the time-step estimate, the nodal kick, the contact test).
+namespace otm {
+
+struct ParallelThresholds {
+  int heavy = 8192;
+  int cheap = 65536;
+};
+
+// Process-wide; changed only by tests (tests/test_threads.py sets 1, 1 so that every loop of a small
+// scene runs in parallel) and benchmarks, never during a step.
+inline ParallelThresholds parallel_thresholds;
+
+}  // namespace otm
