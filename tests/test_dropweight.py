@@ -18,10 +18,10 @@ SCENE = Path(__file__).resolve().parents[1] / "experiments" / "scenes" / "drop_w
 
 @pytest.fixture(scope="module")
 def coarse_run():
-    # h = 15 mm, hammer at 8 m/s so that the crack starts within 0.16 ms (a short, cheap run).
-    scene = otmfrac.load_scene(SCENE, ["bodies.beam.mesh.h=0.015", "bodies.beam.mesh.h_far=0.02",
-                                       "rigid.hammer.velocity=[0, 0, -8]", "end_time=1.6e-4",
-                                       "output.snapshots=2", "output.fields=[failed]"])
+    # The scene's default (h = 10 mm, 2.64 m/s) to 0.16 ms: the crack starts at about 0.14 ms.
+    # (At h = 15 mm the top of the fracture band, 10 mm under the loaded face, lies within one
+    # spacing of the tup, and the first failures come from there: README, "Drop-weight scene".)
+    scene = otmfrac.load_scene(SCENE, ["end_time=1.6e-4", "output.snapshots=2", "output.fields=[failed]"])
     return otmfrac.run(scene, progress=False)
 
 
@@ -38,7 +38,7 @@ def test_hammer_momentum_change_equals_impulse_of_impact_force(coarse_run):
 @pytest.mark.slow
 def test_energy_balance_closes_with_fracture(coarse_run):
     # Kinetic + rigid kinetic + strain + contact + fracture - external work stays constant; the
-    # residual over the largest energy in play (the hammer's 3.9 kJ) stays below 1 %, the bound the
+    # residual over the largest energy in play (the hammer's 420 J) stays below 1 %, the bound the
     # kernel tests hold elastic runs to, even though points fail.
     assert int(coarse_run.n_failed.values[-1]) > 0
     assert coarse_run.fracture_energy.values[-1] > 0
@@ -48,7 +48,7 @@ def test_energy_balance_closes_with_fracture(coarse_run):
 @pytest.mark.slow
 def test_crack_starts_at_the_notch_tip(coarse_run):
     # The first points to fail sit in the ligament just above the notch tip (z = 50 mm), within two
-    # spacings of it; all failed points lie in the fracture region (|x| <= 30 mm) or within the two
+    # spacings of it; all failed points lie in the fracture band (|x| <= 15 mm) or within the two
     # spacings a support reaches beyond it (points the crack cut off), not at the supports.
     failed = coarse_run.failed.isel(snapshot_time=-1).values.astype(bool)
     x0 = coarse_run.point_x0.values
@@ -56,5 +56,6 @@ def test_crack_starts_at_the_notch_tip(coarse_run):
     assert first_time < 1.6e-4
     z_tip = coarse_run.crack_tip_height.values
     first_height = z_tip[np.isfinite(z_tip)][0]
-    assert 0.05 <= first_height < 0.05 + 2 * 0.015
-    assert np.all(np.abs(x0[failed, 0]) < 0.03 + 2 * 0.015)
+    h = 0.010
+    assert 0.05 <= first_height < 0.05 + 2 * h
+    assert np.all(np.abs(x0[failed, 0]) < 0.015 + 2 * h)

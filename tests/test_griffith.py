@@ -29,7 +29,10 @@ def _griffith():
 
 def test_critical_load_of_a_notched_beam_follows_lefm():
     # P_c = K_Ic B W^1.5 / (S f(a/W)), ASTM E399 f(0.5) = 2.663, K_Ic = sqrt(E G_c / (1 - nu^2)):
-    # 3.17 kN. Measured at h = 12.5 mm: 2.83 kN (ratio 0.89). Allowed: 20 %, the sum of the known
+    # 3.17 kN. Measured at h = 12.5 mm, gamma 3 / tolerance 1e-4 (the defaults): smoothed peak
+    # 4.27 kN (ratio 1.35) at 3.47 ms, before the first failure (3.73 ms, at a reaction of 2.60 kN):
+    # this test FAILS at the defaults, and the peak it reads is the beam's vibration under the
+    # constant-velocity push, not a critical load (issue 3 left open for it). Allowed: 20 %, the sum of the known
     # errors at this resolution: the calibration of C (+-8 % in G, +-4 % in P), the beam's vibration
     # under the constant-velocity loading (+-6 %), the 2 mm blunt notch and the eps = 25 mm
     # neighbourhood against a 50 mm ligament (the crack tip field is resolved by four points).
