@@ -221,13 +221,28 @@ def plot_banthia_question(table: pd.DataFrame, path: str | Path) -> list[Path]:
     if table.empty:
         _no_data(ax, "runs")
     else:
-        ordered = table.sort_values("impact_speed")
-        speed = ordered["impact_speed"].to_numpy(dtype=float)
-        for column, marker, name in (("G_F_bending", "o", "Banthia (bending load)"),
-                                     ("G_F_reaction", "s", "reaction force (UCLM)"),
-                                     ("G_F_dissipated", "^", "dissipated in the simulation")):
-            if column in ordered:
-                ax.plot(speed, ordered[column].to_numpy(dtype=float), marker=marker, ls="-", label=name)
+        # One line per discretisation (line style) and method (colour and marker): lines joining runs
+        # of different h would zigzag between them.
+        groups = [(None, table)]
+        if "h" in table and table["h"].nunique() > 1:
+            groups = [(h, part) for h, part in table.groupby("h", sort=True)]
+        styles = ["-", "--", ":", "-."]
+        methods = (("G_F_bending", "o", "C0", "Banthia (bending load)"),
+                   ("G_F_reaction", "s", "C1", "reaction force (UCLM)"),
+                   ("G_F_dissipated", "^", "C2", "dissipated in the simulation"))
+        for k, (h, part) in enumerate(groups):
+            ordered = part.sort_values("impact_speed")
+            speed = ordered["impact_speed"].to_numpy(dtype=float)
+            for column, marker, colour, name in methods:
+                if column not in ordered:
+                    continue
+                label = name if k == 0 else None
+                ax.plot(speed, ordered[column].to_numpy(dtype=float), marker=marker, color=colour,
+                        ls=styles[k % len(styles)], label=label)
+        if groups[0][0] is not None:
+            for k, (h, _) in enumerate(groups):
+                ax.plot([], [], color="0.4", ls=styles[k % len(styles)], label=f"h = {1e3 * float(h):g} mm")
+        ordered = table
         if "G_c" in ordered:
             for value in np.unique(ordered["G_c"].dropna().to_numpy(dtype=float)):
                 ax.axhline(value, color="k", ls="--", lw=1.0, label=f"input $G_c$ = {value:g} J/m$^2$")

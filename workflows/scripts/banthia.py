@@ -15,12 +15,12 @@ with logged(snakemake.log[0]):  # noqa: F821
     labels = [studylib.run_label(study, table.iloc[i]) for i in range(len(table))]
     with opened(list(snakemake.input)) as datasets:  # noqa: F821
         raw = banthia_table(datasets, labels)
-    plot_banthia_question(raw, snakemake.output.figure)  # noqa: F821
     # The written table leads with the run's parameters, so it joins with summary.csv on them.
     banthia = raw.reset_index(drop=True)
     for position, column in enumerate(table.columns):
         if column not in banthia.columns:
             banthia.insert(position, column, table[column].to_numpy())
+    plot_banthia_question(banthia, snakemake.output.figure)  # noqa: F821
     if "run" not in banthia.columns:
         banthia.insert(len(table.columns), "run", list(snakemake.params.runs))  # noqa: F821
     banthia.to_csv(snakemake.output.table, index=False)  # noqa: F821
