@@ -68,13 +68,20 @@ def _spread_ratio(p: float, h1: float, h2: float, h3: float) -> float:
     return (a ** p - 1.0) / (1.0 - b ** p)
 
 
-def richardson(h: Sequence[float], q: Sequence[float], p_bounds: tuple[float, float] = (1e-3, 20.0)) -> dict:
+# Orders outside these bounds mean the levels are not in the asymptotic range: the drop-weight
+# levels 9 / 6.7 / 5 mm gave p = 0.04 for the crack initiation time and an extrapolated -1 ms.
+RICHARDSON_ORDER_BOUNDS = (0.5, 8.0)
+
+
+def richardson(h: Sequence[float], q: Sequence[float],
+               p_bounds: tuple[float, float] = RICHARDSON_ORDER_BOUNDS) -> dict:
     """Richardson extrapolation from the three finest levels of (h, q).
 
     Returns dict(q0, p, h=(h1, h2, h3), q=(q1, q2, q3)), h1 > h2 > h3. The order solves the
     three-level model exactly (module docstring) by bisection on p within `p_bounds`; q0 and p are
     NaN when the levels do not converge monotonically (q1 - q2 and q2 - q3 of different signs,
-    or the differences not shrinking) or when the order lies outside `p_bounds`.
+    or the differences not shrinking), when the order lies outside `p_bounds`, or when q0 would
+    have the opposite sign of the finest level.
     """
     h, q = _as_levels(h, q)
     if h.size < 3:
@@ -110,6 +117,10 @@ def richardson(h: Sequence[float], q: Sequence[float], p_bounds: tuple[float, fl
             lo, f_lo = mid, f_mid
     p = 0.5 * (lo + hi)
     q0 = q3 - d32 / ((h2 / h3) ** p - 1.0)
+    if q0 * q3 < 0.0:
+        # An extrapolation past zero (a negative dissipated energy or crack speed from the
+        # drop-weight levels) says the levels are not yet asymptotic, not what the limit is.
+        return out
     out.update(q0=float(q0), p=float(p))
     return out
 

@@ -70,6 +70,17 @@ def test_richardson_refuses_oscillating_or_diverging_levels():
         cv.richardson([0.02, 0.01], [1.0, 1.1])
 
 
+def test_richardson_refuses_orders_outside_the_asymptotic_range():
+    # q = 1 + h^0.2 converges monotonically but so slowly that extrapolating from three levels
+    # would be a guess (an order of 0.04 put a crack initiation time at -1 ms): no reference.
+    h = np.array([0.009, 0.0067, 0.005])
+    assert np.isnan(cv.richardson(h, 1.0 + h ** 0.2)["q0"])
+    # the drop-weight's dissipated energy (J) at 9 / 6.7 / 5 mm extrapolates below zero: refused
+    assert np.isnan(cv.richardson(h, [5.93, 3.65, 2.17])["q0"])
+    # the same levels with a second-order error are accepted and give q0 back
+    assert cv.richardson(h, 1.0 + 50.0 * h ** 2)["q0"] == pytest.approx(1.0, rel=1e-9)
+
+
 def test_convergence_table_against_richardson_and_cost_slope():
     # Four levels of the model and wall times ~ h^-4 (points ~ h^-3, steps ~ h^-1): the reference
     # is the extrapolated q0, the errors are c h^p, the order in h is p and the slope against wall
