@@ -169,7 +169,7 @@ def test_overrides_from_wildcards_apply_the_derived_template():
     space = studylib.param_space(study)
     params = space.instance({"h": "0.009", "impact_speed": "1.76"})
     overrides = studylib.run_overrides(study, params)
-    assert overrides == ["bodies.beam.mesh.h_far=0.02", "end_time=0.001", "bodies.beam.mesh.h=0.009",
+    assert overrides == ["bodies.beam.mesh.h_far=0.015", "end_time=0.001", "bodies.beam.mesh.h=0.009",
                          "rigid.hammer.velocity=[0, 0, -1.76]"]
     assert studylib.cli_set_args(study, params).count("--set ") == 4
 

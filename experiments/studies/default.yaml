@@ -7,8 +7,10 @@ name: default
 description: drop-weight HSC beam, 3 coarse discretisations x 3 impact speeds, to 1 ms
 scene: experiments/scenes/drop_weight_hsc.yaml
 set:
-  # Coarse far from the notch; h is swept (finer near the notch plane).
-  bodies.beam.mesh.h_far: 0.02
+  # Far from the notch as coarse as the coarsest swept h allows, and no coarser: at 20 mm the
+  # bottom nodes straddle the 10 mm rollers, which then slip between them, and the reaction at
+  # h = 10 mm and 0.881 m/s never rose within 1 ms (19 kN at 15 mm, 26 kN at the scene's 12 mm).
+  bodies.beam.mesh.h_far: 0.015
   # Impact, crack initiation at the notch, the run up the ligament and the break (about 0.3 ms
   # at 2.64 m/s at these resolutions, later at the lower speeds), and the halves flying apart.
   end_time: 1.0e-3
