@@ -59,15 +59,34 @@ def lefm_critical_load(scene: Any, body: str = "beam") -> float:
     return float(k_ic * geo["width"] * geo["depth"] ** 1.5 / (span * shape))
 
 
-def peak_load(ds: xr.Dataset, smoothing: float = PEAK_SMOOTHING) -> tuple[float, float]:
-    """(peak in N, its absolute time in s) of reaction_force after a centred moving average over
-    `smoothing` seconds (see PEAK_SMOOTHING)."""
+def _smoothed_reaction(ds: xr.Dataset, smoothing: float, caller: str) -> tuple[np.ndarray, np.ndarray]:
     t = times(ds)
     f = values(ds, "reaction_force")
     if t.size < 2:
-        raise ValueError(f"peak_load: {t.size} time sample(s); need at least 2")
+        raise ValueError(f"{caller}: {t.size} time sample(s); need at least 2")
     dt = float(np.median(np.diff(t)))
     n = max(1, int(round(smoothing / dt)))
-    smooth = np.convolve(np.nan_to_num(f, nan=0.0), np.ones(n) / n, mode="same")
+    return t, np.convolve(np.nan_to_num(f, nan=0.0), np.ones(n) / n, mode="same")
+
+
+def peak_load(ds: xr.Dataset, smoothing: float = PEAK_SMOOTHING) -> tuple[float, float]:
+    """(peak in N, its absolute time in s) of reaction_force after a centred moving average over
+    `smoothing` seconds (see PEAK_SMOOTHING)."""
+    t, smooth = _smoothed_reaction(ds, smoothing, "peak_load")
     i = int(np.argmax(smooth))
+    return float(smooth[i]), float(t[i])
+
+
+def initiation_load(ds: xr.Dataset, smoothing: float = PEAK_SMOOTHING) -> tuple[float, float]:
+    """(smoothed reaction_force in N, absolute time in s) at the first sample with a failed point.
+
+    LEFM's P_c is the load at which the crack starts to grow; in the slowly pushed beam the
+    smoothed reaction can peak on a vibration before any point fails (h = 12.5 mm: 1.35 P_c at
+    3.47 ms, first failure at 3.73 ms), so the peak alone is not the critical load. NaN, NaN when no
+    point fails."""
+    t, smooth = _smoothed_reaction(ds, smoothing, "initiation_load")
+    failed = values(ds, "n_failed")
+    if not np.any(failed > 0):
+        return float("nan"), float("nan")
+    i = int(np.argmax(failed > 0))
     return float(smooth[i]), float(t[i])

@@ -229,3 +229,20 @@ def test_peak_load_smooths_out_ringing():
     peak, when = lefm.peak_load(ds)
     assert peak == pytest.approx(3000.0, rel=0.02)
     assert when == pytest.approx(2.5e-3, abs=1e-4)
+
+
+def test_initiation_load_reads_the_smoothed_load_at_the_first_failure():
+    # A ramp of 1 kN/ms with a vibration spike before anything fails and the first failure at
+    # 3 ms: the initiation load is the smoothed ramp there (3 kN; the 10-sample window is centred to
+    # within half a sample, 5 N of the ramp, hence 2e-3), not the spike that peak_load reports; with
+    # no failure it is NaN.
+    t = np.arange(0, 5e-3, 1e-5)
+    load = 1e6 * t + np.where(np.abs(t - 2e-3) < 5e-5, 3000.0, 0.0)
+    failed = np.where(t >= 3e-3, 5, 0)
+    ds = xr.Dataset({"reaction_force": ("time", load), "n_failed": ("time", failed)}, coords={"time": t})
+    p_init, when = lefm.initiation_load(ds)
+    assert when == pytest.approx(3e-3, abs=1e-8)
+    assert p_init == pytest.approx(3000.0, rel=2e-3)
+    assert lefm.peak_load(ds)[1] == pytest.approx(2e-3, abs=1e-4)
+    none = ds.assign(n_failed=("time", np.zeros_like(failed)))
+    assert np.isnan(lefm.initiation_load(none)[0])
