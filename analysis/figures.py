@@ -242,9 +242,8 @@ def plot_banthia_question(table: pd.DataFrame, path: str | Path) -> list[Path]:
         if groups[0][0] is not None:
             for k, (h, _) in enumerate(groups):
                 ax.plot([], [], color="0.4", ls=styles[k % len(styles)], label=f"h = {1e3 * float(h):g} mm")
-        ordered = table
-        if "G_c" in ordered:
-            for value in np.unique(ordered["G_c"].dropna().to_numpy(dtype=float)):
+        if "G_c" in table:
+            for value in np.unique(table["G_c"].dropna().to_numpy(dtype=float)):
                 ax.axhline(value, color="k", ls="--", lw=1.0, label=f"input $G_c$ = {value:g} J/m$^2$")
     ax.set_title("Fracture energy by method against impact speed")
     _finish(ax, "impact speed (m/s)", "fracture energy $G_F$ (J/m$^2$)")

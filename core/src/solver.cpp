@@ -580,8 +580,7 @@ bool Simulation::erode() {
   // with the bodies and scales with h, so that at the paper's 2 mm it is a 2 mm layer.
   exempt_.assign(n_all_, 0);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
-    RigidBody body = rigid_[r];
-    body.point = rigid_x_[r];
+    const RigidBody body = rigid_now(r);
     for (int p : erosion_.candidates())
       if (body.clearance(vec3(&px_[3 * p])) < contact_exempt_spacings * ph_[p]) exempt_[p] = 1;
   }
@@ -633,8 +632,7 @@ void Simulation::contact_forces() {
   contact_force_.resize(3 * static_cast<std::size_t>(n_nodes_));
   contact_spring_.resize(n_nodes_);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
-    RigidBody body = rigid_[r];
-    body.point = rigid_x_[r];
+    const RigidBody body = rigid_now(r);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
 #endif
@@ -827,7 +825,6 @@ void Simulation::estimate_time_step() {
     const Material& m = materials_[pmat_[p]];
     const double rho = pm_[p] / pV_[p];
     const double c = std::sqrt(m.p_wave_modulus() / rho);
-    // Supports cut by a crack steepen the gradients: the spacing that matters shrinks with them.
     dt = std::min(dt, ph_[p] * stretch_[p] / c);
   }
   // A node that a crack has left with little mass but stiff neighbours (cut supports steepen the

@@ -123,6 +123,12 @@ class Simulation {
   std::vector<double> take_pair_impulses();  // 3 per body pair, N s, since the last call
   const std::vector<RigidBody>& rigid() const { return rigid_; }
   const std::vector<Eigen::Vector3d>& rigid_position() const { return rigid_x_; }
+  // Rigid body r where it is now (rigid_ keeps the initial shape position; rigid_x_ the current one).
+  RigidBody rigid_now(std::size_t r) const {
+    RigidBody b = rigid_[r];
+    b.point = rigid_x_[r];
+    return b;
+  }
   std::array<double, n_phases> timers() const { return timers_; }
   double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
   long support_rebuilds() const { return supports_.rebuilds(); }
