@@ -2,11 +2,12 @@
 
 Conservation for the beam + rigid bodies reads
 
-    E(t) = K(t) + K_rigid(t) + U(t) + U_contact(t) + D(t) - W_ext(t) = E(0)
+    E(t) = K(t) + K_rigid(t) + U(t) + U_contact(t) + D(t) + D_contact(t) - W_ext(t) = E(0)
 
 with K the kinetic energy of the deformable bodies, K_rigid that of the rigid bodies, U the
 strain energy of the intact material, U_contact the energy in the contact penalty springs, D the
-energy dissipated by failed material points (eigen-erosion) and W_ext the work of gravity and of
+energy dissipated by failed material points (eigen-erosion), D_contact the work done against the
+contact dashpots (zero unless the scene damps its contact) and W_ext the work of gravity and of
 prescribed motions. The residual is normalised by the largest energy in play over the whole run,
 
     r(t) = |E(t) - E(0)| / max_s max_i |term_i(s)|,
@@ -27,12 +28,14 @@ TERMS: dict[str, float] = {
     "strain_energy": 1.0,
     "contact_energy": 1.0,
     "fracture_energy": 1.0,
+    "contact_dissipation": 1.0,
     "external_work": -1.0,
 }
 
-# contact_energy is an otmfrac extension (see variables.py): older files or scenes without
-# penalty contact may not store it, and then it is zero by construction
-OPTIONAL_TERMS = {"contact_energy"}
+# contact_energy and contact_dissipation are otmfrac extensions (see variables.py): older files,
+# scenes without penalty contact or without contact damping do not store them, and then they are
+# zero by construction
+OPTIONAL_TERMS = {"contact_energy", "contact_dissipation"}
 
 
 def energy_balance(ds: xr.Dataset) -> xr.Dataset:
@@ -64,7 +67,7 @@ def energy_balance(ds: xr.Dataset) -> xr.Dataset:
         largest = max(largest, float(np.nanmax(np.abs(series))) if np.any(np.isfinite(series)) else 0.0)
     change = total - total[0]
     out["total"] = data_array("total", total, t, "J",
-                              "K + K_rigid + U + U_contact + D - W_ext")
+                              "K + K_rigid + U + U_contact + D + D_contact - W_ext")
     out["total_change"] = data_array("total_change", change, t, "J", "change of the total since the first sample")
     out["largest_energy"] = xr.DataArray(largest, attrs={
         "units": "J", "long_name": "max over time of the largest absolute energy term"})

@@ -28,6 +28,7 @@ _TERM_LABELS = {
     "strain_energy": "strain",
     "contact_energy": "contact springs",
     "fracture_energy": "dissipated in fracture",
+    "contact_dissipation": "dissipated by contact dashpots",
     "external_work": "external work",
 }
 
@@ -197,7 +198,10 @@ def plot_energy(ds: xr.Dataset, path: str | Path) -> list[Path]:
     t, rel = _time_ms(ds)
     fig = Figure(figsize=(7.0, 6.5), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    absent = set(filter(None, eb.attrs["missing_terms_taken_as_zero"].split(", ")))
     for i, name in enumerate(TERMS):
+        if name in absent:  # not stored: zero by construction, nothing to draw
+            continue
         sign = "-" if TERMS[name] < 0 else "+"
         top.plot(t, eb[name].values, color=_colour(i), label=f"{sign} {_TERM_LABELS[name]}")
     top.plot(t, eb["total_change"].values, color="k", lw=2.0, label="change of the total")

@@ -152,13 +152,15 @@ PYBIND11_MODULE(_core, m) {
       .def(py::init([](CArray<double> node_x, CArray<double> node_h, CArray<double> point_x,
                        CArray<double> point_volume, CArray<double> point_h, CArray<int> point_material,
                        std::vector<otm::Material> materials, double gamma, double support_tolerance, double cfl,
-                       double contact_penalty, double energy_tolerance, double skin_fraction) {
+                       double contact_penalty, double energy_tolerance, double skin_fraction,
+                       double contact_damping) {
              const py::ssize_t n = node_h.size(), mp = point_volume.size();
              otm::SolverSettings s;
              s.lme.gamma = gamma;
              s.lme.support_tolerance = support_tolerance;
              s.cfl = cfl;
              s.contact_penalty = contact_penalty;
+             s.contact_damping = contact_damping;
              s.energy_tolerance = energy_tolerance;
              s.skin_fraction = skin_fraction;
              const int* mat = checked(point_material, mp, 1, "point_material");
@@ -172,7 +174,8 @@ PYBIND11_MODULE(_core, m) {
            }),
            py::arg("node_x"), py::arg("node_h"), py::arg("point_x"), py::arg("point_volume"), py::arg("point_h"),
            py::arg("point_material"), py::arg("materials"), py::arg("gamma"), py::arg("support_tolerance"),
-           py::arg("cfl"), py::arg("contact_penalty"), py::arg("energy_tolerance"), py::arg("skin_fraction"))
+           py::arg("cfl"), py::arg("contact_penalty"), py::arg("energy_tolerance"), py::arg("skin_fraction"),
+           py::arg("contact_damping") = 0.0)
       .def("set_node_velocity",
            [](Simulation& s, CArray<double> v) { s.set_node_velocity(checked(v, s.n_nodes(), 3, "velocity")); })
       .def("set_fixed", [](Simulation& s, CArray<std::uint8_t> f) { s.set_fixed(checked(f, s.n_nodes(), 1, "fixed")); })
@@ -330,6 +333,7 @@ PYBIND11_MODULE(_core, m) {
              d["strain"] = e.strain;
              d["contact"] = e.contact;
              d["fracture"] = e.fracture;
+             d["contact_dissipation"] = e.contact_dissipation;
              d["external_work"] = e.external_work;
              return d;
            })

@@ -43,7 +43,8 @@ def test_perturbation_shows_as_residual():
 def test_missing_contact_energy_is_zero_but_missing_kinetic_is_an_error():
     ds = fx.make_result().drop_vars("contact_energy")
     eb = energy_balance(ds)
-    assert eb.attrs["missing_terms_taken_as_zero"] == "contact_energy"
+    # the fixture stores no contact dashpots' work either (an undamped scene)
+    assert eb.attrs["missing_terms_taken_as_zero"].split(", ") == ["contact_energy", "contact_dissipation"]
     assert np.all(eb["contact_energy"].values == 0)
     # dropping the contact term unbalances the sum by exactly that term
     expected = -fx.make_result()["contact_energy"].values

@@ -40,6 +40,13 @@ constexpr double crack_blocker_fraction = 0.65;
 // failed_ values: a point eroded by Eq. (9) (or given as failed) cuts the supports across it; a
 // point cut off by the crack fails without cutting more.
 constexpr std::int8_t failed_cutting = 1, failed_isolated = 2;
+
+// The dashpot's normal force 2 zeta sqrt(k m) (-v_n) (v_n > 0: separating), limited so that spring
+// and dashpot together never pull the node back (contact pushes only). Its power -f_d v_n is >= 0:
+// when unlimited it is 2 zeta sqrt(k m) v_n^2; when limited, f_d = -f_spring and v_n > 0.
+double damping_force(double zeta, double k, double m, double vn, double spring_force) {
+  return std::max(-2.0 * zeta * std::sqrt(k * m) * vn, -spring_force);
+}
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
 // Depth of the contact zone that does not erode, in nodal spacings from the rigid body's surface.
@@ -117,7 +124,7 @@ std::vector<double> drain(std::vector<Eigen::Vector3d>& acc) {
 
 double Energies::largest() const {
   return std::max({std::abs(kinetic), std::abs(rigid_kinetic), std::abs(strain), std::abs(contact),
-                   std::abs(fracture), std::abs(external_work)});
+                   std::abs(fracture), std::abs(contact_dissipation), std::abs(external_work)});
 }
 
 Simulation::Simulation(const double* node_x, const double* node_h, int n_nodes, const double* point_x,
@@ -625,12 +632,15 @@ void Simulation::contact_forces() {
   // the energy they store whenever the step changes (as it does once a crack steepens gradients).
   const double dt = contact_dt_;
   const double kappa = settings_.contact_penalty;
+  const double zeta = settings_.contact_damping;
   contact_energy_ = 0.0;
+  dashpots_.clear();
   // The force on each node in parallel, the totals summed afterwards in node order: a reduction
   // clause would sum in an order that depends on the thread count (and a free rigid body's motion
   // would then too). Small node sets run on one thread: the fork/join costs more than the loop.
   contact_force_.resize(3 * static_cast<std::size_t>(n_nodes_));
   contact_spring_.resize(n_nodes_);
+  if (zeta > 0.0) contact_damp_.resize(3 * static_cast<std::size_t>(n_nodes_));
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     const RigidBody body = rigid_now(r);
 #ifdef OTM_HAVE_OPENMP
@@ -639,12 +649,22 @@ void Simulation::contact_forces() {
     for (int a = 0; a < n_nodes_; ++a) {
       contact_spring_[a] = 0.0;
       for (int d = 0; d < 3; ++d) contact_force_[3 * a + d] = 0.0;
+      if (zeta > 0.0)
+        for (int d = 0; d < 3; ++d) contact_damp_[3 * a + d] = 0.0;
       if (nm_[a] <= mass_floor_) continue;
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(&nx_[3 * a]), n);
       if (depth <= 0.0) continue;
       const double k = kappa * nm_[a] / (dt * dt);
-      const Eigen::Vector3d f = k * depth * n;
+      double normal_force = k * depth;
+      if (zeta > 0.0) {
+        // The node's velocity over the last drift, relative to the body's surface along the normal.
+        const double vn = (vec3(&nv_[3 * a]) - body.velocity).dot(n);
+        const double fd = damping_force(zeta, k, nm_[a], vn, normal_force);
+        normal_force += fd;
+        for (int d = 0; d < 3; ++d) contact_damp_[3 * a + d] = fd * n[d];
+      }
+      const Eigen::Vector3d f = normal_force * n;
       for (int d = 0; d < 3; ++d) {
         nf_[3 * a + d] += f[d];
         contact_force_[3 * a + d] = f[d];
@@ -657,6 +677,8 @@ void Simulation::contact_forces() {
       fy += contact_force_[3 * a + 1];
       fz += contact_force_[3 * a + 2];
       energy += contact_spring_[a];
+      if (zeta > 0.0 && contact_spring_[a] > 0.0)
+        dashpots_.push_back({a, static_cast<int>(r), {-1, -1, -1}, {0, 0, 0}, vec3(&contact_damp_[3 * a])});
     }
     // Exactly what the nodes received, reversed: the rigid body feels the opposite.
     rigid_force_[r] = -Eigen::Vector3d(fx, fy, fz);
@@ -666,6 +688,24 @@ void Simulation::contact_forces() {
     in_contact_.assign(n_nodes_, 0);
     body_contact_forces();
   }
+  dashpot_power_before_ = dashpot_power();
+}
+
+double Simulation::dashpot_power() const {
+  // -f . v_rel summed over the dashpots, with the current drift velocities of nodes and rigid bodies.
+  double power = 0.0;
+  auto velocity = [&](int a) -> Eigen::Vector3d {
+    return nm_[a] > mass_floor_ ? Eigen::Vector3d(vec3(&nl_[3 * a]) / nm_[a]) : Eigen::Vector3d::Zero();
+  };
+  for (const Dashpot& d : dashpots_) {
+    Eigen::Vector3d v = velocity(d.node);
+    if (d.rigid >= 0)
+      v -= rigid_[d.rigid].velocity;
+    else
+      for (int j = 0; j < 3; ++j) v -= d.w[j] * velocity(d.tri[j]);
+    power -= d.force.dot(v);
+  }
+  return power;
 }
 
 double Simulation::gershgorin_omega2() {
@@ -792,8 +832,19 @@ void Simulation::body_contact_forces() {
       const Eigen::Vector3d& w = best_w[body_t];
       const double m_t = w[0] * nm_[v[0]] + w[1] * nm_[v[1]] + w[2] * nm_[v[2]];
       if (!(m_t > mass_floor_)) continue;
-      const double k = kappa * nm_[a] * m_t / (nm_[a] + m_t) * inv_dt2;
-      const Eigen::Vector3d f = (-k * g) * best_n[body_t];  // on a, out of the other body
+      const double m_r = nm_[a] * m_t / (nm_[a] + m_t);
+      const double k = kappa * m_r * inv_dt2;
+      double normal_force = -k * g;
+      if (settings_.contact_damping > 0.0) {
+        // Relative velocity of a and the triangle's point under it (the same weights as the forces).
+        Eigen::Vector3d v_rel = vec3(&nv_[3 * a]);
+        for (int j = 0; j < 3; ++j) v_rel -= w[j] * vec3(&nv_[3 * v[j]]);
+        const double vn = v_rel.dot(best_n[body_t]);
+        const double fd = damping_force(settings_.contact_damping, k, m_r, vn, normal_force);
+        normal_force += fd;
+        dashpots_.push_back({a, -1, {v[0], v[1], v[2]}, {w[0], w[1], w[2]}, fd * best_n[body_t]});
+      }
+      const Eigen::Vector3d f = normal_force * best_n[body_t];  // on a, out of the other body
       for (int c = 0; c < 3; ++c) nf_[3 * a + c] += f[c];
       for (int j = 0; j < 3; ++j) {
         for (int c = 0; c < 3; ++c) nf_[3 * v[j] + c] -= w[j] * f[c];
@@ -912,6 +963,11 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
           nx_[i] += ndx_[i];
         }
       }
+      // The dashpots' work in the kick's own terms: a force f at t_k changes the kinetic energy by
+      // f . (v_k-1/2 + v_k+1/2) / 2 dtbar, so their forces of t_k meet the drift velocities before
+      // and after this kick. (The lagged velocity alone misses a fraction of order one: at
+      // omega dt = 0.55 the velocity of a critically damped node changes by that much in a step.)
+      if (!dashpots_.empty()) contact_dissipation_ += 0.5 * dtbar * (dashpot_power_before_ + dashpot_power());
       // Material points and tracers: Eq. (8) with the shape functions of configuration k.
       const int* off = supports_.offsets();
       const int* idx = supports_.indices();
@@ -1103,7 +1159,7 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   }
   s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
-                                                double(newton_sum_), double(newton_count_)});
+                                                double(newton_sum_), double(newton_count_), contact_dissipation_});
   rederive(error);
   return s;
 }
@@ -1156,11 +1212,11 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
     for (std::size_t k = 0; k < pair_impulse_.size(); ++k)
       for (int d = 0; d < 3; ++d) pair_impulse_[k][d] = (*v)[3 * k + d];
   }
-  if (!(v = find("scalars", 13))) return false;
+  if (!(v = find("scalars", 14))) return false;
   const std::vector<double>& c = *v;
   prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);
   time_ = c[4]; dt_prev_ = c[5]; dt_min_ = c[6]; dt_max_ = c[7]; step_ = long(c[8]); energy0_ = c[9];
-  energy_scale_ = c[10]; newton_sum_ = long(c[11]); newton_count_ = long(c[12]);
+  energy_scale_ = c[10]; newton_sum_ = long(c[11]); newton_count_ = long(c[12]); contact_dissipation_ = c[13];
   // The crack's cuts through the supports: one sphere per failed point, as fail() adds them.
   std::vector<double> centres, radii;
   for (int p = 0; p < n_points_; ++p)
@@ -1191,6 +1247,7 @@ Energies Simulation::energies() const {
     if (!failed_[p]) strain += pV0_[p] * w_[p];
   e.strain = strain;
   e.contact = contact_energy_;
+  e.contact_dissipation = contact_dissipation_;
   e.fracture = fracture_energy_;
   double work = prescribed_work_;
   if (has_gravity_) {

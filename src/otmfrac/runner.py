@@ -140,7 +140,8 @@ def build_model(scene: Scene) -> Model:
 
     sim = core.Simulation(disc.node_x, disc.node_h, disc.point_x, disc.point_volume, disc.point_h,
                           point_body, materials, scene.lme.gamma, scene.lme.support_tolerance, scene.cfl,
-                          scene.contact.penalty, ENERGY_TOLERANCE, SKIN_FRACTION)
+                          scene.contact.penalty, ENERGY_TOLERANCE, SKIN_FRACTION,
+                          contact_damping=scene.contact.damping_ratio)
     sim.set_node_velocity(np.concatenate([np.tile(np.asarray(b.velocity, dtype=float), (d.n_nodes, 1))
                                           for b, d in zip(bodies, discs)]))
     if any(b.fixed for b in bodies):
@@ -228,6 +229,10 @@ class _Recorder:
             "crack_tip_height", "gauge_strain", "midspan_z", "time_step")}
         if model.pairs:
             self.rows["body_contact_force"] = []
+        # Only a scene with contact dashpots has their work to record.
+        self.has_damping = model.scene.contact.damping_ratio > 0
+        if self.has_damping:
+            self.rows["contact_dissipation"] = []
         self.snap_times: list[float] = []
         self.snap: dict[str, list] = {f: [] for f in model.scene.output.fields}
         self.last_time = 0.0
@@ -281,6 +286,8 @@ class _Recorder:
         r["strain_energy"].append(e["strain"])
         r["contact_energy"].append(e["contact"])
         r["fracture_energy"].append(e["fracture"])
+        if self.has_damping:
+            r["contact_dissipation"].append(e["contact_dissipation"])
         r["external_work"].append(e["external_work"])
         r["n_failed"].append(sim.n_failed)
         r["time_step"].append(sim.dt_next)
@@ -339,13 +346,13 @@ class _Recorder:
         if P:
             put("body_contact_force", ("time", "body_pair", "xyz"),
                 np.asarray(r["body_contact_force"]).reshape(-1, P, 3))
-        for name in ("kinetic_energy", "rigid_kinetic_energy", "strain_energy", "contact_energy",
-                     "fracture_energy", "external_work", "time_step"):
+        stored = ["kinetic_energy", "rigid_kinetic_energy", "strain_energy", "contact_energy", "fracture_energy"]
+        if self.has_damping:
+            stored.append("contact_dissipation")
+        for name in stored + ["external_work", "time_step"]:
             put(name, ("time",), r[name])
-        total = (np.asarray(r["kinetic_energy"]) + np.asarray(r["rigid_kinetic_energy"]) + np.asarray(r["strain_energy"])
-                 + np.asarray(r["contact_energy"]) + np.asarray(r["fracture_energy"]) - np.asarray(r["external_work"]))
-        terms = np.abs(np.stack([r[k] for k in ("kinetic_energy", "rigid_kinetic_energy", "strain_energy",
-                                                 "contact_energy", "fracture_energy", "external_work")]))
+        total = sum(np.asarray(r[k]) for k in stored) - np.asarray(r["external_work"])
+        terms = np.abs(np.stack([r[k] for k in stored + ["external_work"]]))
         scale = np.maximum.accumulate(terms.max(axis=0))
         with np.errstate(invalid="ignore", divide="ignore"):
             err = np.where(scale > 0, np.abs(total - total[0]) / scale, 0.0)

@@ -96,6 +96,12 @@ class Contact(_Model):
     penalty: Positive = Field(DEFAULT_CONTACT_PENALTY,
                               description="contact spring stiffness as a fraction of m_a / dt^2 (rigid) or "
                                           "m_a m_t / ((m_a + m_t) dt^2) (node on another body's face) (1)")
+    # At most 1: the central-difference step of a damped spring is stable for omega dt <= 2 (sqrt(1 +
+    # zeta^2) - zeta), which at zeta = 1 (0.83) still clears the default spring's sqrt(0.3) = 0.55.
+    damping_ratio: Annotated[Real, Field(ge=0, le=1)] = Field(
+        0.0, description="damping ratio of each contact spring, a dashpot 2 zeta sqrt(k m) along the normal "
+                         "(0: elastic contact; 1: critical, no ringing at the spring's period); its work is "
+                         "recorded as contact_dissipation (1)")
 
 
 class Region(_Model):
@@ -891,7 +897,11 @@ def reference_markdown() -> str:
             f"  tolerates; default {DEFAULT_CONTACT_PENALTY}.",
             "- Between deformable bodies (two or more in `bodies`): a surface node that has crossed a",
             "  boundary triangle of another body is pushed out with the spring penalty * m_a m_t / ((m_a + m_t) dt^2),",
-            "  m_t the triangle's mass at the contact point (docs/contact.md). Bodies may touch at t = 0, not overlap.", "",
+            "  m_t the triangle's mass at the contact point (docs/contact.md). Bodies may touch at t = 0, not overlap.",
+            "- `contact.damping_ratio` zeta (extension): a dashpot 2 zeta sqrt(k m) along the normal beside each",
+            "  spring (m the node's mass, or the reduced mass against a face), acting on the relative normal",
+            "  velocity and never pulling; 0 (default) is elastic contact. Its work is the result variable",
+            "  `contact_dissipation` and enters the energy balance (docs/contact.md \"Damping\").", "",
             "## Size estimates (`otmfrac check`)", "",
             "- Boxes: exact lattice counts, (n_x+1)(n_y+1)(n_z+1) nodes and 6 n_x n_y n_z points,",
             "  n_i = max(1, round(L_i / h)).",

@@ -31,6 +31,8 @@ TIME_SERIES: dict[str, Variable] = {
     "strain_energy": Variable(("time",), "J", "stored elastic energy of the intact material"),
     "contact_energy": Variable(("time",), "J", "energy stored in the contact penalty springs", True),
     "fracture_energy": Variable(("time",), "J", "energy dissipated by failed material points"),
+    "contact_dissipation": Variable(("time",), "J",
+        "work done against the contact dashpots since the start; scenes with contact.damping_ratio > 0", True),
     "external_work": Variable(("time",), "J", "work of gravity and of prescribed motions"),
     "energy_error": Variable(("time",), "1", "energy-balance residual over the largest energy in play"),
     "n_failed": Variable(("time",), "1", "number of failed material points"),

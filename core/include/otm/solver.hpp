@@ -40,6 +40,10 @@ struct SolverSettings {
   double cfl = 0.3;
   double skin_fraction = 0.3;     // Verlet skin as a fraction of the smallest nodal spacing
   double contact_penalty = 0.3;   // contact spring kappa m_a / dt^2; kappa < 1 keeps omega dt < 2
+  // Damping ratio zeta of each contact spring (dashpot 2 zeta sqrt(k m) along the normal). The
+  // central-difference step of a damped spring is stable for omega dt <= 2 (sqrt(1 + zeta^2) - zeta):
+  // 0.83 at zeta = 1, against omega dt = sqrt(0.3) = 0.55 at the default penalty.
+  double contact_damping = 0.0;
   double energy_tolerance = 0.2;  // energy residual beyond which the run is declared unstable
 };
 
@@ -54,7 +58,8 @@ struct Instability {
 
 struct Energies {
   double kinetic = 0, rigid_kinetic = 0, strain = 0, contact = 0, fracture = 0, external_work = 0;
-  double total() const { return kinetic + rigid_kinetic + strain + contact + fracture - external_work; }
+  double contact_dissipation = 0;  // work of the contact dashpots (SolverSettings::contact_damping)
+  double total() const { return kinetic + rigid_kinetic + strain + contact + fracture + contact_dissipation - external_work; }
   double largest() const;
 };
 
@@ -197,9 +202,22 @@ class Simulation {
   std::vector<Eigen::Vector3d> rigid_x_, rigid_x0_, rigid_force_, rigid_impulse_;
   double prescribed_work_ = 0.0;
   double contact_energy_ = 0.0;
+  // Contact dashpots (contact_damping > 0): the force each one exerted at the last contact pass, on
+  // a node against a rigid body (rigid >= 0) or against a triangle of another body (its nodes and
+  // weights), and the power they took out with the velocities of the drift before that pass.
+  struct Dashpot {
+    int node, rigid;
+    int tri[3];
+    double w[3];
+    Eigen::Vector3d force;  // on the node
+  };
+  std::vector<Dashpot> dashpots_;
+  double dashpot_power_before_ = 0.0;
+  double contact_dissipation_ = 0.0;
+  double dashpot_power() const;
   double gershgorin_omega2_0_ = 0.0;  // Gershgorin bound of the intact initial state (erosion only)
   double gershgorin_dt_0_ = 0.0;      // its step (spacing estimate, without cfl)
-  std::vector<double> contact_force_, contact_spring_;  // per node, for the body being processed
+  std::vector<double> contact_force_, contact_spring_, contact_damp_;  // per node, for the body being processed
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
   // deformable bodies
   int n_bodies_ = 1;
