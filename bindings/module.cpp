@@ -192,6 +192,7 @@ PYBIND11_MODULE(_core, m) {
              s.set_blockers(std::move(out));
            })
       .def("set_fracture_region", &Simulation::set_fracture_region)
+      .def("set_mirror_plane", &Simulation::set_mirror_plane, py::arg("axis"))
       .def("fail_points",
            [](Simulation& s, std::vector<int> points) {
              otm::Instability e;

@@ -19,6 +19,7 @@
 #include <limits>
 #include <numeric>
 #include <sstream>
+#include <stdexcept>
 
 namespace otm {
 
@@ -137,6 +138,11 @@ Simulation::Simulation(const double* node_x, const double* node_h, int n_nodes, 
 void Simulation::set_node_velocity(const double* v) { nv_.assign(v, v + 3 * n_nodes_); }
 
 void Simulation::set_fixed(const std::uint8_t* flags) { fixed_.assign(flags, flags + n_nodes_); }
+
+void Simulation::set_mirror_plane(int axis) {
+  if (axis < -1 || axis > 2) throw std::invalid_argument("set_mirror_plane: axis must be -1, 0, 1 or 2");
+  mirror_axis_ = axis;
+}
 
 int Simulation::add_rigid(const RigidBody& body) {
   RigidBody b = body;
@@ -660,6 +666,8 @@ void Simulation::contact_forces() {
     }
     // Exactly what the nodes received, reversed: the rigid body feels the opposite.
     rigid_force_[r] = -Eigen::Vector3d(fx, fy, fz);
+    // The mirror image pushes the other way along the normal of the symmetry plane.
+    if (mirror_axis_ >= 0) rigid_force_[r][mirror_axis_] = 0.0;
     contact_energy_ += energy;
   }
   if (n_bodies_ > 1) {

@@ -70,6 +70,26 @@ def source_attribute() -> str:
     return f"otmfrac {__version__} (git {git_commit()})"
 
 
+def mirror_to_full(ds: xr.Dataset, axis: int) -> xr.Dataset:
+    """The full (mirrored) model's results from a half model's: each data variable by its registered
+    rule (variables.MIRROR_RULES): extensive scalars doubled, extensive vectors doubled in the plane
+    and zero along its normal `axis` (the two halves' components cancel), the rest unchanged.
+    This is the one place a half model's numbers are scaled; a variable without a rule is an error."""
+    out = ds.copy()
+    for name in ds.data_vars:
+        rule = variables.lookup(str(name)).mirror
+        if rule == variables.SUM:
+            out[name] = ds[name] * 2
+        elif rule == variables.SUM_VECTOR:
+            factor = xr.DataArray(np.where(np.arange(3) == axis, 0.0, 2.0), dims=("xyz",))
+            out[name] = ds[name] * factor
+        elif rule != variables.SAME:
+            raise KeyError(f"result variable {name!r} has no mirror rule in otmfrac/variables.py "
+                           f"(got {rule!r}; expected one of {variables.MIRROR_RULES})")
+        out[name].attrs = dict(ds[name].attrs)
+    return out
+
+
 def attach_metadata(ds: xr.Dataset, scene: Any, extra: dict) -> xr.Dataset:
     """Set SPEC's global attributes and units/long_name on every variable; returns ds (changed in place).
 

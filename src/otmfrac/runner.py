@@ -122,6 +122,11 @@ def boundary_triangles(cells: np.ndarray, node_x: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(tri, dtype=np.int32)
 
 
+def mirror_axis(scene: Scene) -> int | None:
+    """The axis normal to the scene's symmetry plane (1 for `symmetry: [y]`), None for a full model."""
+    return "xyz".index(scene.symmetry[0]) if scene.symmetry else None
+
+
 def build_model(scene: Scene) -> Model:
     """Discretise the scene and set up the kernel (no time step taken)."""
     core = _core()
@@ -131,7 +136,7 @@ def build_model(scene: Scene) -> Model:
     # Nodes and points along a Hilbert curve: neighbours in space are neighbours in memory, which
     # roughly halves the gather and scatter time on gmsh meshes (docs/performance.md). Each body is
     # ordered on its own and the bodies follow one another (scene order).
-    discs = [order_discretisation(discretise(b)) for b in bodies]
+    discs = [order_discretisation(discretise(b, symmetry=scene.symmetry)) for b in bodies]
     disc, node_off, point_off = _concatenate(discs)
     # One kernel material per body (epsilon_over_h resolves with that body's h).
     materials = [_kernel_material(core, scene, b) for b in bodies]
@@ -143,11 +148,25 @@ def build_model(scene: Scene) -> Model:
                           scene.contact.penalty, ENERGY_TOLERANCE, SKIN_FRACTION)
     sim.set_node_velocity(np.concatenate([np.tile(np.asarray(b.velocity, dtype=float), (d.n_nodes, 1))
                                           for b, d in zip(bodies, discs)]))
-    if any(b.fixed for b in bodies):
-        sim.set_fixed(np.concatenate([fixed_flags(d.node_x, b.fixed, key=f"bodies.{n}.fixed") if b.fixed
-                                      else np.zeros(d.n_nodes, np.uint8) for n, b, d in zip(names, bodies, discs)]))
+    mirror = mirror_axis(scene)
+    if any(b.fixed for b in bodies) or mirror is not None:
+        flags = np.concatenate([fixed_flags(d.node_x, b.fixed, key=f"bodies.{n}.fixed") if b.fixed
+                                else np.zeros(d.n_nodes, np.uint8) for n, b, d in zip(names, bodies, discs)])
+        if mirror is not None:
+            # The symmetry condition: no velocity across the plane on it. LME shape functions have the
+            # weak Kronecker-delta property on the boundary of the nodes' convex hull, so on the face
+            # x_mirror = 0 only the face's own nodes interpolate: holding their normal velocity at
+            # zero (the fixed mechanism zeroes that component of momentum, velocity and displacement
+            # every step) holds the whole face on the plane, as the mirrored full model does.
+            flags[disc.node_x[:, mirror] == 0.0] |= np.uint8(1 << mirror)
+        sim.set_fixed(flags)
+    if mirror is not None:
+        sim.set_mirror_plane(mirror)
     if len(bodies) > 1:
         triangles = np.concatenate([boundary_triangles(d.cells, d.node_x) + off for d, off in zip(discs, node_off)])
+        if mirror is not None:
+            # the face on the symmetry plane is no contact surface (the mirror half lies behind it)
+            triangles = triangles[~np.all(disc.node_x[triangles, mirror] == 0.0, axis=1)]
         sim.set_bodies(node_body, point_body, [_contact_spacing(b, d) for b, d in zip(bodies, discs)], triangles)
     if scene.gravity:
         sim.set_gravity(np.array([0.0, 0.0, -GRAVITY_ACCELERATION]))
@@ -170,6 +189,8 @@ def build_model(scene: Scene) -> Model:
         shape = rigid.shape
         velocity = np.asarray(rigid.velocity if rigid.velocity is not None else [0.0, 0.0, 0.0], float)
         mass = rigid.mass if rigid.mass is not None else 0.0
+        if mirror is not None:
+            mass *= 0.5  # it meets half the body: half its mass (and weight) moves as the whole does
         if shape.type == "cylinder":
             body_r = core.RigidBody(name, "cylinder", np.asarray(shape.center, float), np.asarray(shape.axis, float),
                                     shape.radius, shape.length, mass, velocity)
@@ -493,9 +514,17 @@ def run(scene: Scene, *, progress: bool | None = None, threads: int | None = Non
                     raise _instability(exc) from None
     ds = rec.dataset()
     wall = wall_before + wallclock.perf_counter() - start
-    from .io import attach_metadata, command_line
+    from .io import attach_metadata, command_line, mirror_to_full
     timers = sim.timers()
-    extra = dict(n_nodes=sim.n_nodes, n_points=sim.n_points, n_steps=int(sim.step),
+    extra = {}
+    mirror = mirror_axis(scene)
+    if mirror is not None:
+        # The recorder and checkpoints hold the modelled half; the file describes the full model.
+        ds = mirror_to_full(ds, mirror)
+        on_plane = int(np.count_nonzero(model.disc.node_x[:, mirror] == 0.0))
+        extra.update(symmetry=",".join(scene.symmetry), symmetry_plane_nodes=on_plane,
+                     mirrored_n_nodes=2 * sim.n_nodes - on_plane, mirrored_n_points=2 * sim.n_points)
+    extra.update(n_nodes=sim.n_nodes, n_points=sim.n_points, n_steps=int(sim.step),
                  time_step_min=float(sim.dt_min), time_step_max=float(sim.dt_max), wall_time=wall,
                  threads=int(used_threads), host=socket.gethostname(), newton_mean=float(sim.newton_mean),
                  support_rebuilds=int(sim.support_rebuilds), mean_support_size=float(sim.mean_support_size()),

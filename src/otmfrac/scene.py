@@ -40,6 +40,8 @@ DEFAULT_EPSILON_OVER_H = 2.0         # eigen-erosion neighbourhood radius in uni
 DEFAULT_EROSION_CONSTANT = 5.0       # C of Eq. (9): calibrated against the LEFM near-tip field (otmfrac.calibration)
 DEFAULT_SAMPLES = 200                # output.interval = end_time / DEFAULT_SAMPLES when omitted
 OVERLAP_TOLERANCE = 1.0e-9           # m: rigid/deformable interpenetration allowed at t = 0 (touching)
+SYMMETRY_TOLERANCE = 1.0e-9          # m (lengths) and 1 (directions, relative): how far from mirror-symmetric a scene with `symmetry` may be
+SUPPORTED_SYMMETRY = ("y",)          # mirror planes the half model supports (the mid-width plane y = 0)
 MAGNITUDE_LIMIT = 1.0e15             # sanity bound on every number, keeps squares finite
 
 # Size-estimate model (estimate_sizes). These are estimates, documented in docs/scene-reference.md.
@@ -261,6 +263,10 @@ class Scene(_Model):
     rigid: dict[Name, Rigid] = Field({}, description="rigid bodies by name")
     gauges: list[Gauge] = Field([], description="strain gauges")
     output: Output = Field(default_factory=Output, description="result file contents")
+    symmetry: list[Literal["x", "y", "z"]] = Field(
+        [], description="mirror planes through the origin the scene is symmetric about, modelled as a half "
+                        "(only [y], the mid-width plane y = 0, is supported); results describe the full "
+                        "model (extension, docs/scene-reference.md \"Symmetry\")")
 
     @model_validator(mode="after")
     def _fill(self) -> "Scene":
@@ -711,6 +717,74 @@ def _check_scene(scene: Scene) -> list[tuple[str, str]]:
             problems.append((f"{key}.position", f"got {gauge.position!r}, {gap:.4g} m from the nearest body "
                                                 f"{nearest!r}; expected a point inside or on the surface of a "
                                                 f"body (within mesh.h/2)"))
+    if scene.symmetry:
+        problems += _check_symmetry(scene)
+    return problems
+
+
+def _check_symmetry(scene: Scene) -> list[tuple[str, str]]:
+    """With `symmetry`, everything the scene declares must be its own mirror image about each plane,
+    and what is measured at one place (gauges) must lie in the modelled half (coordinate <= 0)."""
+    problems: list[tuple[str, str]] = []
+    planes = scene.symmetry
+    if len(set(planes)) != len(planes):
+        problems.append(("symmetry", f"got {planes!r}; expected each plane once"))
+    unsupported = [p for p in planes if p not in SUPPORTED_SYMMETRY]
+    if unsupported:
+        problems.append(("symmetry", f"got {planes!r}; expected [] or {list(SUPPORTED_SYMMETRY)!r} (only the "
+                                     f"mid-width plane y = 0 is supported, not {', '.join(unsupported)} = 0)"))
+        return problems
+    tol = SYMMETRY_TOLERANCE
+    for axis_name in dict.fromkeys(planes):
+        k = "xyz".index(axis_name)
+        plane = f"{axis_name} = 0"
+        expect = f"with symmetry: [{axis_name}]"
+
+        def centred(key: str, lo, hi) -> None:
+            if abs(lo[k] + hi[k]) > tol:
+                problems.append((key, f"got min {list(lo)}, max {list(hi)}; {expect} expected a box symmetric "
+                                      f"about {plane} (min {axis_name} = -max {axis_name})"))
+
+        def in_plane(key: str, vector, what: str) -> None:
+            v = np.asarray(vector, float)
+            if abs(v[k]) > tol * max(1.0, float(np.linalg.norm(v))):
+                problems.append((key, f"got {list(vector)!r}; {expect} expected {what} with a zero "
+                                      f"{axis_name} component"))
+
+        used = {b.material for b in scene.bodies.values()}
+        for name, material in scene.materials.items():
+            region = material.fracture.region if material.fracture is not None else None
+            if region is not None and name in used:
+                centred(f"materials.{name}.fracture.region", region.min, region.max)
+        for name, body in scene.bodies.items():
+            key = f"bodies.{name}"
+            if isinstance(body.geometry, Box):   # the notched beam spans [-width/2, width/2] by definition
+                centred(f"{key}.geometry", body.geometry.min, body.geometry.max)
+            in_plane(f"{key}.velocity", body.velocity, "an initial velocity")
+            for i, fixed in enumerate(body.fixed):
+                centred(f"{key}.fixed[{i}]", fixed.min, fixed.max)
+        for name, rigid in scene.rigid.items():
+            key = f"rigid.{name}"
+            shape = rigid.shape
+            if isinstance(shape, Cylinder):
+                axis = _unit(shape.axis) if _nonzero(shape.axis) else np.zeros(3)
+                across = abs(axis[k]) <= tol
+                along = abs(abs(axis[k]) - 1.0) <= tol
+                if abs(shape.center[k]) > tol:
+                    problems.append((f"{key}.shape.center", f"got {shape.center!r}; {expect} expected a centre "
+                                                            f"on the plane {plane}"))
+                if not (across or along):
+                    problems.append((f"{key}.shape.axis", f"got {shape.axis!r}; {expect} expected an axis along "
+                                                          f"{axis_name} or perpendicular to it"))
+            else:
+                in_plane(f"{key}.shape.normal", shape.normal, "a plane normal")
+            if rigid.velocity is not None:
+                in_plane(f"{key}.velocity", rigid.velocity, "a velocity")
+        for i, gauge in enumerate(scene.gauges):
+            if gauge.position[k] > tol:
+                problems.append((f"gauges[{i}].position", f"got {gauge.position!r}; {expect} expected a point in "
+                                                          f"the modelled half {axis_name} <= 0 (mirror the gauge: "
+                                                          f"{axis_name} = {-gauge.position[k]!r})"))
     return problems
 
 
@@ -734,11 +808,16 @@ def graded_spacing(mesh: Mesh, x_distance: np.ndarray) -> np.ndarray:
     return mesh.h + t * (mesh.h_far - mesh.h)
 
 
-def _body_counts(body: Body) -> tuple[int, int, float]:
+def _body_counts(body: Body, half: bool = False) -> tuple[int, int, float]:
+    """Nodes, points and spacing of a body; half: of its part y <= 0 only (symmetry: [y])."""
     geo = body.geometry
     if isinstance(geo, Box):
+        if half:
+            geo = geo.model_copy(update={"max": [geo.max[0], 0.0, geo.max[2]]})
         n, spacing = box_lattice(geo, body.mesh.h)
         return int(np.prod(n + 1)), int(6 * np.prod(n)), float(spacing.max())
+    if half:  # the half beam is a beam of half the width whose face y = 0 is a face like the others
+        geo = geo.model_copy(update={"width": geo.width / 2})
     h = body.mesh.h
     xs = np.linspace(-geo.length / 2, geo.length / 2, 4001)
     spacing = graded_spacing(body.mesh, xs)
@@ -774,7 +853,7 @@ def estimate_sizes(scene: Scene) -> dict:
     n_nodes = n_points = 0
     dt = math.inf
     for body in scene.bodies.values():
-        nodes, points, h = _body_counts(body)
+        nodes, points, h = _body_counts(body, half="y" in scene.symmetry)
         n_nodes += nodes
         n_points += points
         dt = min(dt, scene.cfl * h / scene.materials[body.material].p_wave_speed)
@@ -876,7 +955,36 @@ def reference_markdown() -> str:
             "  the union of three boxes (left of the slot, right of it, the ligament above it).",
             "- A gauge lies inside or on the surface of a body (within mesh.h/2), has a non-zero direction",
             "  and a unique name.",
-            "- In the YAML file, a repeated key is an error.", "",
+            "- In the YAML file, a repeated key is an error.",
+            "- `symmetry`: see \"Symmetry\" below.", "",
+            "## Symmetry", "",
+            "`symmetry: [y]` (extension, not in SPEC) models a scene that is its own mirror image about the",
+            "mid-width plane y = 0 (SPEC's axes) by its half y <= 0; `[]` (the default) models it whole. Only y is",
+            "supported: `[x]` or `[z]` are errors. Validation (before any computation, within "
+            f"{SYMMETRY_TOLERANCE:g} m, or {SYMMETRY_TOLERANCE:g} relative for directions) requires:",
+            "- every box body, fixed box and (used) fracture region with min y = -max y (the notched beam spans",
+            "  [-width/2, width/2] by definition);",
+            "- every body's initial velocity and every rigid velocity with zero y component;",
+            "- every rigid cylinder centred on y = 0 with its axis along y or perpendicular to it; every rigid",
+            "  plane with a normal of zero y component;",
+            "- every gauge in the modelled half, y <= 0 (a gauge at y > 0 measures what its mirror image at -y does).",
+            "",
+            "The model: the bodies are discretised for y <= 0 only, with their nodes on y = 0 exactly (docs/mesh.md);",
+            "those nodes have their y velocity held at zero (the `fixed` mechanism): LME shape functions have",
+            "the weak Kronecker-delta property on the boundary of the nodes' convex hull, so the face y = 0 is",
+            "interpolated by its own nodes alone and stays on the plane. Rigid bodies with a `mass` move with half",
+            "of it (and half its weight) and feel no force along y (the mirror half's cancels it). The face y = 0",
+            "is no contact surface between deformable bodies. Eigen-erosion needs nothing: its neighbourhood",
+            "average is mass-weighted, and a ball cut by the plane averages the same symmetric field.",
+            "",
+            "Results describe the full, mirrored model (`otmfrac.io.mirror_to_full`, rules in",
+            "`otmfrac/variables.py`): energies, external work, n_failed, impact and reaction forces doubled;",
+            "contact_force and body_contact_force doubled in x and z with y = 0; energy_error (a ratio), rigid",
+            "positions and velocities, displacements, gauge strains, crack_tip_height and time_step unchanged.",
+            "Snapshot fields and point_x0 hold the modelled points only. Global attributes: `symmetry` (\"y\"),",
+            "`n_points` and `n_nodes` the modelled counts, `symmetry_plane_nodes` the nodes on y = 0, and",
+            "`mirrored_n_points` = 2 n_points and `mirrored_n_nodes` = 2 n_nodes - symmetry_plane_nodes, the",
+            "counts of the mirrored model. `otmfrac check` estimates the modelled half.", "",
             "## Overrides", "",
             "`--set KEY=VALUE` (or `load_scene(path, overrides=[...])`): KEY is a dotted path",
             "(`bodies.beam.mesh.h`), VALUE is parsed as YAML (`[0, 0, -3.83]`, `null`, `1.0e-3`). Missing",

@@ -9,66 +9,84 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 
+#: How a variable of the half model (scene key `symmetry`) becomes the full model's (io.mirror_to_full):
+SAME = "same"          # intensive, a ratio, a position or a per-point field: the half's value
+SUM = "sum"            # extensive scalar (energy, force along z, count): twice the half's
+SUM_VECTOR = "sum_vector"  # extensive vector over `xyz`: in-plane components doubled, the normal one cancels (0)
+MIRROR_RULES = (SAME, SUM, SUM_VECTOR)
+
+
 @dataclass(frozen=True)
 class Variable:
     dims: tuple[str, ...]
     units: str
     long_name: str
     extension: bool = False
+    #: one of MIRROR_RULES; every registered variable states it, so nothing is doubled (or not) by accident
+    mirror: str = ""
 
 
 TIME_SERIES: dict[str, Variable] = {
     "contact_force": Variable(("time", "rigid", "xyz"), "N",
-        "force the deformable bodies exert on each rigid body (mean over the sampling interval ending at time)"),
+        "force the deformable bodies exert on each rigid body (mean over the sampling interval ending at time)",
+        mirror=SUM_VECTOR),
     "body_contact_force": Variable(("time", "body_pair", "xyz"), "N",
         "force the first body of each pair (body_pair 'first/second') exerts on the second, by the penalty "
         "contact between deformable bodies (mean over the sampling interval ending at time); scenes with "
-        "two or more deformable bodies", True),
-    "rigid_position": Variable(("time", "rigid", "xyz"), "m", "position of each rigid body's reference point"),
-    "rigid_velocity": Variable(("time", "rigid", "xyz"), "m s-1", "velocity of each rigid body"),
-    "kinetic_energy": Variable(("time",), "J", "kinetic energy of the deformable bodies"),
-    "rigid_kinetic_energy": Variable(("time",), "J", "kinetic energy of the rigid bodies"),
-    "strain_energy": Variable(("time",), "J", "stored elastic energy of the intact material"),
-    "contact_energy": Variable(("time",), "J", "energy stored in the contact penalty springs", True),
-    "fracture_energy": Variable(("time",), "J", "energy dissipated by failed material points"),
-    "external_work": Variable(("time",), "J", "work of gravity and of prescribed motions"),
-    "energy_error": Variable(("time",), "1", "energy-balance residual over the largest energy in play"),
-    "n_failed": Variable(("time",), "1", "number of failed material points"),
-    "impact_force": Variable(("time",), "N", "force of the hammer on the beam, positive pushing down"),
-    "reaction_force": Variable(("time",), "N", "sum of the support reactions on the beam, positive pushing up"),
-    "load_line_displacement": Variable(("time",), "m", "downward hammer displacement since first contact"),
+        "two or more deformable bodies", True, mirror=SUM_VECTOR),
+    "rigid_position": Variable(("time", "rigid", "xyz"), "m", "position of each rigid body's reference point",
+                               mirror=SAME),
+    "rigid_velocity": Variable(("time", "rigid", "xyz"), "m s-1", "velocity of each rigid body", mirror=SAME),
+    "kinetic_energy": Variable(("time",), "J", "kinetic energy of the deformable bodies", mirror=SUM),
+    "rigid_kinetic_energy": Variable(("time",), "J", "kinetic energy of the rigid bodies", mirror=SUM),
+    "strain_energy": Variable(("time",), "J", "stored elastic energy of the intact material", mirror=SUM),
+    "contact_energy": Variable(("time",), "J", "energy stored in the contact penalty springs", True, mirror=SUM),
+    "fracture_energy": Variable(("time",), "J", "energy dissipated by failed material points", mirror=SUM),
+    "external_work": Variable(("time",), "J", "work of gravity and of prescribed motions", mirror=SUM),
+    "energy_error": Variable(("time",), "1", "energy-balance residual over the largest energy in play", mirror=SAME),
+    "n_failed": Variable(("time",), "1", "number of failed material points", mirror=SUM),
+    "impact_force": Variable(("time",), "N", "force of the hammer on the beam, positive pushing down", mirror=SUM),
+    "reaction_force": Variable(("time",), "N", "sum of the support reactions on the beam, positive pushing up",
+                               mirror=SUM),
+    "load_line_displacement": Variable(("time",), "m", "downward hammer displacement since first contact", mirror=SAME),
     "midspan_deflection": Variable(("time",), "m",
-        "downward displacement of the beam's top face at mid-span (Banthia's accelerometer point)", True),
+        "downward displacement of the beam's top face at mid-span (Banthia's accelerometer point)", True, mirror=SAME),
     "crack_tip_height": Variable(("time",), "m",
-        "z of the highest failed point near the notch plane; NaN before the first"),
-    "gauge_strain": Variable(("time", "gauge"), "1", "normal strain along the gauge direction at each gauge"),
-    "time_step": Variable(("time",), "s", "time step in use at the sample", True),
+        "z of the highest failed point near the notch plane; NaN before the first", mirror=SAME),
+    "gauge_strain": Variable(("time", "gauge"), "1", "normal strain along the gauge direction at each gauge",
+                             mirror=SAME),
+    "time_step": Variable(("time",), "s", "time step in use at the sample", True, mirror=SAME),
 }
 
 SNAPSHOT_FIELDS: dict[str, Variable] = {
-    "position": Variable(("snapshot_time", "point", "xyz"), "m", "material-point position", True),
-    "displacement": Variable(("snapshot_time", "point", "xyz"), "m", "material-point displacement"),
-    "velocity": Variable(("snapshot_time", "point", "xyz"), "m s-1", "material-point velocity"),
-    "failed": Variable(("snapshot_time", "point"), "1", "1 where the material point has failed"),
+    "position": Variable(("snapshot_time", "point", "xyz"), "m", "material-point position", True, mirror=SAME),
+    "displacement": Variable(("snapshot_time", "point", "xyz"), "m", "material-point displacement", mirror=SAME),
+    "velocity": Variable(("snapshot_time", "point", "xyz"), "m s-1", "material-point velocity", mirror=SAME),
+    "failed": Variable(("snapshot_time", "point"), "1", "1 where the material point has failed", mirror=SAME),
     "strain_energy_density": Variable(("snapshot_time", "point"), "J m-3",
-        "stored elastic energy per unit reference volume", True),
-    "stress": Variable(("snapshot_time", "point", "xyz", "xyz2"), "Pa", "Cauchy stress", True),
+        "stored elastic energy per unit reference volume", True, mirror=SAME),
+    "stress": Variable(("snapshot_time", "point", "xyz", "xyz2"), "Pa", "Cauchy stress", True, mirror=SAME),
 }
 
 STATIC: dict[str, Variable] = {
-    "point_x0": Variable(("point", "xyz"), "m", "reference position of each material point", True),
+    "point_x0": Variable(("point", "xyz"), "m", "reference position of each material point", True, mirror=SAME),
 }
 
 COORDINATES: dict[str, Variable] = {
-    "time": Variable(("time",), "s", "simulated time"),
-    "snapshot_time": Variable(("snapshot_time",), "s", "simulated time of the field snapshot"),
+    "time": Variable(("time",), "s", "simulated time", mirror=SAME),
+    "snapshot_time": Variable(("snapshot_time",), "s", "simulated time of the field snapshot", mirror=SAME),
 }
+
+
+def lookup(name: str) -> Variable:
+    """The registered variable of that name (KeyError if none)."""
+    for table in (TIME_SERIES, SNAPSHOT_FIELDS, STATIC, COORDINATES):
+        if name in table:
+            return table[name]
+    raise KeyError(f"{name!r} is not a registered otmfrac variable")
 
 
 def attrs(name: str) -> dict[str, str]:
     """units and long_name of a registered variable, for xarray attrs."""
-    for table in (TIME_SERIES, SNAPSHOT_FIELDS, STATIC, COORDINATES):
-        if name in table:
-            v = table[name]
-            return {"units": v.units, "long_name": v.long_name}
-    raise KeyError(f"{name!r} is not a registered otmfrac variable")
+    v = lookup(name)
+    return {"units": v.units, "long_name": v.long_name}

@@ -77,6 +77,10 @@ class Simulation {
   int add_rigid(const RigidBody& body);
   void set_blockers(std::vector<Rect> rects) { blockers_ = std::move(rects); }
   void set_fracture_region(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
+  // A symmetric half model about the plane x[axis] = 0 (0, 1, 2; -1 none): the mirror half's reaction
+  // on each rigid body cancels the component along the plane's normal, so it is dropped. The nodes on
+  // the plane are held along the normal by set_fixed (the caller's part of the symmetry condition).
+  void set_mirror_plane(int axis);
   int add_tracer(const Eigen::Vector3d& x);
   // Body of each node and material point (0-based, default all 0), each body's nodal spacing, and
   // the boundary triangles of all bodies (node indices, counter-clockwise seen from outside). With
@@ -174,6 +178,7 @@ class Simulation {
   // nodes
   std::vector<double> nX0_, nx_, nh_, nv_, nl_, nm_, nf_, ndx_;
   std::vector<std::uint8_t> fixed_;
+  int mirror_axis_ = -1;
   // material points (then tracers)
   std::vector<double> grad2_, grad2_0_, gsum_;
   // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.

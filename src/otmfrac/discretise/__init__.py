@@ -14,14 +14,21 @@ __all__ = ["Discretisation", "discretise", "discretise_box", "fixed_flags"]
 _COMPONENT_BITS = {"x": 1, "y": 2, "z": 4}
 
 
-def discretise(body: Any, cache_dir: Any = None) -> Discretisation:
-    """The discretisation of a scene Body, chosen by its geometry type."""
+def discretise(body: Any, cache_dir: Any = None, symmetry: Iterable[str] = ()) -> Discretisation:
+    """The discretisation of a scene Body, chosen by its geometry type.
+
+    symmetry: the scene's mirror planes; ["y"] discretises only the half y <= 0 (nodes on y = 0 exactly).
+    """
+    symmetry = list(symmetry)
+    if any(plane != "y" for plane in symmetry):
+        raise SceneError(f"symmetry: got {symmetry!r}; expected [] or ['y']", key="symmetry")
+    half = "y" in symmetry
     kind = getattr(body.geometry, "type", None)
     if kind == "box":
-        return discretise_box(body.geometry, body.mesh)
+        return discretise_box(body.geometry, body.mesh, half=half)
     if kind == "notched_beam":
         from .notched_beam import mesh_notched_beam  # gmsh is heavy: only load it when needed
-        return mesh_notched_beam(body.geometry, body.mesh, cache_dir=cache_dir)
+        return mesh_notched_beam(body.geometry, body.mesh, cache_dir=cache_dir, half=half)
     raise SceneError(f"geometry.type: got {kind!r}; expected 'box' or 'notched_beam'")
 
 

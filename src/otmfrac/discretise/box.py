@@ -43,15 +43,19 @@ def lattice_cells(extent: np.ndarray, h: float) -> np.ndarray:
     return np.maximum(1, np.round(np.asarray(extent, float) / h)).astype(np.int64)
 
 
-def discretise_box(geometry: Any, mesh: Any) -> Discretisation:
+def discretise_box(geometry: Any, mesh: Any, half: bool = False) -> Discretisation:
     """Nodes on the lattice corners, a material point per Kuhn tetrahedron.
 
     geometry: attributes min, max (m); mesh: attribute h (m). node_h = point_h = max(hx, hy, hz), the
     coarsest lattice spacing: beta = gamma / h^2 must give supports that reach the next node in the
     coarsest direction too, and the time step must be set by the same spacing the supports see.
+    half: only the part y <= 0 of a box symmetric about y = 0 (the half model); its face y = 0 is a
+    lattice plane.
     """
     lo = np.asarray(geometry.min, dtype=float)
     hi = np.asarray(geometry.max, dtype=float)
+    if half:
+        hi[1] = 0.0
     extent = hi - lo
     if np.any(extent <= 0):
         raise ValueError(f"box geometry: max {list(hi)} must exceed min {list(lo)} on every axis")

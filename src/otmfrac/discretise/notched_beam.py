@@ -51,13 +51,16 @@ def transition_distance(h: float, h_far: float) -> float:
     return (h_far - h) / GRADING_SLOPE
 
 
-def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | None = None) -> Discretisation:
+def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | None = None,
+                      half: bool = False) -> Discretisation:
     """Discretise the notched beam for OTM.
 
     geometry: any object with attributes length, depth, width, notch_depth, notch_width (m).
     mesh: any object with attributes h, h_far, refine_halfwidth (m); an optional attribute
     `transition` (m) overrides the ramp length from h to h_far (default transition_distance()).
     cache_dir: where meshes are cached; default $OTMFRAC_CACHE, else ~/.cache/otmfrac/meshes.
+    half: mesh only y <= 0 (the symmetric half model): the mid-width plane y = 0 is then a face of
+    the mesh and its vertices lie on it exactly (y == 0.0), where the symmetry condition holds them.
 
     Returns a Discretisation whose info holds n_nodes, n_points, quality_min, quality_median
     (gmsh minSICN, 1 for a regular tetrahedron, <= 0 for an inverted one), quality_measure,
@@ -65,6 +68,8 @@ def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | N
     cache_hit, cache_file, gmsh_version.
     """
     params = _validated_parameters(geometry, mesh)
+    if half:
+        params["half_y"] = 1.0  # only then: the full meshes keep their cache keys
     import gmsh  # deferred: importing gmsh loads a large shared library
 
     gmsh_version = gmsh.__version__
@@ -266,7 +271,8 @@ def _build_geometry(p: dict[str, float]) -> None:
     occ = gmsh.model.occ
     L, B, D = p["length"], p["width"], p["depth"]
     a, w = p["notch_depth"], p["notch_width"]
-    beam = occ.addBox(-L / 2, -B / 2, 0.0, L, B, D)
+    # the half model stops at the mid-width plane y = 0
+    beam = occ.addBox(-L / 2, -B / 2, 0.0, L, B / 2 if p.get("half_y") else B, D)
     # The slot overshoots the beam at the bottom and both sides so the boolean cut has no
     # coincident faces to resolve; only its top (the notch tip, z = a) and its two flanks
     # (x = +-w/2) end up as faces of the beam.
@@ -342,6 +348,14 @@ def _quality(elem_tags: np.ndarray) -> dict[str, float]:
 
 def _assemble(p: dict[str, float], node_x: np.ndarray, cells: np.ndarray) -> Discretisation:
     cells = np.array(cells, dtype=np.int64)
+    if p.get("half_y"):
+        # gmsh places the vertices of the face y = 0 within rounding of it; the symmetry condition
+        # and the mirror image need them on it exactly.
+        on_plane = np.abs(node_x[:, 1]) <= 1e-9 * p["width"]
+        node_x = node_x.copy()
+        node_x[on_plane, 1] = 0.0
+        if np.any(node_x[:, 1] > 0.0):
+            raise RuntimeError(f"the half beam has {int(np.sum(node_x[:, 1] > 0))} vertices at y > 0")
     corners = node_x[cells]                                   # (M, 4, 3)
     e1 = corners[:, 1] - corners[:, 0]
     e2 = corners[:, 2] - corners[:, 0]
@@ -359,9 +373,10 @@ def _assemble(p: dict[str, float], node_x: np.ndarray, cells: np.ndarray) -> Dis
     point_x = corners.mean(axis=1)
 
     B, a = p["width"], p["notch_depth"]
+    y_lo, y_hi = -B / 2, (0.0 if p.get("half_y") else B / 2)
     # One rectangle in the notch mid-plane covering the slot; it overshoots the side faces by h
     # so a support segment grazing a side face is still caught.
-    blockers = np.array([[0.0, 0.0, a / 2, 0.0, B / 2 + p["h"], 0.0, 0.0, 0.0, a / 2]])
+    blockers = np.array([[0.0, (y_lo + y_hi) / 2, a / 2, 0.0, (y_hi - y_lo) / 2 + p["h"], 0.0, 0.0, 0.0, a / 2]])
 
     info = {
         "n_nodes": int(len(node_x)),
