@@ -147,3 +147,125 @@ def test_mirror_to_full_doubles_extensive_and_cancels_the_normal_component():
     assert np.array_equal(full.energy_error, ds.energy_error)
     assert np.array_equal(full.rigid_velocity, ds.rigid_velocity)
     assert np.array_equal(full.contact_force.values[0, 0], [2.0, 0.0, 6.0])
+
+
+# ---------------------------------------------------------------------------------------------
+# Half against full and against known answers
+# ---------------------------------------------------------------------------------------------
+def _both(path, overrides):
+    half = otmfrac.run(otmfrac.load_scene(path, [*overrides, "symmetry=[y]"]), progress=False, threads=1)
+    full = otmfrac.run(otmfrac.load_scene(path, list(overrides)), progress=False, threads=1)
+    return half, full
+
+
+@pytest.mark.slow
+def test_bar_impact_half_gives_the_plateau_rho_c_a_v_and_the_full_model():
+    # The nu = 0 bar on a rigid wall (tests/test_kernel_elastic.py): 1D wave theory gives the force
+    # rho c A v for 2 L / c. The half (y <= 0, two cells across instead of four) reports the full
+    # bar's force, so the same "few percent" bounds hold (6 %: the penalty contact and the coarse
+    # cross-section smear the front over ~2 h). Half against full: the lattices have the same
+    # spacing, but the half's nodes on y = 0 carry boundary shape functions where the full's are
+    # interior ones, so the force ringing differs; measured: rms difference 2.1 % of the plateau,
+    # kinetic energy within 0.07 % of its initial value, gauge strain within 0.3 % of its peak.
+    # The bounds (5 %, 0.5 %, 1 %) leave room for that without letting a factor 2 or a lost mass
+    # through.
+    half, full = _both(SCENES / "bar_impact.yaml", ["bodies.bar.mesh.h=0.005"])
+    assert half.attrs["symmetry"] == "y" and half.attrs["mirrored_n_points"] == full.attrs["n_points"]
+    steel = otmfrac.load_scene(SCENES / "bar_impact.yaml").materials["steel"]
+    c = np.sqrt(steel.youngs_modulus / steel.density)
+    v, A, L = 5.0, 0.02 * 0.02, 0.2
+    plateau = steel.density * c * A * v
+    f_half = -half.contact_force.sel(rigid="wall", xyz="z").values
+    f_full = -full.contact_force.sel(rigid="wall", xyz="z").values
+    t = half.time.values
+    on = f_half > 0.05 * plateau
+    assert abs(np.median(f_half[on]) / plateau - 1) < 0.06
+    assert abs((t[np.flatnonzero(on)[-1]] - t[np.flatnonzero(on)[0]]) / (2 * L / c) - 1) < 0.06
+    assert np.sqrt(np.mean((f_half - f_full) ** 2)) < 0.05 * plateau
+    ke_half, ke_full = half.kinetic_energy.values, full.kinetic_energy.values
+    assert abs(ke_half[0] / (0.5 * steel.density * A * L * v ** 2) - 1) < 1e-9   # doubled exactly
+    assert np.abs(ke_half - ke_full).max() < 0.005 * ke_full[0]
+    gauge = full.gauge_strain.values
+    assert np.nanmax(np.abs(half.gauge_strain.values - gauge)) < 0.01 * np.nanmax(np.abs(gauge))
+    assert half.energy_error.values.max() < 0.01
+
+
+CROSS_CYLINDER = {
+    "name": "cross-cylinder", "end_time": 2.0e-4, "gravity": True,
+    "materials": {"soft": {"density": 2000.0, "youngs_modulus": 2.0e9, "poisson_ratio": 0.25}},
+    "bodies": {"block": {"material": "soft", "mesh": {"h": 0.0125},
+                         "geometry": {"type": "box", "min": [-0.05, -0.05, 0.0], "max": [0.05, 0.05, 0.05]}}},
+    "rigid": {"roller": {"shape": {"type": "cylinder", "center": [0.0, 0.0, 0.07], "axis": [1, 0, 0],
+                                   "radius": 0.02, "length": 0.06},
+                         "mass": 2.0, "velocity": [0.0, 0.0, -3.0]}},
+    "output": {"interval": 1.0e-6},
+}
+
+
+@pytest.mark.slow
+def test_free_rigid_body_across_the_plane_moves_as_in_the_full_model():
+    # A free cylinder lying across the plane (axis along x) presses into a block: the half's contact
+    # pushes it along y as well, which its mirror image cancels (Simulation.set_mirror_plane). So the
+    # half's cylinder keeps v_y = 0 exactly and reports F_y = 0, its mass is half and its z motion is
+    # the full model's. The full lattice is not mirror-symmetric (the Kuhn cells' diagonals): its
+    # cylinder drifts to v_y = 4e-4 m/s. Measured: the half's v_z differs from the full's by at most
+    # 2.4 % of the full's change of v_z (1.1 m/s over the run); bounded by 5 %.
+    half = otmfrac.run(scene_from_mapping(CROSS_CYLINDER, ["symmetry=[y]"]), progress=False, threads=1)
+    full = otmfrac.run(scene_from_mapping(CROSS_CYLINDER), progress=False, threads=1)
+    v_half = half.rigid_velocity.sel(rigid="roller").values
+    v_full = full.rigid_velocity.sel(rigid="roller").values
+    assert np.all(v_half[:, 1] == 0.0) and np.all(half.contact_force.sel(xyz="y").values == 0.0)
+    change = v_full[-1, 2] - v_full[0, 2]
+    assert change > 0.5                  # the contact did slow it: the comparison is not trivial
+    assert np.abs(v_half[:, 2] - v_full[:, 2]).max() < 0.05 * change
+    assert abs(half.rigid_kinetic_energy.values[0] / full.rigid_kinetic_energy.values[0] - 1) < 1e-12
+
+
+def _smoothed_peak(ds, name, window):
+    """Peak of a force after a moving average over `window` s: the coarse contact forces ring at the
+    penalty springs' period, and their raw peaks are one sample of that ringing."""
+    t, f = ds.time.values, ds[name].values
+    n = max(1, int(round(window / (t[1] - t[0]))))
+    return float(np.convolve(f, np.ones(n) / n, mode="same").max())
+
+
+@pytest.fixture(scope="module")
+def drop_weight_pair():
+    # The scene's default 10 mm mesh to 0.4 ms: impact peak at 0.16 ms, crack from 0.14 ms, the
+    # reaction rising to its first peak by 0.38 ms. (At 12 and 12.5 mm the half's bottom nodes miss
+    # the 10 mm rollers until after 0.5 ms and its reaction stays 0: README's h_far warning.)
+    return _both(SCENES / "drop_weight_hsc.yaml", ["end_time=4.0e-4", "output.snapshots=0", "output.fields=[]"])
+
+
+@pytest.mark.slow
+def test_drop_weight_half_against_full_with_fracture(drop_weight_pair):
+    # Tolerances come from how far two full models of this scene at h = 10 and 10.5 mm lie apart
+    # (neither mesh is mirror-symmetric, so the half differs from the full by a mesh as they do):
+    # full 10 / full 10.5 / half 10 mm measured
+    #   hammer impulse over the run (N s)          15.37 / 15.78 / 15.34   bound 5 %
+    #   impact peak, 20 us moving average (kN)     109.6 / 125.9 / 107.9   bound 20 %
+    #   reaction peak, 40 us moving average (kN)    31.7 /  25.1 /  38.0   bound 30 %
+    #   crack initiation (first failure, ms)      0.1404 / 0.1403 / 0.1363 bound 10 us (5 samples)
+    #   largest strain energy (J)                  12.41 / 12.73 / 12.83   bound 10 %
+    # A half model reported without the mirroring would be off by a factor 2 in all but the time.
+    half, full = drop_weight_pair
+
+    def impulse(ds):
+        return float((ds.impact_force.values[1:] * np.diff(ds.time.values)).sum())
+
+    assert abs(impulse(half) / impulse(full) - 1) < 0.05
+    for name, window, bound in (("impact_force", 2e-5, 0.20), ("reaction_force", 4e-5, 0.30)):
+        ratio = _smoothed_peak(half, name, window) / _smoothed_peak(full, name, window)
+        assert abs(ratio - 1) < bound, (name, ratio)
+    first = [float(ds.time[np.argmax(ds.n_failed.values > 0)]) for ds in (half, full)]
+    assert min(first) > 0 and abs(first[0] - first[1]) < 1.0e-5
+    assert abs(half.strain_energy.values.max() / full.strain_energy.values.max() - 1) < 0.10
+    # The hammer: the half's carries half the mass and moves as the full's (its kinetic energy is
+    # doubled back exactly), and nothing pushes it across the plane.
+    assert half.rigid_kinetic_energy.values[0] == pytest.approx(full.rigid_kinetic_energy.values[0], rel=1e-12)
+    assert np.all(half.rigid_velocity.sel(rigid="hammer", xyz="y").values == 0.0)
+    # Energy: the residual is a ratio, the same for the half and its mirror image; both below the 1 %
+    # the kernel's elastic tests hold (measured 0.42 % and 0.43 %).
+    assert half.energy_error.values.max() < 0.01 and full.energy_error.values.max() < 0.01
+    assert half.attrs["symmetry"] == "y" and half.attrs["n_points"] < 0.6 * full.attrs["n_points"]
+    assert int(half.n_failed.values[-1]) % 2 == 0 and half.fracture_energy.values[-1] > 0

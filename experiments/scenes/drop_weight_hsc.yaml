@@ -8,6 +8,12 @@
 # Resolution: a coarse default that runs in minutes on 2 cores. The paper's own (2 mm at the
 # mid-section, 16,467 nodes / 81,129 points) is
 #   --set bodies.beam.mesh.h=0.002 --set bodies.beam.mesh.h_far=0.016 --set bodies.beam.mesh.refine_halfwidth=0.003
+# Symmetric half model (option, off by default): the scene is its own mirror image about the
+# mid-width plane y = 0, so `symmetry: [y]` (or --set symmetry=[y]) models y <= 0 only, with the
+# hammer at half its mass, and reports the full beam (docs/scene-reference.md "Symmetry"). About
+# half the cost per step (docs/performance.md "Symmetric half model"); the mesh differs from the
+# full one as two full meshes of slightly different h do (tests/test_symmetry.py).
+# symmetry: [y]
 name: drop-weight-hsc
 description: "Drop-weight three-point bending of a notched HSC beam (Navas, Li & Yu), OTM + eigen-erosion"
 end_time: 8.0e-4
