@@ -18,6 +18,7 @@ import xarray as xr
 import otmfrac
 from conftest import DROP_WEIGHT
 from otmfrac import variables
+from otmfrac.analysis.forces import hammer_impulse_check
 from otmfrac.discretise import discretise
 from otmfrac.errors import SceneError
 from otmfrac.io import mirror_to_full
@@ -264,6 +265,10 @@ def test_drop_weight_half_against_full_with_fracture(drop_weight_pair):
     # doubled back exactly), and nothing pushes it across the plane.
     assert half.rigid_kinetic_energy.values[0] == pytest.approx(full.rigid_kinetic_energy.values[0], rel=1e-12)
     assert np.all(half.rigid_velocity.sel(rigid="hammer", xyz="y").values == 0.0)
+    # The scene's (full) hammer mass times the hammer's velocity change is the impulse of the doubled
+    # impact force plus gravity's (otmfrac.analysis.forces): the half mass and the mirroring agree to
+    # the 1e-4 test_dropweight.py holds the full model to (measured 2.5e-5 for both).
+    assert float(np.abs(hammer_impulse_check(half)["relative_difference"]).max()) < 1e-4
     # Energy: the residual is a ratio, the same for the half and its mirror image; both below the 1 %
     # the kernel's elastic tests hold (measured 0.42 % and 0.43 %).
     assert half.energy_error.values.max() < 0.01 and full.energy_error.values.max() < 0.01
