@@ -274,3 +274,25 @@ def test_drop_weight_half_against_full_with_fracture(drop_weight_pair):
     assert half.energy_error.values.max() < 0.01 and full.energy_error.values.max() < 0.01
     assert half.attrs["symmetry"] == "y" and half.attrs["n_points"] < 0.6 * full.attrs["n_points"]
     assert int(half.n_failed.values[-1]) % 2 == 0 and half.fracture_energy.values[-1] > 0
+
+
+@pytest.mark.slow
+def test_deformable_striker_half_against_full():
+    # Contact between deformable bodies (docs/contact.md) in the half: the striker box is cut at
+    # y = 0 too, and its face there is no contact surface. Compared to 0.2 ms at the scene's 15 mm:
+    # the striker's initial kinetic energy is mirrored exactly (doubled half mass), the pair force
+    # has no y component, and the momentum the striker gives the beam (impulse of the pair force;
+    # measured 14.80 against 14.82 N s) agrees within the 5 % the hammer impulse is held to above
+    # (full meshes at 10 and 10.5 mm: 2.6 % apart); the first failure (82.5 against 82.2 us)
+    # within the same 10 us; the energy residual (0.65 % half, 0.67 % full) below 2 %.
+    half, full = _both(SCENES / "striker_hsc.yaml", ["end_time=2.0e-4", "output.snapshots=0", "output.fields=[]"])
+    assert half.kinetic_energy.values[0] == pytest.approx(full.kinetic_energy.values[0], rel=1e-9)
+    assert np.all(half.body_contact_force.sel(xyz="y").values == 0.0)
+
+    def impulse(ds):
+        return float((ds.body_contact_force.sel(xyz="z").values[1:, 0] * np.diff(ds.time.values)).sum())
+
+    assert abs(impulse(full)) > 10 and abs(impulse(half) / impulse(full) - 1) < 0.05
+    first = [float(ds.time[np.argmax(ds.n_failed.values > 0)]) for ds in (half, full)]
+    assert min(first) > 0 and abs(first[0] - first[1]) < 1.0e-5
+    assert half.energy_error.values.max() < 0.02
