@@ -261,6 +261,10 @@ def test_drop_weight_half_against_full_with_fracture(drop_weight_pair):
     first = [float(ds.time[np.argmax(ds.n_failed.values > 0)]) for ds in (half, full)]
     assert min(first) > 0 and abs(first[0] - first[1]) < 1.0e-5
     assert abs(half.strain_energy.values.max() / full.strain_energy.values.max() - 1) < 0.10
+    # Mid-span deflection at 0.4 ms: 0.973 / 0.961 / 0.949 mm (half / full / full 10.5 mm), bound 10 %.
+    # (With its tracer on the face y = 0, interpolated by the face's nodes alone, the half read
+    # 1.021 mm and 0.16 against 0.11 mm at 0.1 ms: the runner moves it a quarter spacing off the face.)
+    assert abs(half.midspan_deflection.values[-1] / full.midspan_deflection.values[-1] - 1) < 0.10
     # The hammer: the half's carries half the mass and moves as the full's (its kinetic energy is
     # doubled back exactly), and nothing pushes it across the plane.
     assert half.rigid_kinetic_energy.values[0] == pytest.approx(full.rigid_kinetic_energy.values[0], rel=1e-12)

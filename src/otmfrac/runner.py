@@ -212,8 +212,10 @@ def build_model(scene: Scene) -> Model:
     if beams:
         beam = beams[0]
         geometry = beam.geometry
-        # Top face at mid-span, a quarter spacing inside so that it sits within the nodes' hull.
-        midspan = sim.add_tracer(np.array([0.0, 0.0, geometry.depth - 0.25 * beam.mesh.h]))
+        # Top face at mid-span, a quarter spacing inside so that it sits within the nodes' hull (in a
+        # half model also off the face y = 0, which its nodes alone would interpolate).
+        y = -0.25 * beam.mesh.h if mirror is not None else 0.0
+        midspan = sim.add_tracer(np.array([0.0, y, geometry.depth - 0.25 * beam.mesh.h]))
         half = 0.5 * geometry.notch_width + CRACK_BAND_OVER_H * beam.mesh.h
         crack_band = (-half, half)
     pairs = [(names[i], names[j]) for i, j in sim.body_pairs()] if len(bodies) > 1 else []
