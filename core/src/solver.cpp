@@ -400,17 +400,17 @@ void Simulation::build_transpose() {
   const int* idx = supports_.indices();
   const int nnz = off[n_all_];
   t_offsets_.assign(n_nodes_ + 1, 0);
-  entry_point_.resize(nnz);
+  std::vector<int> entry_point(nnz);
   for (int p = 0; p < n_all_; ++p)
     for (int e = off[p]; e < off[p + 1]; ++e) {
-      entry_point_[e] = p;
+      entry_point[e] = p;
       ++t_offsets_[idx[e] + 1];
     }
   for (int a = 0; a < n_nodes_; ++a) t_offsets_[a + 1] += t_offsets_[a];
   t_entries_.resize(nnz);
   std::vector<int> fill(t_offsets_.begin(), t_offsets_.end() - 1);
   for (int e = 0; e < nnz; ++e) {
-    if (entry_point_[e] >= n_points_) continue;  // tracers carry no mass and no stress
+    if (entry_point[e] >= n_points_) continue;  // tracers carry no mass and no stress
     t_entries_[fill[idx[e]]++] = e;
   }
   // Close the gaps left by tracer entries.
@@ -423,10 +423,25 @@ void Simulation::build_transpose() {
   }
   t_entries_.swap(compact);
   t_offsets_.swap(new_off);
+  // The point of each slot, beside its entry: the node loops read it in sequence instead of looking
+  // it up at a scattered entry (one random cache line fewer per entry).
+  t_points_.resize(t_entries_.size());
+  for (std::size_t j = 0; j < t_entries_.size(); ++j) t_points_[j] = entry_point[t_entries_[j]];
   transpose_built_for_ = layout_;
 }
 
 namespace {
+
+// How many entries ahead node_sums prefetches: 6, 12 and 24 measured alike (docs/performance.md).
+constexpr int node_sums_prefetch = 12;
+
+inline void prefetch(const void* p) {
+#if defined(__GNUC__) || defined(__clang__)
+  __builtin_prefetch(p);
+#else
+  (void)p;
+#endif
+}
 
 // One node's sums over its node -> entry list (ascending point order, so the same bits whatever the
 // thread count): mass m = sum_p m_p N_ap, the momentum the points carry q = sum_p m_p N_ap v_p and,
@@ -435,16 +450,25 @@ namespace {
 // (Simulation::carry_stride doubles) so that an entry touches two cache lines of point data
 // instead of six separate arrays.
 template <bool with_force>
-inline void node_sums(int a, const int* t_offsets, const int* t_entries, const int* entry_point, const double* N,
+inline void node_sums(int a, const int* t_offsets, const int* t_entries, const int* t_points, const double* N,
                       const double* dN, const double* carry, double& m, double q[3], double f[3]) {
   double m_ = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
-  for (int j = t_offsets[a]; j < t_offsets[a + 1]; ++j) {
+  const int end = t_offsets[a + 1];
+  for (int j = t_offsets[a]; j < end; ++j) {
     const int e = t_entries[j];
+    // The entries' data lie scattered over memory (a node's 100 to 300 entries belong to as many
+    // points), so the loop waits on cache misses: ask for the data a few entries ahead.
+    if (j + node_sums_prefetch < end) {
+      const int ef = t_entries[j + node_sums_prefetch];
+      prefetch(&N[ef]);
+      if (with_force) prefetch(&dN[3 * static_cast<std::size_t>(ef)]);
+      prefetch(&carry[Simulation::carry_stride * static_cast<std::size_t>(t_points[j + node_sums_prefetch])]);
+    }
     // A candidate outside the support radius has N = grad N = 0 and would add exact zeros: skip it
     // before touching the point's data (a third of the candidates at the default skin).
     const double n = N[e];
     if (n == 0.0) continue;
-    const double* c = &carry[Simulation::carry_stride * static_cast<std::size_t>(entry_point[e])];
+    const double* c = &carry[Simulation::carry_stride * static_cast<std::size_t>(t_points[j])];
     const double w = c[0] * n;
     m_ += w;
     q0 += w * c[1];
@@ -480,7 +504,7 @@ void Simulation::project_momentum(std::vector<double>& out) {
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double m, q[3];
-    node_sums<false>(a, t_offsets_.data(), t_entries_.data(), entry_point_.data(), N_.data(), dN_.data(),
+    node_sums<false>(a, t_offsets_.data(), t_entries_.data(), t_points_.data(), N_.data(), dN_.data(),
                      carry_.data(), m, q, nullptr);
     for (int d = 0; d < 3; ++d) out[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
   }
@@ -508,7 +532,7 @@ void Simulation::assemble_nodal() {
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double m, q[3], f[3];
-    node_sums<true>(a, t_offsets_.data(), t_entries_.data(), entry_point_.data(), N_.data(), dN_.data(),
+    node_sums<true>(a, t_offsets_.data(), t_entries_.data(), t_points_.data(), N_.data(), dN_.data(),
                     carry_.data(), m, q, f);
     nm_[a] = m;
     for (int d = 0; d < 3; ++d) {
@@ -590,7 +614,7 @@ bool Simulation::erode() {
     if (!in_contact_[a]) continue;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
       const int e = t_entries_[j];
-      if (N_[e] > body_contact_exempt_weight) exempt_[entry_point_[e]] = 1;
+      if (N_[e] > body_contact_exempt_weight) exempt_[t_points_[j]] = 1;
     }
   }
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
@@ -694,7 +718,7 @@ double Simulation::gershgorin_omega2() {
     double row = 0.0;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
       const int e = t_entries_[j];
-      const int p = entry_point_[e];
+      const int p = t_points_[j];
       if (failed_[p]) continue;
       const double* g = &dN_[3 * e];
       row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];

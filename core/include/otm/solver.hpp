@@ -186,7 +186,7 @@ class Simulation {
   // shape functions on the candidate lists (CSR from supports_)
   SupportLists supports_;
   std::vector<double> N_, dN_;
-  std::vector<int> t_offsets_, t_entries_, entry_point_;
+  std::vector<int> t_offsets_, t_entries_, t_points_;  // node -> slots: entry and point of each
   long transpose_built_for_ = -1;
   long layout_ = 0;  // bumped whenever the candidate lists change
   std::vector<double> radius_;
