@@ -23,6 +23,8 @@ import numpy as np
 import otmfrac
 from otmfrac import runner
 from otmfrac.discretise.base import Discretisation
+# The discretiser's definition: the mean length of the distinct edges at each node.
+from otmfrac.discretise.notched_beam import _mean_edge_length as edge_spacing
 
 ROOT = Path(__file__).resolve().parents[2]
 L, A = 0.2, 0.025  # the test helper's bar
@@ -61,15 +63,6 @@ def mesh_graded_bar(h: float, h_far: float) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(coords).reshape(-1, 3)[lookup[used]], np.searchsorted(used, conn)
     finally:
         gmsh.finalize()
-
-
-def edge_spacing(node_x: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """The discretiser's definition (notched_beam._mean_edge_length): mean length of the distinct edges at each node."""
-    edges = np.unique(np.sort(cells[:, [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]].reshape(-1, 2), axis=1), axis=0)
-    length = np.linalg.norm(node_x[edges[:, 0]] - node_x[edges[:, 1]], axis=1)
-    n = len(node_x)
-    total = np.bincount(edges[:, 0], length, n) + np.bincount(edges[:, 1], length, n)
-    return total / (np.bincount(edges[:, 0], minlength=n) + np.bincount(edges[:, 1], minlength=n))
 
 
 def volume_spacing(cells: np.ndarray, volume: np.ndarray, n_nodes: int) -> np.ndarray:
