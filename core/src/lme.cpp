@@ -203,10 +203,13 @@ double regularised_cholesky(const double J[6], double L[6]) {
   return std::numeric_limits<double>::infinity();
 }
 
-LmeResult fail(LmeStatus status, int K, double* N, double* dN, int support_count) {
+LmeResult fail(LmeStatus status, int K, double* N, double* dN, int support_count, int n_stride = 1,
+               int dn_stride = 3) {
   if (K > 0 && N != nullptr && dN != nullptr) {
-    for (int a = 0; a < K; ++a) N[a] = 0.0;
-    for (int a = 0; a < 3 * K; ++a) dN[a] = 0.0;
+    for (int a = 0; a < K; ++a) {
+      N[n_stride * a] = 0.0;
+      dN[dn_stride * a] = dN[dn_stride * a + 1] = dN[dn_stride * a + 2] = 0.0;
+    }
   }
   LmeResult res;
   res.iterations = 0;
@@ -240,12 +243,14 @@ const char* lme_status_name(LmeStatus status) {
 }
 
 LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
-                       double* lambda, double* N, double* dN) {
+                       double* lambda, double* N, double* dN, int stride) {
+  if (stride < 0 || (stride > 0 && stride < 3)) return fail(LmeStatus::bad_input, 0, N, dN, 0);
+  const int n_stride = stride > 0 ? stride : 1, dn_stride = stride > 0 ? stride : 3;
   if (K < 0 || lambda == nullptr || (K > 0 && (dx == nullptr || N == nullptr || dN == nullptr)) ||
       !(h > 0.0) || !std::isfinite(h) || !(s.gamma > 0.0) || !std::isfinite(s.gamma) ||
       !(s.support_tolerance > 0.0) || !(s.support_tolerance < 1.0) ||
       !(s.newton_tolerance > 0.0) || s.max_iterations < 0) {
-    return fail(LmeStatus::bad_input, K, N, dN, 0);
+    return fail(LmeStatus::bad_input, K, N, dN, 0, n_stride, dn_stride);
   }
 
   // Gather the candidates inside the support radius (in units of h).
@@ -259,7 +264,7 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
     const double yy = dx[3 * a + 1] * inv_h;
     const double yz = dx[3 * a + 2] * inv_h;
     const double r2 = yx * yx + yy * yy + yz * yz;
-    if (!std::isfinite(r2)) return fail(LmeStatus::bad_input, K, N, dN, 0);
+    if (!std::isfinite(r2)) return fail(LmeStatus::bad_input, K, N, dN, 0, n_stride, dn_stride);
     if (r2 > radius2) continue;
     if (inside < lme_max_support) {
       sp.yx[inside] = yx;
@@ -271,8 +276,8 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
     }
     ++inside;
   }
-  if (inside == 0) return fail(LmeStatus::no_support, K, N, dN, 0);
-  if (inside > lme_max_support) return fail(LmeStatus::too_many_nodes, K, N, dN, inside);
+  if (inside == 0) return fail(LmeStatus::no_support, K, N, dN, 0, n_stride, dn_stride);
+  if (inside > lme_max_support) return fail(LmeStatus::too_many_nodes, K, N, dN, inside, n_stride, dn_stride);
   sp.n = inside;
 
   alignas(64) double w_a[lme_max_support];
@@ -361,17 +366,20 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
     G[4] = 0.5 * (c1[2] + c2[1]);
     G[5] = c2[2];
   }
-  for (int a = 0; a < K; ++a) N[a] = 0.0;
-  for (int a = 0; a < 3 * K; ++a) dN[a] = 0.0;
+  for (int a = 0; a < K; ++a) {
+    N[n_stride * a] = 0.0;
+    dN[dn_stride * a] = dN[dn_stride * a + 1] = dN[dn_stride * a + 2] = 0.0;
+  }
   for (int i = 0; i < sp.n; ++i) {
     const double yx = sp.yx[i], yy = sp.yy[i], yz = sp.yz[i];
     const double Na = w[i] * cur.inv_sum;
     const double c = -Na * inv_h;
     const int a = sp.index[i];
-    N[a] = Na;
-    dN[3 * a] = c * (G[0] * yx + G[1] * yy + G[2] * yz);
-    dN[3 * a + 1] = c * (G[1] * yx + G[3] * yy + G[4] * yz);
-    dN[3 * a + 2] = c * (G[2] * yx + G[4] * yy + G[5] * yz);
+    N[n_stride * a] = Na;
+    double* g = &dN[dn_stride * a];
+    g[0] = c * (G[0] * yx + G[1] * yy + G[2] * yz);
+    g[1] = c * (G[1] * yx + G[3] * yy + G[4] * yz);
+    g[2] = c * (G[2] * yx + G[4] * yy + G[5] * yz);
   }
   lambda[0] = cur.mu[0] * inv_h;
   lambda[1] = cur.mu[1] * inv_h;

@@ -339,7 +339,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
-  if (N_.size() < nnz) { N_.resize(nnz); dN_.resize(3 * nnz); }
+  if (N_.size() < nnz) { N_.resize(nnz); nd_.resize(nd_stride * nnz); }
   long newton = 0;
   std::vector<int> bad;
   const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
@@ -369,13 +369,15 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
         dx[3 * j + 2] = x[2] - xa[2];
       }
       const bool failed_point = p < n_points_ && failed_[p];
+      double* nd = &nd_[nd_stride * static_cast<std::size_t>(begin)];
       const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
-                                       &N_[begin], &dN_[3 * begin]);
+                                       nd, nd + 1, nd_stride);
       newton += r.iterations;
+      for (int j = 0; j < k; ++j) N_[begin + j] = nd[nd_stride * j];
       if (p < n_points_) {
         double g2 = 0.0;
         for (int j = 0; j < k; ++j) {
-          const double* g = &dN_[3 * (begin + j)];
+          const double* g = &nd[nd_stride * j + 1];
           g2 = std::max(g2, g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
         }
         grad2_[p] = g2;
@@ -450,8 +452,10 @@ inline void prefetch(const void* p) {
 // (Simulation::carry_stride doubles) so that an entry touches two cache lines of point data
 // instead of six separate arrays.
 template <bool with_force>
-inline void node_sums(int a, const int* t_offsets, const int* t_entries, const int* t_points, const double* N,
-                      const double* dN, const double* carry, double& m, double q[3], double f[3]) {
+inline void node_sums(int a, const int* t_offsets, const int* t_entries, const int* t_points, const double* nd,
+                      const double* carry, double& m, double q[3], double f[3]) {
+  // With the force nd is Simulation::nd_ (N and grad N interleaved), without it the dense N_.
+  constexpr std::size_t stride = with_force ? Simulation::nd_stride : 1;
   double m_ = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
   const int end = t_offsets[a + 1];
   for (int j = t_offsets[a]; j < end; ++j) {
@@ -459,14 +463,13 @@ inline void node_sums(int a, const int* t_offsets, const int* t_entries, const i
     // The entries' data lie scattered over memory (a node's 100 to 300 entries belong to as many
     // points), so the loop waits on cache misses: ask for the data a few entries ahead.
     if (j + node_sums_prefetch < end) {
-      const int ef = t_entries[j + node_sums_prefetch];
-      prefetch(&N[ef]);
-      if (with_force) prefetch(&dN[3 * static_cast<std::size_t>(ef)]);
+      prefetch(&nd[stride * static_cast<std::size_t>(t_entries[j + node_sums_prefetch])]);
       prefetch(&carry[Simulation::carry_stride * static_cast<std::size_t>(t_points[j + node_sums_prefetch])]);
     }
     // A candidate outside the support radius has N = grad N = 0 and would add exact zeros: skip it
     // before touching the point's data (a third of the candidates at the default skin).
-    const double n = N[e];
+    const double* ne = &nd[stride * static_cast<std::size_t>(e)];
+    const double n = ne[0];
     if (n == 0.0) continue;
     const double* c = &carry[Simulation::carry_stride * static_cast<std::size_t>(t_points[j])];
     const double w = c[0] * n;
@@ -476,7 +479,7 @@ inline void node_sums(int a, const int* t_offsets, const int* t_entries, const i
     q2 += w * c[3];
     if (!with_force) continue;
     const double* s = c + 5;
-    const double* dn = &dN[3 * static_cast<std::size_t>(e)];
+    const double* dn = ne + 1;
     const double v = c[4];
     f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
     f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
@@ -504,8 +507,8 @@ void Simulation::project_momentum(std::vector<double>& out) {
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double m, q[3];
-    node_sums<false>(a, t_offsets_.data(), t_entries_.data(), t_points_.data(), N_.data(), dN_.data(),
-                     carry_.data(), m, q, nullptr);
+    node_sums<false>(a, t_offsets_.data(), t_entries_.data(), t_points_.data(), N_.data(), carry_.data(), m, q,
+                     nullptr);
     for (int d = 0; d < 3; ++d) out[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
   }
 }
@@ -532,8 +535,7 @@ void Simulation::assemble_nodal() {
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double m, q[3], f[3];
-    node_sums<true>(a, t_offsets_.data(), t_entries_.data(), t_points_.data(), N_.data(), dN_.data(),
-                    carry_.data(), m, q, f);
+    node_sums<true>(a, t_offsets_.data(), t_entries_.data(), t_points_.data(), nd_.data(), carry_.data(), m, q, f);
     nm_[a] = m;
     for (int d = 0; d < 3; ++d) {
       q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
@@ -634,7 +636,8 @@ bool Simulation::erode() {
     }
     if (off[p] != old_offsets[p]) {
       std::copy(N_.begin() + old_offsets[p], N_.begin() + old_offsets[p] + k_old, N_.begin() + off[p]);
-      std::copy(dN_.begin() + 3 * old_offsets[p], dN_.begin() + 3 * (old_offsets[p] + k_old), dN_.begin() + 3 * off[p]);
+      std::copy(nd_.begin() + nd_stride * old_offsets[p], nd_.begin() + nd_stride * (old_offsets[p] + k_old),
+                nd_.begin() + nd_stride * off[p]);
     }
   }
   return true;
@@ -704,7 +707,7 @@ double Simulation::gershgorin_omega2() {
     if (failed_[p]) continue;
     double sum = 0.0;
     for (int e = off[p]; e < off[p + 1]; ++e) {
-      const double* g = &dN_[3 * e];
+      const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
       sum += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
     }
     gsum_[p] = sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
@@ -720,7 +723,7 @@ double Simulation::gershgorin_omega2() {
       const int e = t_entries_[j];
       const int p = t_points_[j];
       if (failed_[p]) continue;
-      const double* g = &dN_[3 * e];
+      const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
       row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];
     }
     omega2 = std::max(omega2, row / nm_[a]);
@@ -947,10 +950,10 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         double ux = 0, uy = 0, uz = 0;
         Eigen::Matrix3d dF = Eigen::Matrix3d::Identity();
         for (int e = off[p]; e < off[p + 1]; ++e) {
-          const double n = N_[e];
+          const double n = nd_[nd_stride * static_cast<std::size_t>(e)];
           if (n == 0.0) continue;  // outside the support radius: N = grad N = 0, adds exact zeros
           const double* u = &ndx_[3 * idx[e]];
-          const double* g = &dN_[3 * e];
+          const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
           ux += n * u[0];
           uy += n * u[1];
           uz += n * u[2];

@@ -364,6 +364,37 @@ TEST(LmeShape, FailureModesAreReported) {
   EXPECT_TRUE(all_finite(flat));
 }
 
+TEST(LmeShape, InterleavedOutputHasTheSameBits) {
+  // The solver asks for N and grad N interleaved (stride 4, dN = N + 1). Only where the values are
+  // stored changes, not how they are computed, so they must equal the packed output bit for bit,
+  // far candidates included (zeros), and lambda too. A bad stride is rejected as bad input.
+  const std::vector<double> nodes = lattice(7, 0.2);
+  const std::vector<double> x = at(0.05, 3.1, 2.9);  // near a face: the truncated support has zeros
+  otm::LmeSettings s;
+  s.gamma = 3.0;
+  s.support_tolerance = 1e-4;
+  const Eval packed = evaluate(nodes, x, s);
+  ASSERT_TRUE(packed.res.converged);
+  const std::vector<double> dx = offsets_to(nodes, x);
+  const int K = static_cast<int>(nodes.size() / 3);
+  std::vector<double> nd(4 * K, -1.0);
+  double lam[3] = {0.0, 0.0, 0.0};
+  const otm::LmeResult r = otm::lme_evaluate(dx.data(), K, kH, s, lam, nd.data(), nd.data() + 1, 4);
+  ASSERT_TRUE(r.converged);
+  EXPECT_EQ(r.iterations, packed.res.iterations);
+  int zeros = 0;
+  for (int a = 0; a < K; ++a) {
+    EXPECT_EQ(nd[4 * a], packed.N[a]) << a;
+    for (int d = 0; d < 3; ++d) EXPECT_EQ(nd[4 * a + 1 + d], packed.dN[3 * a + d]) << a;
+    zeros += packed.N[a] == 0.0;
+  }
+  EXPECT_GT(zeros, 0);  // the comparison covered far candidates too
+  for (int d = 0; d < 3; ++d) EXPECT_EQ(lam[d], packed.lambda[d]);
+  double lam2[3] = {0.0, 0.0, 0.0};
+  EXPECT_EQ(otm::lme_evaluate(dx.data(), K, kH, s, lam2, nd.data(), nd.data() + 1, 2).status,
+            otm::LmeStatus::bad_input);
+}
+
 TEST(LmeShape, SupportRadius) {
   // exp(-beta R^2) = tol by definition; rounding in sqrt/log: 1e-12 relative.
   const double beta = 1.8 / (kH * kH);

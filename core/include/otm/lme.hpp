@@ -50,8 +50,10 @@ struct LmeResult {
 // Candidates outside the support radius get N = dN = 0. Never returns converged = true unless
 // |r|/h < newton_tolerance; a point outside the convex hull of its support gives converged = false
 // with finite N, dN and lambda (the last iterate; dN then uses the regularised J).
+// stride: doubles from one candidate's N (and grad N) to the next's; 0 means the packed rows above
+// (N[a], dN[3a..3a+2]). With stride 4 and dN = N + 1 the output is interleaved (N, grad N) per node.
 // Thread-safe, no heap allocation, no exceptions.
 LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
-                       double* lambda, double* N, double* dN);
+                       double* lambda, double* N, double* dN, int stride = 0);
 
 }  // namespace otm

@@ -66,6 +66,8 @@ class Simulation {
  public:
   // Doubles per point in the carry array of the nodal sums (14 used; 16 keeps rows on cache lines).
   static constexpr int carry_stride = 16;
+  // Doubles per candidate entry in the shape-function array nd_: N, then grad N.
+  static constexpr int nd_stride = 4;
   Simulation(const double* node_x, const double* node_h, int n_nodes, const double* point_x,
              const double* point_volume, const double* point_h, const int* point_material, int n_points,
              std::vector<Material> materials, SolverSettings settings);
@@ -185,7 +187,11 @@ class Simulation {
   std::vector<std::int8_t> failed_;
   // shape functions on the candidate lists (CSR from supports_)
   SupportLists supports_;
-  std::vector<double> N_, dN_;
+  // Per candidate entry e (zero outside the support radius): N_ densely, for the loops that read
+  // only N, and N with grad N interleaved in nd_ (N at nd_stride e, grad N at nd_stride e + 1..3),
+  // so that the force sums touch one cache line per entry instead of two.
+  std::vector<double> N_;
+  std::vector<double, CacheAligned<double>> nd_;
   std::vector<int> t_offsets_, t_entries_, t_points_;  // node -> slots: entry and point of each
   long transpose_built_for_ = -1;
   long layout_ = 0;  // bumped whenever the candidate lists change
