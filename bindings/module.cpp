@@ -316,6 +316,12 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("n_tracers", &Simulation::n_tracers)
       .def_property_readonly("n_failed", &Simulation::n_failed)
       .def_property_readonly("n_isolated", &Simulation::n_isolated)
+      .def("n_fragments",
+           [](const Simulation& s) {
+             const int n = s.n_fragments();
+             if (n < 0) throw std::runtime_error("n_fragments() before initialise(): there are no support lists yet");
+             return n;
+           })
       .def("momentum_defect", &Simulation::momentum_defect)
       .def_property_readonly("newton_mean", &Simulation::newton_mean)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)

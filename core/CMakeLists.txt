@@ -4,6 +4,7 @@ add_library(otmcore STATIC
   src/material.cpp
   src/rigid.cpp
   src/erosion.cpp
+  src/fragments.cpp
   src/solver.cpp
 )
 target_include_directories(otmcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

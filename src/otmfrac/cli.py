@@ -210,6 +210,8 @@ def _summary(scene, ds, output: Path) -> str:
     t_end = float(ds["time"].values[-1]) if "time" in ds.coords and ds.sizes.get("time", 0) else math.nan
     wall = float(ds.attrs.get("wall_time", math.nan))
     failed = f"{int(_last(ds, 'n_failed'))} failed points" if "n_failed" in ds else "no fracture model"
+    if "n_fragments" in ds:
+        failed += f" ({int(_last(ds, 'n_fragments'))} pieces)"
     energy_error = float(_last(ds, "energy_error"))
     return (f"{scene.name}: {steps} steps, {t_end:.4g} s simulated, {wall:.1f} s wall, {failed}, "
             f"final energy error {energy_error:.2e}, written to {output}")

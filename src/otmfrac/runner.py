@@ -228,11 +228,14 @@ class _Recorder:
             "crack_tip_height", "gauge_strain", "midspan_z", "time_step")}
         if model.pairs:
             self.rows["body_contact_force"] = []
+        self.has_fracture = any(m.fracture is not None for m in model.scene.materials.values())
+        if self.has_fracture:
+            # one union-find pass over the support lists per sample (docs/stability.md: ~10 ms at 80k points)
+            self.rows["n_fragments"] = []
         self.snap_times: list[float] = []
         self.snap: dict[str, list] = {f: [] for f in model.scene.output.fields}
         self.last_time = 0.0
         self.x0 = model.disc.point_x.copy()
-        self.has_fracture = any(m.fracture is not None for m in model.scene.materials.values())
         self.gauge_broken = np.zeros(len(model.gauge_names), dtype=bool)
         if model.crack_band is not None:
             lo, hi = model.crack_band
@@ -287,6 +290,7 @@ class _Recorder:
         if self.has_fracture:
             failed = sim.point_failed[self.crack_points] != 0
             r["crack_tip_height"].append(float(self.x0[self.crack_points[failed], 2].max()) if failed.any() else np.nan)
+            r["n_fragments"].append(sim.n_fragments())
         if sim.n_tracers:
             F = sim.tracer_F().reshape(-1, 3, 3)
             ng = len(self.m.gauge_names)
@@ -353,6 +357,7 @@ class _Recorder:
         if self.has_fracture:
             put("n_failed", ("time",), np.asarray(r["n_failed"], dtype=np.int32))
             put("crack_tip_height", ("time",), r["crack_tip_height"])
+            put("n_fragments", ("time",), np.asarray(r["n_fragments"], dtype=np.int32))
         if m.gauge_names:
             put("gauge_strain", ("time", "gauge"), np.asarray(r["gauge_strain"]).reshape(-1, len(m.gauge_names)))
         if "hammer" in m.rigid_names:

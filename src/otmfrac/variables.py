@@ -34,6 +34,9 @@ TIME_SERIES: dict[str, Variable] = {
     "external_work": Variable(("time",), "J", "work of gravity and of prescribed motions"),
     "energy_error": Variable(("time",), "1", "energy-balance residual over the largest energy in play"),
     "n_failed": Variable(("time",), "1", "number of failed material points"),
+    "n_fragments": Variable(("time",), "1",
+        "pieces the deformable bodies are in: connected components of the intact material points, two "
+        "points connected when a node has a nonzero shape function at both; scenes with fracture", True),
     "impact_force": Variable(("time",), "N", "force of the hammer on the beam, positive pushing down"),
     "reaction_force": Variable(("time",), "N", "sum of the support reactions on the beam, positive pushing up"),
     "load_line_displacement": Variable(("time",), "m", "downward hammer displacement since first contact"),

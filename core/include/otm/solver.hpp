@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "otm/erosion.hpp"
+#include "otm/fragments.hpp"
 #include "otm/lme.hpp"
 #include "otm/material.hpp"
 #include "otm/neighbours.hpp"
@@ -114,6 +115,13 @@ class Simulation {
   int n_rigid() const { return static_cast<int>(rigid_.size()); }
   int n_failed() const { return n_failed_; }
   long n_isolated() const { return n_isolated_; }
+  // Pieces the deformable bodies are in now (connected components of the intact points through
+  // shared support nodes; fragments.hpp). One pass over the support lists: call it at output times.
+  // -1 before initialise() (no support lists yet).
+  int n_fragments() const {
+    if (!initialised_) return -1;
+    return count_fragments(supports_.offsets(), supports_.indices(), N_.data(), failed_.data(), n_points_, n_nodes_);
+  }
   Energies energies() const;
   double energy_residual() const;
   std::vector<double> take_impulses();  // 3 per rigid body, N s, since the last call

@@ -1,0 +1,49 @@
+// Union-find over the support lists: every node remembers the first intact point that reaches it,
+// and every later point reaching the same node is joined to that one. One pass over the support
+// entries, near-linear (path halving and union by size).
+#include "otm/fragments.hpp"
+
+#include <numeric>
+#include <vector>
+
+namespace otm {
+
+namespace {
+
+int find_root(std::vector<int>& parent, int p) {
+  while (parent[p] != p) {
+    parent[p] = parent[parent[p]];
+    p = parent[p];
+  }
+  return p;
+}
+
+}  // namespace
+
+int count_fragments(const int* offsets, const int* indices, const double* N, const std::int8_t* failed,
+                    int n_points, int n_nodes) {
+  std::vector<int> parent(n_points), size(n_points, 1), first_point(n_nodes, -1);
+  std::iota(parent.begin(), parent.end(), 0);
+  int pieces = 0;
+  for (int p = 0; p < n_points; ++p) {
+    if (failed[p]) continue;
+    ++pieces;
+    for (int e = offsets[p]; e < offsets[p + 1]; ++e) {
+      if (!(N[e] > 0.0)) continue;
+      const int a = indices[e];
+      if (first_point[a] < 0) {
+        first_point[a] = p;
+        continue;
+      }
+      int r = find_root(parent, p), s = find_root(parent, first_point[a]);
+      if (r == s) continue;
+      if (size[r] < size[s]) std::swap(r, s);
+      parent[s] = r;
+      size[r] += size[s];
+      --pieces;
+    }
+  }
+  return pieces;
+}
+
+}  // namespace otm
