@@ -322,6 +322,15 @@ PYBIND11_MODULE(_core, m) {
              if (n < 0) throw std::runtime_error("n_fragments() before initialise(): there are no support lists yet");
              return n;
            })
+      .def("highest_frequency2", &Simulation::highest_frequency2, py::arg("iterations") = 100,
+           py::call_guard<py::gil_scoped_release>())
+      .def("fragment_labels",
+           [](const Simulation& s) {
+             py::array_t<int> out(s.n_points());
+             if (s.n_fragments(out.mutable_data()) < 0)
+               throw std::runtime_error("fragment_labels() before initialise(): there are no support lists yet");
+             return out;
+           })
       .def("momentum_defect", &Simulation::momentum_defect)
       .def_property_readonly("newton_mean", &Simulation::newton_mean)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)

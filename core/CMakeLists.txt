@@ -5,6 +5,7 @@ add_library(otmcore STATIC
   src/rigid.cpp
   src/erosion.cpp
   src/fragments.cpp
+  src/stability.cpp
   src/solver.cpp
 )
 target_include_directories(otmcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

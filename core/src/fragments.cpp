@@ -21,7 +21,7 @@ int find_root(std::vector<int>& parent, int p) {
 }  // namespace
 
 int count_fragments(const int* offsets, const int* indices, const double* N, const std::int8_t* failed,
-                    int n_points, int n_nodes) {
+                    int n_points, int n_nodes, int* label) {
   std::vector<int> parent(n_points), size(n_points, 1), first_point(n_nodes, -1);
   std::iota(parent.begin(), parent.end(), 0);
   int pieces = 0;
@@ -41,6 +41,19 @@ int count_fragments(const int* offsets, const int* indices, const double* N, con
       parent[s] = r;
       size[r] += size[s];
       --pieces;
+    }
+  }
+  if (label) {
+    std::vector<int> piece_of_root(n_points, -1);
+    int next = 0;
+    for (int p = 0; p < n_points; ++p) {
+      if (failed[p]) {
+        label[p] = -1;
+        continue;
+      }
+      int& piece = piece_of_root[find_root(parent, p)];
+      if (piece < 0) piece = next++;
+      label[p] = piece;
     }
   }
   return pieces;

@@ -47,6 +47,9 @@ constexpr double contact_exempt_spacings = 1.0;
 // A point counts as supported by a node in contact with another deformable body when that node's
 // shape function there exceeds this (the whole support).
 constexpr double body_contact_exempt_weight = 1e-9;
+// Power iterations for omega_max in the time-step check (check_time_step): within 0.3 % of the
+// converged value on the drop-weight beam, 0.5 s at 3,800 points on one thread.
+constexpr int stability_iterations = 100;
 // Newton iterations per step for the shape functions of a failed point (see evaluate_shape_functions).
 constexpr int failed_point_max_iterations = 4;
 
@@ -283,6 +286,7 @@ bool Simulation::initialise(Instability& error) {
     gershgorin_omega2_0_ = gershgorin_omega2();
     gershgorin_dt_0_ = dt_next_ / settings_.cfl;
   }
+  if (!check_time_step(error)) return false;
   contact_forces();
   dt_prev_ = 0.0;
   initialised_ = true;
@@ -847,6 +851,30 @@ void Simulation::estimate_time_step() {
     dt = dt_next_ > 0.0 ? dt_next_ / settings_.cfl : 1e-6;
   }
   dt_next_ = settings_.cfl * dt;
+}
+
+bool Simulation::check_time_step(Instability& error) {
+  // The central-difference scheme is stable for omega_max dt < 2. Gershgorin's bound (cheap, above
+  // omega_max) clears the step at the usual cfl (at t = 0 it allows about 0.59 of the spacing
+  // estimate); past it, power iteration gives omega_max from below, so a step it refuses is
+  // certainly unstable (docs/stability.md: it puts the limit at cfl 1.025 for the bar and 0.997 for
+  // the coarse drop-weight beam, where runs were measured stable at 1.02 / 0.975 and unstable
+  // beyond 1.03 / 1.0). A run refused here would otherwise grow a mode at omega_max, which the
+  // energy residual catches late or, in a fracturing body, not at all: the growing energy fails
+  // points as if by fracture and the run ends with an early crack (1.05 <= cfl <= 1.8 on that beam).
+  const double dt = dt_next_;
+  const double bound2 = gershgorin_omega2_0_ > 0.0 ? gershgorin_omega2_0_ : gershgorin_omega2();
+  if (bound2 * dt * dt <= 4.0) return true;
+  const double omega2 = highest_frequency2(stability_iterations);
+  if (omega2 * dt * dt <= 4.0) return true;
+  const double critical = 2.0 / std::sqrt(omega2);
+  std::ostringstream msg;
+  msg << "time step " << dt << " s exceeds the stability limit 2 / omega_max = " << critical
+      << " s of this discretisation (omega_max from " << stability_iterations
+      << " power iterations on the initial state): cfl " << settings_.cfl << " is above the critical "
+      << settings_.cfl * critical / dt << " for this scene; expected a lower cfl";
+  error = {true, step_, time_, msg.str(), -1, Eigen::Vector3d::Zero()};
+  return false;
 }
 
 bool Simulation::check_finite(Instability& error) {

@@ -28,6 +28,11 @@ from .errors import SceneError
 # Defaults and constants (the only place they are set)
 # ---------------------------------------------------------------------------------------------
 DEFAULT_CFL = 0.3
+# Upper bound of cfl accepted by the schema. The critical cfl depends on the discretisation (by power
+# iteration: 1.20 for the bar at gamma 1.8, 1.02 at gamma 3, 0.998 at gamma 6; 0.997 for the coarse
+# drop-weight beam, docs/stability.md), so no fixed cap can be the guard: the kernel checks the first
+# step against 2 / omega_max and refuses a larger one (exit status 3). The cap only catches typos.
+MAX_CFL = 2.0
 GRAVITY_ACCELERATION = 9.81          # m/s^2 along -z when `gravity: true`
 # LME locality (beta = gamma / h^2) and the cut of the shape functions, chosen from the accuracy-
 # against-cost study in docs/performance.md: against gamma 1.8 / 1e-6, 21 instead of 79 nodes per
@@ -251,8 +256,9 @@ class Scene(_Model):
     name: Name = Field(description="run name; the default result file is <name>.nc")
     description: str = Field("", description="free text")
     end_time: Positive = Field(description="simulated duration (s)")
-    cfl: Annotated[Real, Field(gt=0, le=1)] = Field(DEFAULT_CFL,
-                                                    description="fraction of the critical time step (1)")
+    cfl: Annotated[Real, Field(gt=0, le=MAX_CFL)] = Field(
+        DEFAULT_CFL, description="fraction of the estimated critical time step h / c_P (1); a step past the "
+                                 "discretisation's stability limit 2 / omega_max is refused at t = 0")
     gravity: StrictBool = Field(False, description=f"{GRAVITY_ACCELERATION} m/s^2 along -z when true")
     lme: Lme = Field(default_factory=Lme, description="shape functions")
     contact: Contact = Field(default_factory=Contact, description="contact (extension)")

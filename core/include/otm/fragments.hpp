@@ -7,8 +7,10 @@
 namespace otm {
 
 // offsets (n_points + 1) and indices: each point's support nodes; N: the shape function of each
-// support entry (0 outside the support radius); failed: nonzero for a failed point.
+// support entry (0 outside the support radius); failed: nonzero for a failed point. Returns the
+// number of pieces; when label is not null, also each point's piece, 0 .. pieces - 1 numbered in
+// the order of their first point (-1 for a failed point).
 int count_fragments(const int* offsets, const int* indices, const double* N, const std::int8_t* failed,
-                    int n_points, int n_nodes);
+                    int n_points, int n_nodes, int* label = nullptr);
 
 }  // namespace otm

@@ -117,11 +117,16 @@ class Simulation {
   long n_isolated() const { return n_isolated_; }
   // Pieces the deformable bodies are in now (connected components of the intact points through
   // shared support nodes; fragments.hpp). One pass over the support lists: call it at output times.
-  // -1 before initialise() (no support lists yet).
-  int n_fragments() const {
+  // -1 before initialise() (no support lists yet). label (n_points, may be null): each point's piece
+  // (-1 failed).
+  int n_fragments(int* label = nullptr) const {
     if (!initialised_) return -1;
-    return count_fragments(supports_.offsets(), supports_.indices(), N_.data(), failed_.data(), n_points_, n_nodes_);
+    return count_fragments(supports_.offsets(), supports_.indices(), N_.data(), failed_.data(), n_points_,
+                           n_nodes_, label);
   }
+  // omega_max^2 of the lumped-mass system linearised at the current state, from below, by power
+  // iteration (stability.cpp); the central-difference step is stable for omega_max dt < 2.
+  double highest_frequency2(int iterations) const;
   Energies energies() const;
   double energy_residual() const;
   std::vector<double> take_impulses();  // 3 per rigid body, N s, since the last call
@@ -170,6 +175,7 @@ class Simulation {
   double gershgorin_omega2();
   void build_transpose();
   bool check_finite(Instability& error);
+  bool check_time_step(Instability& error);  // at initialise: dt against 2 / omega_max
   void fail(const std::vector<int>& pts, bool cut_supports = true);
   bool rederive(Instability& error);
   double crack_blocker_radius(int p) const;
