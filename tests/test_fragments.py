@@ -75,3 +75,18 @@ def test_runs_with_fracture_record_the_count():
     ds = otmfrac.run(model.scene, progress=False, threads=1)
     assert ds.n_fragments.attrs["units"] == "1"
     assert (ds.n_fragments.values == 1).all()
+
+
+def test_labels_put_each_piece_on_its_own_side_of_the_cuts():
+    # Two cuts at x = -+50 mm: the intact points left of, between and right of them carry one label
+    # per region, three distinct labels 0..2; failed points carry -1.
+    model = _bar()
+    _cut(model, [-0.05, 0.05], 2 * H)
+    labels = model.sim.fragment_labels()
+    x = model.disc.point_x[:, 0]
+    failed = model.sim.point_failed != 0
+    assert (labels[failed] == -1).all() and (labels[~failed] >= 0).all()
+    regions = [x < -0.07, np.abs(x) < 0.03, x > 0.07]
+    per_region = [set(labels[r & ~failed].tolist()) for r in regions]
+    assert all(len(s) == 1 for s in per_region)
+    assert set().union(*per_region) == {0, 1, 2}
