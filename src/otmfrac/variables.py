@@ -48,6 +48,12 @@ TIME_SERIES: dict[str, Variable] = {
     "external_work": Variable(("time",), "J", "work of gravity and of prescribed motions", mirror=SUM),
     "energy_error": Variable(("time",), "1", "energy-balance residual over the largest energy in play", mirror=SAME),
     "n_failed": Variable(("time",), "1", "number of failed material points", mirror=SUM),
+    # Not stored for half models (symmetry): a piece that crosses the plane is one piece of the full
+    # beam and a piece beside it two, which the half's count cannot tell apart.
+    "n_fragments": Variable(("time",), "1",
+        "pieces the deformable bodies are in: connected components of the intact material points, two "
+        "points connected when a node has a nonzero shape function at both; scenes with fracture, "
+        "not in half models", True, mirror=SAME),
     "impact_force": Variable(("time",), "N", "force of the hammer on the beam, positive pushing down", mirror=SUM),
     "reaction_force": Variable(("time",), "N", "sum of the support reactions on the beam, positive pushing up",
                                mirror=SUM),
