@@ -11,6 +11,7 @@ import json
 import os
 import socket
 import time as wallclock
+import warnings
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -21,7 +22,7 @@ from . import variables
 from .discretise import discretise, fixed_flags
 from .discretise.ordering import order_discretisation
 from .errors import InstabilityError, SceneError
-from .scene import GRAVITY_ACCELERATION, Scene
+from .scene import GRAVITY_ACCELERATION, Scene, rigid_penetration
 
 if TYPE_CHECKING:
     from .checkpoint import Checkpoint
@@ -186,6 +187,7 @@ def build_model(scene: Scene) -> Model:
         sim.set_fracture_region(np.asarray(region[0], float), np.asarray(region[1], float))
 
     rigid_names = []
+    contact_gaps: dict[str, float] = {}
     for name, rigid in scene.rigid.items():
         shape = rigid.shape
         velocity = np.asarray(rigid.velocity if rigid.velocity is not None else [0.0, 0.0, 0.0], float)
@@ -200,6 +202,8 @@ def build_model(scene: Scene) -> Model:
                                     0.0, 0.0, mass, velocity)
         sim.add_rigid(body_r)
         rigid_names.append(name)
+        if shape.type == "cylinder":
+            _check_contact_gap(name, shape, bodies, names, disc.node_x, contact_gaps)
 
     gauge_names, directions = [], []
     for gauge in scene.gauges:
@@ -221,7 +225,7 @@ def build_model(scene: Scene) -> Model:
         crack_band = (-half, half)
     pairs = [(names[i], names[j]) for i, j in sim.body_pairs()] if len(bodies) > 1 else []
     return Model(sim, scene, disc, body_name, rigid_names, gauge_names,
-                 np.array(directions).reshape(-1, 3), midspan, crack_band, info=dict(disc.info),
+                 np.array(directions).reshape(-1, 3), midspan, crack_band, info={**disc.info, **contact_gaps},
                  body_names=names, node_offsets=node_off, point_offsets=point_off, pairs=pairs)
 
 
@@ -557,7 +561,41 @@ def run(scene: Scene, *, progress: bool | None = None, threads: int | None = Non
     for key in ("quality_min", "quality_median"):
         if key in model.info:
             extra[f"mesh_{key}"] = float(model.info[key])
+    for key, value in model.info.items():
+        if key.startswith("contact_gap_"):
+            extra[key] = float(value)
     return attach_metadata(ds, scene, extra)
+
+
+# A cylinder that touches a body in the scene but whose nearest node lies more than this fraction of
+# its radius off its surface: with node-to-rigid contact it carries no force until the body has moved
+# by that gap. The gap is about d^2 / (2 r) for a node d off the contact line, so 1 % of r means no node
+# within 0.14 r of the line (1.4 mm for the 10 mm rollers). Measured: at gaps of 0.34-0.70 mm the
+# rollers of the drop-weight scene carried nothing for 0.4 ms or more (README, docs/mesh.md).
+CONTACT_GAP_WARNING = 0.01
+
+
+def _check_contact_gap(name: str, shape, bodies, body_names, node_x: np.ndarray, info: dict) -> None:
+    """Record the discrete gap of a rigid cylinder that touches a body at t = 0 (info
+    `contact_gap_NAME`, m) and warn when it is large (CONTACT_GAP_WARNING)."""
+    touching = [n for n, b in zip(body_names, bodies) if rigid_penetration(shape, b.geometry) > -1e-9]
+    if not touching:
+        return
+    axis = np.asarray(shape.axis, float)
+    axis /= np.linalg.norm(axis)
+    rel = node_x - np.asarray(shape.center, float)
+    along = rel @ axis
+    radial = np.linalg.norm(rel - np.outer(along, axis), axis=1)
+    within = np.abs(along) <= 0.5 * shape.length
+    if not within.any():
+        return
+    gap = float(max(0.0, (radial[within] - shape.radius).min()))
+    info[f"contact_gap_{name}"] = gap
+    if gap > CONTACT_GAP_WARNING * shape.radius:
+        warnings.warn(
+            f"rigid.{name} touches bodies.{touching[0]}, but the nearest node lies {gap * 1e3:.3g} mm off its "
+            f"surface (radius {shape.radius * 1e3:.3g} mm): contact acts at nodes, so it carries no force until "
+            f"the body has moved that far; a finer mesh there (mesh.h_far) puts a node closer", stacklevel=3)
 
 
 def _instability(exc) -> InstabilityError:
