@@ -165,12 +165,16 @@ def convergence_table(h: Sequence[float], q: Sequence[float], wall_time: Sequenc
     table = pd.DataFrame({"h": h, "value": q, "reference": ref, "error": error, "relative_error": rel,
                           "wall_time": wall})
     order_h, _ = observed_order(h, error)
+    # A fitted slope is an order of convergence only where the error falls at every refinement
+    # (the Griffith levels 12.5 -> 6.7 mm gave -17, -9, -9, -0.3 %: slope 5.8, but no order).
+    finite_error = np.abs(error[np.isfinite(error)])
+    monotone = bool(finite_error.size >= 2 and np.all(np.diff(finite_error) < 0))
     ok = np.isfinite(wall) & (wall > 0)
     order_cost = float("nan")
     if np.count_nonzero(ok) >= 2 and np.unique(wall[ok]).size == np.count_nonzero(ok):
         order_cost, _ = observed_order(wall[ok], error[ok])
     info = {"reference": ref, "reference_kind": kind, "order_h": order_h, "order_cost": order_cost,
-            "richardson_order": p_rich, "n_levels": int(h.size)}
+            "richardson_order": p_rich, "n_levels": int(h.size), "error_monotone": monotone}
     return table, info
 
 
@@ -395,7 +399,8 @@ def case_summary(values: pd.DataFrame, parameter: str, quantities: Sequence[str]
     another parameter (gamma, cfl) order_h stays NaN and the reference must be analytic or finest.
     Returns a row per quantity and level: quantity, units, parameter, parameter_value, value,
     reference, reference_kind, error, relative_error, wall_time, n_points, n_steps, order_h,
-    order_cost, richardson_order, n_levels.
+    order_cost, richardson_order, n_levels, error_monotone (|error| falls at every refinement, so that
+    order_h is an order of convergence).
     """
     if not order and reference == "richardson":
         raise ValueError(f"reference 'richardson' needs a spacing to refine; {parameter!r} is not one")
@@ -424,6 +429,7 @@ def case_summary(values: pd.DataFrame, parameter: str, quantities: Sequence[str]
         table["order_cost"] = info["order_cost"]
         table["richardson_order"] = info["richardson_order"]
         table["n_levels"] = info["n_levels"]
+        table["error_monotone"] = info["error_monotone"]
         frames.append(table)
     return pd.concat(frames, ignore_index=True)
 
@@ -459,6 +465,8 @@ def plot_case(summary: pd.DataFrame, out_dir, title: str = "", spacing: bool = T
             slope = info["order_h"] if x_col == "parameter_value" else info["order_cost"]
             name = " ".join(str(k) for k in key if str(k))
             tag = f" (slope {slope:.2f})" if np.isfinite(slope) else ""
+            if tag and not bool(info.get("error_monotone", True)):
+                tag = tag[:-1] + ", not monotone: no order)"
             # in order of x: wall times need not follow the levels' order on a busy machine
             by_x = np.argsort(x[ok])
             ax.loglog(x[ok][by_x], err[ok][by_x], "o-", color=f"C{i % 10}", label=f"{name}{tag}")

@@ -94,6 +94,19 @@ def test_convergence_table_against_richardson_and_cost_slope():
     assert info["order_h"] == pytest.approx(1.6, rel=1e-6)
     assert info["order_cost"] == pytest.approx(-0.4, rel=1e-6)
     assert list(table["h"]) == sorted(h, reverse=True)
+    assert info["error_monotone"] is True
+
+
+def test_a_slope_through_errors_that_do_not_fall_at_every_level_is_flagged():
+    # The Griffith levels of the convergence study (relative errors -17.3, -8.8, -9.4, -0.3 % at
+    # 12.5 / 10 / 8 / 6.7 mm): the log-log fit gives a slope, but the error rises from 10 to 8 mm,
+    # so it is not an order of convergence and the table says so.
+    h = np.array([0.0125, 0.01, 0.008, 0.0067])
+    exact = 3167.9
+    q = exact * (1 + np.array([-0.173, -0.088, -0.094, -0.003]))
+    table, info = cv.convergence_table(h, q, np.array([248.0, 1053.0, 2840.0, 4538.0]), "analytic", exact)
+    assert np.isfinite(info["order_h"])
+    assert info["error_monotone"] is False
 
 
 def test_convergence_table_falls_back_to_the_finest_and_says_so():
