@@ -146,6 +146,18 @@ PYBIND11_MODULE(_core, m) {
         Eigen::Vector3d n;
         double d = b.penetration(x, n);
         return py::make_tuple(d, n);
+      })
+      .def("clearance", [](const otm::RigidBody& body, CArray<double> x) {
+        // Distance of each row of x (n, 3) to the solid, 0 inside it (RigidBody::clearance), at the
+        // body's initial position; the direction is normalised as Simulation::add_rigid does.
+        otm::RigidBody b = body;
+        b.direction.normalize();
+        const py::ssize_t n = x.ndim() == 2 ? x.shape(0) : 0;
+        const double* p = checked(x, n, 3, "x");
+        py::array_t<double> out(n);
+        double* o = out.mutable_data();
+        for (py::ssize_t i = 0; i < n; ++i) o[i] = b.clearance(Eigen::Vector3d(p[3 * i], p[3 * i + 1], p[3 * i + 2]));
+        return out;
       });
 
   py::class_<Simulation>(m, "Simulation")

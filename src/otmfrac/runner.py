@@ -203,7 +203,7 @@ def build_model(scene: Scene) -> Model:
         sim.add_rigid(body_r)
         rigid_names.append(name)
         if shape.type == "cylinder":
-            _check_contact_gap(name, shape, bodies, names, disc.node_x, contact_gaps)
+            _check_contact_gap(body_r, shape, bodies, names, disc.node_x, contact_gaps)
 
     gauge_names, directions = [], []
     for gauge in scene.gauges:
@@ -575,21 +575,15 @@ def run(scene: Scene, *, progress: bool | None = None, threads: int | None = Non
 CONTACT_GAP_WARNING = 0.01
 
 
-def _check_contact_gap(name: str, shape, bodies, body_names, node_x: np.ndarray, info: dict) -> None:
-    """Record the discrete gap of a rigid cylinder that touches a body at t = 0 (info
-    `contact_gap_NAME`, m) and warn when it is large (CONTACT_GAP_WARNING)."""
+def _check_contact_gap(rigid, shape, bodies, body_names, node_x: np.ndarray, info: dict) -> None:
+    """Record the discrete gap of a rigid cylinder (the kernel's RigidBody) that touches a body at
+    t = 0 (info `contact_gap_NAME`, m: the nodes' smallest clearance) and warn when it is large
+    (CONTACT_GAP_WARNING)."""
     touching = [n for n, b in zip(body_names, bodies) if rigid_penetration(shape, b.geometry) > -1e-9]
-    if not touching:
+    if not touching or len(node_x) == 0:
         return
-    axis = np.asarray(shape.axis, float)
-    axis /= np.linalg.norm(axis)
-    rel = node_x - np.asarray(shape.center, float)
-    along = rel @ axis
-    radial = np.linalg.norm(rel - np.outer(along, axis), axis=1)
-    within = np.abs(along) <= 0.5 * shape.length
-    if not within.any():
-        return
-    gap = float(max(0.0, (radial[within] - shape.radius).min()))
+    name = rigid.name
+    gap = float(rigid.clearance(node_x).min())
     info[f"contact_gap_{name}"] = gap
     if gap > CONTACT_GAP_WARNING * shape.radius:
         warnings.warn(
