@@ -32,9 +32,11 @@ using Clock = std::chrono::steady_clock;
 
 // Gradient growth (squared) past which a point next to a crack counts as cut off: 10x in |grad N|.
 constexpr double isolation_gradient_ratio2 = 100.0;
-// The largest cfl at which the intact elastic bar was measured stable (README, verification: 1.0
-// stable, 1.5 and above stopped by the detection), and the fraction of the critical step, so estimated,
-// that a cracked body may take (the contact springs need room too: omega dt = sqrt(kappa)).
+// The critical cfl of the intact state, taken as 1.0, and the fraction of the critical step, so
+// estimated, that a cracked body may take (the contact springs need room too: omega dt = sqrt(kappa)).
+// Measured by power iteration (docs/stability.md) the critical cfl is 1.025 for the bar, 0.997 for the
+// coarse drop-weight beam and 0.92 at the paper's 2 mm: 1.0 overestimates it by up to 8 %, which the
+// margin of 0.5 covers (the cap stays below 0.55 of the critical step).
 constexpr double measured_cfl_limit = 1.0, crack_step_margin = 0.5;
 // Radius of the sphere around a failed point that cuts supports, in units of the nodal spacing.
 constexpr double crack_blocker_fraction = 0.65;
@@ -731,7 +733,8 @@ void Simulation::contact_forces() {
 }
 
 double Simulation::dashpot_power() const {
-  // -f . v_rel summed over the dashpots, with the current drift velocities of nodes and rigid bodies.
+  // -f . v_rel summed over the dashpots, with each node's velocity as its momentum over its mass
+  // (right after a kick, the velocity of the coming drift) and the rigid bodies' current velocities.
   double power = 0.0;
   auto velocity = [&](int a) -> Eigen::Vector3d {
     return nm_[a] > mass_floor_ ? Eigen::Vector3d(vec3(&nl_[3 * a]) / nm_[a]) : Eigen::Vector3d::Zero();
@@ -921,7 +924,7 @@ void Simulation::estimate_time_step() {
   // gradients) can be far stiffer than the spacing suggests. Gershgorin's bound on the lumped-mass
   // stiffness sees both the mass and the gradients, but in absolute terms it is loose (at t = 0 in the
   // drop-weight scene 2/omega_G is 0.59 of the spacing estimate, which itself is stable up to
-  // cfl 1.0, README verification): applied as is, with the old per-point steepening factor, it cut
+  // cfl 0.92-1.02, docs/stability.md): applied as is, with the old per-point steepening factor, it cut
   // the step of the whole drop-weight run fourfold at the first failure. So it is used as a ratio:
   // the critical step of the intact state is at least measured_cfl_limit x its spacing estimate, the
   // stiffest mode grows by at most sqrt(omega2 / omega2_0), and the step stays below
