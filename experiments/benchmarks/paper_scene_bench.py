@@ -1,7 +1,7 @@
 """Times the full step of the drop-weight scene at the paper's resolution, by phase.
 
     python experiments/benchmarks/paper_scene_bench.py [--threads 1] [--warmup 20] [--steps 40]
-        [--set KEY=VALUE ...] [--coarse] [--core PATH/_core.so] [--repeat 1]
+        [--set KEY=VALUE ...] [--coarse] [--scale 1,0.8,0.63] [--core PATH/_core.so] [--repeat 1]
 
 The scene is experiments/scenes/drop_weight_hsc.yaml with the paper's mesh (h 2 mm, h_far 16 mm,
 refine_halfwidth 3 mm: 77,656 points, 16,301 nodes; the mesh is cached by the discretiser, so only the
@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib.util
+import itertools
 import resource
 import sys
 import time
@@ -32,7 +33,14 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 SCENE = HERE.parent / "scenes" / "drop_weight_hsc.yaml"
-PAPER_MESH = ("bodies.beam.mesh.h=0.002", "bodies.beam.mesh.h_far=0.016", "bodies.beam.mesh.refine_halfwidth=0.003")
+# The paper's mesh: h 2 mm at the mid-section (Section 3 of the paper), graded to 16 mm, refined over +-3 mm.
+PAPER_H, PAPER_H_FAR, PAPER_REFINE_HALFWIDTH = 0.002, 0.016, 0.003
+
+
+def paper_mesh(scale: float = 1.0) -> list[str]:
+    """Overrides for the paper's mesh with every length scaled by `scale` (points go as scale^-3)."""
+    return [f"bodies.beam.mesh.h={PAPER_H * scale!r}", f"bodies.beam.mesh.h_far={PAPER_H_FAR * scale!r}",
+            f"bodies.beam.mesh.refine_halfwidth={PAPER_REFINE_HALFWIDTH * scale!r}"]
 
 
 def load_core(path: str | None):
@@ -97,6 +105,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--coarse", action="store_true", help="the scene's own (coarse) mesh instead of the paper's")
+    ap.add_argument("--scale", default="1", metavar="S1,S2,...",
+                    help="sizes: the paper's mesh lengths times each factor, in turn (0.8 and 0.63 give "
+                         "about 2x and 4x the points); peak RSS is the process's, so give them ascending")
     ap.add_argument("--core", default=None, help="path of another build of otmfrac._core")
     ap.add_argument("--volume-spacing", action="store_true",
                     help="h_p from the incident tetrahedron volumes instead of the mean edge length "
@@ -115,13 +126,19 @@ def main() -> None:
 
     if args.volume_spacing:
         use_volume_spacing()
-    overrides = ([] if args.coarse else list(PAPER_MESH)) + args.overrides
-    scene = otmfrac.scene.load_scene(SCENE, overrides)
-    for _ in range(args.repeat):
+    try:
+        scales = [float(v) for v in args.scale.split(",")]
+    except ValueError:
+        ap.error(f"--scale: got {args.scale!r}; expected comma-separated positive numbers")
+    if not all(0.0 < v <= 10.0 for v in scales) or (args.coarse and scales != [1.0]):
+        ap.error(f"--scale: got {args.scale!r}; expected factors in (0, 10], and none with --coarse")
+    runs = [(scale, otmfrac.scene.load_scene(SCENE, ([] if args.coarse else paper_mesh(scale)) + args.overrides))
+            for scale in scales]
+    for (scale, scene), _ in itertools.product(runs, range(args.repeat)):
         r = run_once(scene, args.steps, args.warmup, reference_kernel)
         sim = r["sim"]
         ms, cpu_ms = 1e3 * r["wall"], 1e3 * r["cpu"]
-        print(f"points {sim.n_points} nodes {sim.n_nodes} threads {args.threads} steps {r['steps']} "
+        print(f"scale {scale:g}: points {sim.n_points} nodes {sim.n_nodes} threads {args.threads} steps {r['steps']} "
               f"(after {args.warmup}): {ms:.1f} ms/step wall, {cpu_ms:.1f} ms/step CPU, "
               f"{1e3 * ms / sim.n_points:.2f} us/point/step, ratio to reference {r['wall'] / r['ref']:.2f}, "
               f"dt {sim.dt:.4g} s, Newton {sim.newton_mean:.2f}/point/step, "
