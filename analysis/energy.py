@@ -12,30 +12,21 @@ prescribed motions. The residual is normalised by the largest energy in play ove
 
     r(t) = |E(t) - E(0)| / max_s max_i |term_i(s)|,
 
-the same definition the kernel uses for `energy_error`, so the two can be compared.
+The runner's `energy_error` divides by the largest energy so far (max over s <= t) instead;
+the two agree from the time the largest term peaks, and at the end of every run.
 """
 from __future__ import annotations
 
 import numpy as np
 import xarray as xr
 
+from otmfrac.variables import ENERGY_TERMS, OPTIONAL_ENERGY_TERMS
+
 from ._common import MissingResultError, data_array, times, values
 
-# term name -> sign with which it enters the total; the order is the order of the report
-TERMS: dict[str, float] = {
-    "kinetic_energy": 1.0,
-    "rigid_kinetic_energy": 1.0,
-    "strain_energy": 1.0,
-    "contact_energy": 1.0,
-    "fracture_energy": 1.0,
-    "contact_dissipation": 1.0,
-    "external_work": -1.0,
-}
-
-# contact_energy and contact_dissipation are otmfrac extensions (see variables.py): older files,
-# scenes without penalty contact or without contact damping do not store them, and then they are
-# zero by construction
-OPTIONAL_TERMS = {"contact_energy", "contact_dissipation"}
+# term name -> sign with which it enters the total (the order of the report), from the registry
+TERMS = ENERGY_TERMS
+OPTIONAL_TERMS = OPTIONAL_ENERGY_TERMS
 
 
 def energy_balance(ds: xr.Dataset) -> xr.Dataset:

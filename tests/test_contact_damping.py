@@ -99,3 +99,19 @@ def test_damping_ratio_outside_zero_to_one_is_a_scene_error(value):
     # which the default spring no longer meets near zeta = 1.6: refused before any computation.
     with pytest.raises(SceneError, match="contact.damping_ratio"):
         otmfrac.load_scene(BAR, [f"contact.damping_ratio={value}"])
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.2])
+def test_runner_and_analysis_read_one_list_of_energy_terms(zeta):
+    # The runner's energy_error and otmfrac.analysis.energy both sum variables.ENERGY_TERMS; with
+    # dashpots (contact_dissipation stored) and without (left out, taken as zero) they must agree at
+    # the end of the run, where the runner's largest-energy-so-far is the whole run's largest. Each
+    # sums the same stored float64 series, so only round-off (1e-12 of the residual's unit) separates them.
+    from otmfrac.analysis.energy import energy_balance
+    ds, _, _ = bar_run(zeta)
+    eb = energy_balance(ds)
+    assert float(eb["residual"].values[-1]) == pytest.approx(float(ds.energy_error.values[-1]), abs=1e-12)
+    assert ("contact_dissipation" in ds) == (zeta > 0)
+    # a term left out of one of the two sums would show here: the dashpots' work is 1.7 % of the
+    # impact energy and the residual with it 0.4 % (test above)
+    assert float(ds.energy_error.values[-1]) < 0.01

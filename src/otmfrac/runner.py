@@ -380,13 +380,11 @@ class _Recorder:
         if P:
             put("body_contact_force", ("time", "body_pair", "xyz"),
                 np.asarray(r["body_contact_force"]).reshape(-1, P, 3))
-        stored = ["kinetic_energy", "rigid_kinetic_energy", "strain_energy", "contact_energy", "fracture_energy"]
-        if self.has_damping:
-            stored.append("contact_dissipation")
-        for name in stored + ["external_work", "time_step"]:
+        stored = [k for k in variables.ENERGY_TERMS if k != "contact_dissipation" or self.has_damping]
+        for name in stored + ["time_step"]:
             put(name, ("time",), r[name])
-        total = sum(np.asarray(r[k]) for k in stored) - np.asarray(r["external_work"])
-        terms = np.abs(np.stack([r[k] for k in stored + ["external_work"]]))
+        total = sum(variables.ENERGY_TERMS[k] * np.asarray(r[k]) for k in stored)
+        terms = np.abs(np.stack([r[k] for k in stored]))
         scale = np.maximum.accumulate(terms.max(axis=0))
         with np.errstate(invalid="ignore", divide="ignore"):
             err = np.where(scale > 0, np.abs(total - total[0]) / scale, 0.0)

@@ -26,6 +26,23 @@ class Variable:
     mirror: str = ""
 
 
+#: The energy balance K + K_rigid + U + U_contact + D + D_contact - W_ext = const: each term's time
+#: series and the sign with which it enters the total, in the order of reports. The kernel's
+#: Energies::total (core/include/otm/solver.hpp) is the C++ form of the same sum; the runner's
+#: energy_error and otmfrac.analysis.energy both read this one.
+ENERGY_TERMS: dict[str, float] = {
+    "kinetic_energy": 1.0,
+    "rigid_kinetic_energy": 1.0,
+    "strain_energy": 1.0,
+    "contact_energy": 1.0,
+    "fracture_energy": 1.0,
+    "contact_dissipation": 1.0,
+    "external_work": -1.0,
+}
+#: Terms that a result may leave out because they are zero by construction: contact_energy without
+#: penalty contact (and in files older than it), contact_dissipation without contact damping.
+OPTIONAL_ENERGY_TERMS = frozenset({"contact_energy", "contact_dissipation"})
+
 TIME_SERIES: dict[str, Variable] = {
     "contact_force": Variable(("time", "rigid", "xyz"), "N",
         "force the deformable bodies exert on each rigid body (mean over the sampling interval ending at time)",
