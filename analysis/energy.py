@@ -2,13 +2,14 @@
 
 Conservation for the beam + rigid bodies reads
 
-    E(t) = K(t) + K_rigid(t) + U(t) + U_contact(t) + D(t) + D_contact(t) - W_ext(t) = E(0)
+    E(t) = K(t) + K_rigid(t) + U(t) + U_contact(t) + D(t) + D_contact(t) + D_remap(t) - W_ext(t) = E(0)
 
 with K the kinetic energy of the deformable bodies, K_rigid that of the rigid bodies, U the
 strain energy of the intact material, U_contact the energy in the contact penalty springs, D the
 energy dissipated by failed material points (eigen-erosion), D_contact the work done against the
-contact dashpots (zero unless the scene damps its contact) and W_ext the work of gravity and of
-prescribed motions. The residual is normalised by the largest energy in play over the whole run,
+contact dashpots (zero unless the scene damps its contact), D_remap the kinetic energy that the
+momentum transfer of the re-lumped nodal masses removed (a numerical loss of the scheme) and W_ext
+the work of gravity and of prescribed motions. The residual is normalised by the largest energy in play over the whole run,
 
     r(t) = |E(t) - E(0)| / max_s max_i |term_i(s)|,
 
@@ -58,7 +59,7 @@ def energy_balance(ds: xr.Dataset) -> xr.Dataset:
         largest = max(largest, float(np.nanmax(np.abs(series))) if np.any(np.isfinite(series)) else 0.0)
     change = total - total[0]
     out["total"] = data_array("total", total, t, "J",
-                              "K + K_rigid + U + U_contact + D + D_contact - W_ext")
+                              "K + K_rigid + U + U_contact + D + D_contact + D_remap - W_ext")
     out["total_change"] = data_array("total_change", change, t, "J", "change of the total since the first sample")
     out["largest_energy"] = xr.DataArray(largest, attrs={
         "units": "J", "long_name": "max over time of the largest absolute energy term"})

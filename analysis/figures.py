@@ -29,6 +29,7 @@ _TERM_LABELS = {
     "contact_energy": "contact springs",
     "fracture_energy": "dissipated in fracture",
     "contact_dissipation": "dissipated by contact dashpots",
+    "remap_energy": "removed by the momentum transfer",
     "external_work": "external work",
 }
 

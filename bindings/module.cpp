@@ -348,6 +348,7 @@ PYBIND11_MODULE(_core, m) {
              return out;
            })
       .def("momentum_defect", &Simulation::momentum_defect)
+      .def_property_readonly("remap_energy", &Simulation::remap_energy)
       .def_property_readonly("newton_mean", &Simulation::newton_mean)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)
       .def("mean_support_size", &Simulation::mean_support_size)
@@ -362,6 +363,7 @@ PYBIND11_MODULE(_core, m) {
              d["contact"] = e.contact;
              d["fracture"] = e.fracture;
              d["contact_dissipation"] = e.contact_dissipation;
+             d["remap_energy"] = e.remap;
              d["external_work"] = e.external_work;
              return d;
            })

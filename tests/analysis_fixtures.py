@@ -120,11 +120,13 @@ def make_result(impact_speed: float = 2.64, with_hammer: bool = True, with_suppo
     external = HAMMER_MASS * g * (z_hammer[0] - z_hammer) if with_hammer else np.zeros(n)
     strain = 5.0 * np.sin(np.pi * t / END) ** 2
     contact = 0.2 * impact / max(IMPACT_PEAK, 1.0)
+    # the re-lumping's numerical loss, growing with time as in a real run (0.5 J by the end)
+    remap = 0.5 * (t / END) ** 2
     e0 = rigid_ke[0] + 1.0    # 1 J of beam kinetic energy at t0 keeps K > 0 throughout
-    kinetic = e0 + external - rigid_ke - strain - contact - dissipated
+    kinetic = e0 + external - rigid_ke - strain - contact - dissipated - remap
     strain = strain + np.where(t >= perturbation_start, energy_perturbation, 0.0)
-    total = kinetic + rigid_ke + strain + contact + dissipated - external
-    terms = np.vstack([kinetic, rigid_ke, strain, contact, dissipated, external])
+    total = kinetic + rigid_ke + strain + contact + dissipated + remap - external
+    terms = np.vstack([kinetic, rigid_ke, strain, contact, dissipated, remap, external])
     energy_error = np.abs(total - total[0]) / np.max(np.abs(terms))
 
     rigid_names = (["hammer"] if with_hammer else []) + (["support_left", "support_right"] if with_supports else [])
@@ -157,6 +159,7 @@ def make_result(impact_speed: float = 2.64, with_hammer: bool = True, with_suppo
         "strain_energy": _var("strain_energy", strain),
         "contact_energy": _var("contact_energy", contact),
         "fracture_energy": _var("fracture_energy", dissipated),
+        "remap_energy": _var("remap_energy", remap),
         "external_work": _var("external_work", external),
         "energy_error": _var("energy_error", energy_error),
         "n_failed": _var("n_failed", n_failed),

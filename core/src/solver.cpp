@@ -130,7 +130,8 @@ std::vector<double> drain(std::vector<Eigen::Vector3d>& acc) {
 
 double Energies::largest() const {
   return std::max({std::abs(kinetic), std::abs(rigid_kinetic), std::abs(strain), std::abs(contact),
-                   std::abs(fracture), std::abs(contact_dissipation), std::abs(external_work)});
+                   std::abs(fracture), std::abs(contact_dissipation), std::abs(remap),
+                   std::abs(external_work)});
 }
 
 Simulation::Simulation(const double* node_x, const double* node_h, int n_nodes, const double* point_x,
@@ -1098,6 +1099,13 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     // A node that a crack strips of more than half its mass in one step keeps its velocity rather
     // than its momentum in the part not carried by the points; the momentum so lost is recorded
     // (momentum_defect) and is zero wherever no crack cuts supports.
+    // The kinetic energy of the half-step momenta before and after the transfer (same configuration,
+    // no force acts): what the re-lumping itself removes (or adds), a term of the energy balance. It is
+    // zero for a rigid translation (l = m v on every node, and the mass moved sums to zero) and a
+    // small loss where the velocity varies across a support, like the grid transfer of PIC/FLIP
+    // schemes (docs/stability.md "Energy drift": 5 % of the largest energy over 2 ms of the
+    // drop-weight beam, the drift that the balance otherwise showed as missing).
+    double remap_before = 0.0, remap_after = 0.0;
     for (int a = 0; a < N; ++a) {
       const double ratio = m_old_[a] > 0.0 ? nm_[a] / m_old_[a] : 1.0;
       const double keep = ratio < abrupt_mass_loss ? ratio : 1.0;
@@ -1106,9 +1114,14 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         const double own = nl_[i] - q_old_[i];
         const double l_new = q_new_[i] + keep * own;
         momentum_defect_[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
+        if (!(fixed_[a] & (1u << d))) {
+          if (m_old_[a] > mass_floor_) remap_before += 0.5 * nl_[i] * nl_[i] / m_old_[a];
+          if (nm_[a] > mass_floor_) remap_after += 0.5 * l_new * l_new / nm_[a];
+        }
         nl_[i] = l_new;
       }
     }
+    remap_energy_ += remap_before - remap_after;
     estimate_time_step();
     contact_forces();
     for (std::size_t r = 0; r < rigid_.size(); ++r)
@@ -1225,7 +1238,8 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   }
   s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
-                                                double(newton_sum_), double(newton_count_), contact_dissipation_});
+                                                double(newton_sum_), double(newton_count_), contact_dissipation_,
+                                                remap_energy_});
   rederive(error);
   return s;
 }
@@ -1278,11 +1292,12 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
     for (std::size_t k = 0; k < pair_impulse_.size(); ++k)
       for (int d = 0; d < 3; ++d) pair_impulse_[k][d] = (*v)[3 * k + d];
   }
-  if (!(v = find("scalars", 14))) return false;
+  if (!(v = find("scalars", 15))) return false;
   const std::vector<double>& c = *v;
   prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);
   time_ = c[4]; dt_prev_ = c[5]; dt_min_ = c[6]; dt_max_ = c[7]; step_ = long(c[8]); energy0_ = c[9];
   energy_scale_ = c[10]; newton_sum_ = long(c[11]); newton_count_ = long(c[12]); contact_dissipation_ = c[13];
+  remap_energy_ = c[14];
   // The crack's cuts through the supports: one sphere per failed point, as fail() adds them.
   std::vector<double> centres, radii;
   for (int p = 0; p < n_points_; ++p)
@@ -1314,6 +1329,7 @@ Energies Simulation::energies() const {
   e.strain = strain;
   e.contact = contact_energy_;
   e.contact_dissipation = contact_dissipation_;
+  e.remap = remap_energy_;
   e.fracture = fracture_energy_;
   double work = prescribed_work_;
   if (has_gravity_) {

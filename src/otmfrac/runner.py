@@ -252,7 +252,7 @@ class _Recorder:
         self.m = model
         self.rows: dict[str, list] = {k: [] for k in (
             "time", "contact_force", "rigid_position", "rigid_velocity", "kinetic_energy", "rigid_kinetic_energy",
-            "strain_energy", "contact_energy", "fracture_energy", "external_work", "n_failed",
+            "strain_energy", "contact_energy", "fracture_energy", "remap_energy", "external_work", "n_failed",
             "crack_tip_height", "gauge_strain", "midspan_z", "time_step")}
         if model.pairs:
             self.rows["body_contact_force"] = []
@@ -320,6 +320,7 @@ class _Recorder:
         r["fracture_energy"].append(e["fracture"])
         if self.has_damping:
             r["contact_dissipation"].append(e["contact_dissipation"])
+        r["remap_energy"].append(e["remap_energy"])
         r["external_work"].append(e["external_work"])
         r["n_failed"].append(sim.n_failed)
         r["time_step"].append(sim.dt_next)

@@ -37,11 +37,13 @@ ENERGY_TERMS: dict[str, float] = {
     "contact_energy": 1.0,
     "fracture_energy": 1.0,
     "contact_dissipation": 1.0,
+    "remap_energy": 1.0,
     "external_work": -1.0,
 }
 #: Terms that a result may leave out because they are zero by construction: contact_energy without
-#: penalty contact (and in files older than it), contact_dissipation without contact damping.
-OPTIONAL_ENERGY_TERMS = frozenset({"contact_energy", "contact_dissipation"})
+#: penalty contact (and in files older than it), contact_dissipation without contact damping,
+#: remap_energy in files older than it.
+OPTIONAL_ENERGY_TERMS = frozenset({"contact_energy", "contact_dissipation", "remap_energy"})
 
 TIME_SERIES: dict[str, Variable] = {
     "contact_force": Variable(("time", "rigid", "xyz"), "N",
@@ -62,6 +64,9 @@ TIME_SERIES: dict[str, Variable] = {
     "contact_dissipation": Variable(("time",), "J",
         "work done against the contact dashpots since the start; scenes with contact.damping_ratio > 0", True,
         mirror=SUM),
+    "remap_energy": Variable(("time",), "J",
+        "kinetic energy removed (negative: added) since the start by moving the points' momentum with their "
+        "mass when the shape functions change (re-lumping); a numerical loss of the scheme", True, mirror=SUM),
     "external_work": Variable(("time",), "J", "work of gravity and of prescribed motions", mirror=SUM),
     "energy_error": Variable(("time",), "1", "energy-balance residual over the largest energy in play", mirror=SAME),
     "n_failed": Variable(("time",), "1", "number of failed material points", mirror=SUM),

@@ -60,7 +60,11 @@ struct Instability {
 struct Energies {
   double kinetic = 0, rigid_kinetic = 0, strain = 0, contact = 0, fracture = 0, external_work = 0;
   double contact_dissipation = 0;  // work of the contact dashpots (SolverSettings::contact_damping)
-  double total() const { return kinetic + rigid_kinetic + strain + contact + fracture + contact_dissipation - external_work; }
+  // Kinetic energy the momentum transfer of the re-lumped masses removed (Simulation::remap_energy).
+  double remap = 0;
+  double total() const {
+    return kinetic + rigid_kinetic + strain + contact + fracture + contact_dissipation + remap - external_work;
+  }
   double largest() const;
 };
 
@@ -165,6 +169,8 @@ class Simulation {
   double* node_mass() { return nm_.data(); }
   const double* node_momentum() const { return nl_.data(); }  // l_a, carried from step to step
   Eigen::Vector3d momentum_defect() const { return momentum_defect_; }
+  // Kinetic energy removed (> 0) or added by the transfer of momentum with the re-lumped mass, summed.
+  double remap_energy() const { return remap_energy_; }
   double* point_x() { return px_.data(); }
   double* point_F() { return pF_.data(); }
   std::int8_t* point_failed() { return failed_.data(); }
@@ -205,6 +211,7 @@ class Simulation {
   // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.
   std::vector<double, CacheAligned<double>> carry_;
   std::vector<double> q_old_, q_new_, m_old_;  // momentum projections
+  double remap_energy_ = 0.0;
   Eigen::Vector3d momentum_defect_ = Eigen::Vector3d::Zero();  // max |grad N_a|^2 per point, now and at t = 0
   std::vector<double> pX0_, px_, pF_, pV_, pV0_, pm_, ph_, lambda_, sigma_, w_, wt_, stretch_;
   std::vector<int> pmat_;
