@@ -9,7 +9,8 @@ import pytest
 pytest.importorskip("gmsh")
 
 from otmfrac.discretise.base import Discretisation  # noqa: E402
-from otmfrac.discretise.notched_beam import mesh_notched_beam  # noqa: E402
+from otmfrac.discretise.notched_beam import (ContactLine, ContactLineError, check_contact_lines,  # noqa: E402
+                                             mesh_notched_beam, target_size, transition_distance)
 
 # A short, stubby beam with a deep, wide-ish notch keeps every mesh here to a few thousand
 # tetrahedra while still exercising the slot, the grading and the notch tip.
@@ -229,3 +230,90 @@ def test_callers_gmsh_session_is_left_alone(tmp_path):
         assert "otmfrac_notched_beam" not in gmsh.model.list()
     finally:
         gmsh.finalize()
+
+
+# ---------------------------------------------------------------------------------------------
+# Contact lines: rows of nodes where rigid cylinders across the width touch the bottom or top face
+# ---------------------------------------------------------------------------------------------
+# Two rollers under the bottom face, the tup over mid-span and one line off every symmetry of the
+# mesh (x = 0.05 on top), where nothing but the line could put a row of vertices.
+LINES = [ContactLine(-0.09, "bottom", "rigid.left"), ContactLine(0.09, "bottom", "rigid.right"),
+         ContactLine(0.0, "top", "rigid.tup"), ContactLine(0.05, "top", "rigid.extra")]
+
+
+@pytest.mark.parametrize("half", [False, True], ids=["full", "half"])
+def test_nodes_lie_on_every_contact_line(tmp_path, half):
+    # On each line (x = x_line, z = 0 or depth) there must be vertices to 1e-9 m spanning the
+    # modelled width, end to end, spaced like the size field there: gmsh meshes the line as a
+    # curve of the model at the field's size, so consecutive vertices are within +-50 % of the
+    # local target (it rounds the width to a whole number of equal segments). 1e-9 m: gmsh puts a
+    # curve's vertices on the segment to rounding (~1e-17 m) and the next vertices off the line lie
+    # millimetres away, so the band tells "on the line" from "near it" unambiguously.
+    g = GEOMETRY
+    d = mesh_notched_beam(g, GRADED, cache_dir=tmp_path, half=half, contact_lines=LINES)
+    params = {**vars(g), **vars(GRADED), "transition": transition_distance(GRADED.h, GRADED.h_far)}
+    y_hi = 0.0 if half else g.width / 2
+    for line, record in zip(sorted(LINES, key=lambda ln: (ln.face, ln.x)), d.info["contact_lines"]):
+        z = 0.0 if line.face == "bottom" else g.depth
+        on = (np.abs(d.node_x[:, 0] - line.x) <= 1e-9) & (np.abs(d.node_x[:, 2] - z) <= 1e-9)
+        y = np.sort(d.node_x[on, 1])
+        assert record == {"face": line.face, "x": line.x, "nodes": int(on.sum())}
+        assert y[0] == pytest.approx(-g.width / 2, abs=1e-9) and y[-1] == pytest.approx(y_hi, abs=1e-9)
+        size = target_size(params, line.x)
+        assert np.all(np.diff(y) > 0.5 * size) and np.all(np.diff(y) < 1.5 * size), (line, np.diff(y), size)
+    # still the same solid, and no sliver next to the lines (the floor of test_array_shapes_and_info)
+    exact = (g.length * g.width * g.depth - g.notch_width * g.notch_depth * g.width) * (0.5 if half else 1.0)
+    assert d.point_volume.sum() == pytest.approx(exact, rel=1e-9)
+    assert d.info["quality_min"] > 0.1
+
+
+def test_contact_lines_enter_the_cache_key(tmp_path, monkeypatch):
+    # A mesh without the lines (as every mesh cached before MESH_FORMAT_VERSION 2 is) must never be
+    # taken for one with them: lines change the file; the same lines in another order, or given
+    # twice, are the same mesh (a hit); moving one line changes the file again. And a mesh written
+    # under version 1 with the same parameters is not found by the current version.
+    from otmfrac.discretise import notched_beam
+
+    monkeypatch.setattr(notched_beam, "MESH_FORMAT_VERSION", 1)
+    old = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path)
+    monkeypatch.undo()
+    plain = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path)
+    lined = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path, contact_lines=LINES[:2])
+    again = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path, contact_lines=LINES[1::-1] + LINES[:1])
+    moved = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path,
+                              contact_lines=[ContactLine(-0.09, "bottom"), ContactLine(0.08, "bottom")])
+    assert [d.info["cache_hit"] for d in (old, plain, lined, again, moved)] == [False, False, False, True, False]
+    assert len({d.info["cache_file"] for d in (old, plain, lined, moved)}) == 4
+    assert "contact_lines" not in plain.info and len(lined.info["contact_lines"]) == 2
+    assert np.array_equal(lined.node_x, again.node_x)
+
+
+@pytest.mark.parametrize("line, expected", [
+    (ContactLine(0.13, "bottom", "rigid.past_the_end"), ["rigid.past_the_end", "x = 0.13", "bottom face",
+                                                         "[0.002, 0.12]"]),
+    (ContactLine(-0.121, "top", "rigid.tup"), ["rigid.tup", "x = -0.121", "top face", "[-0.12, 0.12]"]),
+    (ContactLine(0.0, "bottom", "rigid.under_slot"), ["rigid.under_slot", "x = 0", "[-0.12, -0.002]"]),
+    (ContactLine(0.118, "bottom", "rigid.near_end"), ["rigid.near_end", "x = 0.118", "2 mm from an edge",
+                                                      "at least 8 mm"]),
+    (ContactLine(float("nan"), "top", "rigid.nan"), ["rigid.nan", "x = nan", "top face"]),
+    (ContactLine(0.05, "side", "rigid.side"), ["rigid.side", "'side'", "expected 'bottom' or 'top'"]),
+])
+def test_bad_contact_line_is_refused_before_meshing(tmp_path, line, expected):
+    # A line off its face (past the beam's end, under the slot), crowding an edge (2 mm from the end
+    # where the local size is 16 mm: a strip of slivers), not a number, or on no face: refused by
+    # name, value and expectation, and nothing is meshed or cached.
+    with pytest.raises(ContactLineError) as err:
+        mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path, contact_lines=[line])
+    for text in expected:
+        assert text in str(err.value), (text, str(err.value))
+    assert err.value.source == line.source
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_line_on_an_edge_of_its_face_is_not_cut():
+    # The face's edges carry vertices already: a line exactly there is dropped (cutting the face on
+    # its own boundary would be a degenerate fragment), as is a second line at the same x.
+    params = {**vars(GEOMETRY), **vars(GRADED), "transition": transition_distance(GRADED.h, GRADED.h_far)}
+    lines = [ContactLine(0.12, "top"), ContactLine(0.002, "bottom"), ContactLine(0.09, "bottom"),
+             ContactLine(0.09, "bottom", "again")]
+    assert check_contact_lines(params, lines) == [("bottom", 0.09)]

@@ -101,7 +101,7 @@ def main() -> None:
     original = runner.discretise
     for name, node_h in (("edge", edge_spacing(node_x, cells)), ("volume", volume_spacing(cells, volume, len(node_x)))):
         disc = discretisation(node_x, cells, node_h)
-        runner.discretise = lambda body, disc=disc: disc  # the helper's scene has a box body: use the gmsh bar
+        runner.discretise = lambda body, disc=disc, **_: disc  # the helper's scene has a box body: use the gmsh bar
         try:
             period, exact = _free_free_period(args.h)
             model = runner.build_model(otmfrac.scene.scene_from_mapping(SUPPORT_SCENE))

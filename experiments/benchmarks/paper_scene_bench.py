@@ -62,8 +62,8 @@ def use_volume_spacing() -> None:
     from graded_spacing_check import volume_spacing
     original = runner.discretise
 
-    def discretise(body):
-        disc = original(body)
+    def discretise(body, **kwargs):  # the runner passes symmetry and contact_lines
+        disc = original(body, **kwargs)
         if disc.cells is not None and body.geometry.type == "notched_beam":
             disc.node_h = volume_spacing(disc.cells, disc.point_volume, disc.n_nodes)
             disc.point_h = disc.node_h[disc.cells].mean(axis=1)

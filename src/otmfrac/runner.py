@@ -22,7 +22,7 @@ from . import variables
 from .discretise import discretise, fixed_flags
 from .discretise.ordering import order_discretisation
 from .errors import InstabilityError, SceneError
-from .scene import GRAVITY_ACCELERATION, Scene, rigid_penetration
+from .scene import GRAVITY_ACCELERATION, OVERLAP_TOLERANCE, Scene, rigid_penetration
 
 if TYPE_CHECKING:
     from .checkpoint import Checkpoint
@@ -128,16 +128,62 @@ def mirror_axis(scene: Scene) -> int | None:
     return "xyz".index(scene.symmetry[0]) if scene.symmetry else None
 
 
+def touching_bodies(scene: Scene) -> dict[str, list[str]]:
+    """The bodies each rigid cylinder touches at rest (interpenetration within OVERLAP_TOLERANCE)."""
+    return {name: [n for n, b in scene.bodies.items() if rigid_penetration(rigid.shape, b.geometry) > -OVERLAP_TOLERANCE]
+            for name, rigid in scene.rigid.items() if rigid.shape.type == "cylinder"}
+
+
+def contact_lines(scene: Scene, body_name: str, touching: dict[str, list[str]]) -> list:
+    """The lines where rigid cylinders across the width (axis along y) rest on the bottom or top face
+    of the notched beam `body_name` (touching: touching_bodies), as notched_beam.ContactLine objects;
+    none for a box body or a scene without such cylinders.
+
+    Contact acts at nodes: without nodes on these lines a roller carries nothing until the beam has
+    moved into it by the gap (CONTACT_GAP_WARNING). Raises SceneError naming the rigid body when its
+    line is off the face (a roller past the beam's end or under the slot) or crowds an edge of it.
+    """
+    body = scene.bodies[body_name]
+    if body.geometry.type != "notched_beam":
+        return []
+    from .discretise.notched_beam import ContactLine, ContactLineError, check_contact_lines
+    lines = []
+    for name, rigid in scene.rigid.items():
+        if body_name not in touching.get(name, ()):
+            continue
+        shape = rigid.shape
+        axis = np.asarray(shape.axis, float) / np.linalg.norm(shape.axis)
+        if abs(axis[0]) > 1e-9 or abs(axis[2]) > 1e-9:
+            continue  # not across the width: it touches along no line of constant x
+        x, z = float(shape.center[0]), float(shape.center[2])
+        if z < 0.0:
+            face = "bottom"
+        elif z > body.geometry.depth:
+            face = "top"
+        else:
+            continue  # beside the beam: against an end or a slot flank, which have edges as node lines
+        lines.append(ContactLine(x=x, face=face, source=f"rigid.{name}.shape.center"))
+    try:
+        check_contact_lines((body.geometry, body.mesh), lines, body=f"bodies.{body_name}")
+    except ContactLineError as exc:
+        raise SceneError(str(exc), key=exc.source) from None
+    return lines
+
+
 def build_model(scene: Scene) -> Model:
     """Discretise the scene and set up the kernel (no time step taken)."""
     core = _core()
     names = list(scene.bodies)
     bodies = [scene.bodies[n] for n in names]
     body_name = names[0]
+    touching = touching_bodies(scene)
+    # all lines checked before any body is meshed
+    lines = [contact_lines(scene, n, touching) for n in names]
     # Nodes and points along a Hilbert curve: neighbours in space are neighbours in memory, which
     # roughly halves the gather and scatter time on gmsh meshes (docs/performance.md). Each body is
     # ordered on its own and the bodies follow one another (scene order).
-    discs = [order_discretisation(discretise(b, symmetry=scene.symmetry)) for b in bodies]
+    discs = [order_discretisation(discretise(b, symmetry=scene.symmetry, contact_lines=body_lines))
+             for b, body_lines in zip(bodies, lines)]
     disc, node_off, point_off = _concatenate(discs)
     # One kernel material per body (epsilon_over_h resolves with that body's h).
     materials = [_kernel_material(core, scene, b) for b in bodies]
@@ -203,7 +249,7 @@ def build_model(scene: Scene) -> Model:
         sim.add_rigid(body_r)
         rigid_names.append(name)
         if shape.type == "cylinder":
-            _check_contact_gap(body_r, shape, bodies, names, disc.node_x, contact_gaps)
+            _check_contact_gap(body_r, shape, touching[name], disc.node_x, contact_gaps)
 
     gauge_names, directions = [], []
     for gauge in scene.gauges:
@@ -571,15 +617,16 @@ def run(scene: Scene, *, progress: bool | None = None, threads: int | None = Non
 # its radius off its surface: with node-to-rigid contact it carries no force until the body has moved
 # by that gap. The gap is about d^2 / (2 r) for a node d off the contact line, so 1 % of r means no node
 # within 0.14 r of the line (1.4 mm for the 10 mm rollers). Measured: at gaps of 0.34-0.70 mm the
-# rollers of the drop-weight scene carried nothing for 0.4 ms or more (README, docs/mesh.md).
+# rollers of the drop-weight scene carried nothing for 0.4 ms or more (docs/mesh.md). The notched
+# beam's mesh now has nodes on the lines of the cylinders across its width (contact_lines), so this
+# catches the rest: box lattices, cylinders along other axes.
 CONTACT_GAP_WARNING = 0.01
 
 
-def _check_contact_gap(rigid, shape, bodies, body_names, node_x: np.ndarray, info: dict) -> None:
-    """Record the discrete gap of a rigid cylinder (the kernel's RigidBody) that touches a body at
-    t = 0 (info `contact_gap_NAME`, m: the nodes' smallest clearance) and warn when it is large
-    (CONTACT_GAP_WARNING)."""
-    touching = [n for n, b in zip(body_names, bodies) if rigid_penetration(shape, b.geometry) > -1e-9]
+def _check_contact_gap(rigid, shape, touching: list[str], node_x: np.ndarray, info: dict) -> None:
+    """Record the discrete gap of a rigid cylinder (the kernel's RigidBody) that touches the bodies
+    `touching` at t = 0 (info `contact_gap_NAME`, m: the nodes' smallest clearance) and warn when it
+    is large (CONTACT_GAP_WARNING)."""
     if not touching or len(node_x) == 0:
         return
     name = rigid.name
@@ -589,7 +636,7 @@ def _check_contact_gap(rigid, shape, bodies, body_names, node_x: np.ndarray, inf
         warnings.warn(
             f"rigid.{name} touches bodies.{touching[0]}, but the nearest node lies {gap * 1e3:.3g} mm off its "
             f"surface (radius {shape.radius * 1e3:.3g} mm): contact acts at nodes, so it carries no force until "
-            f"the body has moved that far; a finer mesh there (mesh.h_far) puts a node closer", stacklevel=3)
+            f"the body has moved that far; a finer mesh there puts a node closer", stacklevel=3)
 
 
 def _instability(exc) -> InstabilityError:

@@ -14,21 +14,29 @@ __all__ = ["Discretisation", "discretise", "discretise_box", "fixed_flags"]
 _COMPONENT_BITS = {"x": 1, "y": 2, "z": 4}
 
 
-def discretise(body: Any, cache_dir: Any = None, symmetry: Iterable[str] = ()) -> Discretisation:
+def discretise(body: Any, cache_dir: Any = None, symmetry: Iterable[str] = (),
+               contact_lines: Iterable[Any] = ()) -> Discretisation:
     """The discretisation of a scene Body, chosen by its geometry type.
 
     symmetry: the scene's mirror planes; ["y"] discretises only the half y <= 0 (nodes on y = 0 exactly).
+    contact_lines: notched_beam.ContactLine objects for a notched beam (the mesh gets nodes on each);
+    a box's lattice has its own node planes and takes none.
     """
     symmetry = list(symmetry)
     if any(plane != "y" for plane in symmetry):
         raise SceneError(f"symmetry: got {symmetry!r}; expected [] or ['y']", key="symmetry")
     half = "y" in symmetry
     kind = getattr(body.geometry, "type", None)
+    contact_lines = list(contact_lines)
     if kind == "box":
+        if contact_lines:
+            raise SceneError(f"contact lines {contact_lines!r} for a box body: expected none (only the notched "
+                             f"beam's mesh places nodes on lines)")
         return discretise_box(body.geometry, body.mesh, half=half)
     if kind == "notched_beam":
         from .notched_beam import mesh_notched_beam  # gmsh is heavy: only load it when needed
-        return mesh_notched_beam(body.geometry, body.mesh, cache_dir=cache_dir, half=half)
+        return mesh_notched_beam(body.geometry, body.mesh, cache_dir=cache_dir, half=half,
+                                 contact_lines=contact_lines)
     raise SceneError(f"geometry.type: got {kind!r}; expected 'box' or 'notched_beam'")
 
 

@@ -5,7 +5,9 @@ The beam is an OpenCASCADE box with a through-width slot cut out of its bottom a
 under a size field that is `h` within `refine_halfwidth` of the notch plane x = 0 and grows
 linearly with |x| to `h_far` over a transition distance (see `transition_distance`). The mesh
 vertices become the OTM nodes, the tetrahedron centroids the material points, each carrying
-its tetrahedron's volume. See docs/mesh.md for the choices and the resulting counts.
+its tetrahedron's volume. Contact lines (ContactLine: where a rigid cylinder across the width
+touches the bottom or top face) are cut into the face, so that a row of nodes lies on each.
+See docs/mesh.md for the choices and the resulting counts.
 
 Meshes are cached as .npz files keyed by a hash of the parameters, the gmsh version and
 MESH_FORMAT_VERSION, so a sweep that reuses a geometry meshes it once.
@@ -19,6 +21,7 @@ import os
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +31,7 @@ from .base import Discretisation
 
 # Bump whenever the arrays written to the cache change meaning or the meshing recipe changes,
 # so stale cache files are never mistaken for current ones.
-MESH_FORMAT_VERSION = 1
+MESH_FORMAT_VERSION = 2  # 2: contact lines (all version-1 meshes lack them)
 
 # dh/d|x| of the size field in the transition zone. 0.25 keeps neighbouring tetrahedra within
 # about 25 % of each other in size, which the Delaunay mesher and optimiser handle without
@@ -45,6 +48,31 @@ _GMSH_LOCK = threading.Lock()
 
 _ARRAY_KEYS = ("node_x", "node_h", "point_x", "point_volume", "point_h", "cells", "blockers")
 
+# A contact line closer than this fraction of the local target size to an edge of its face (or to
+# another line) would leave a strip of slivers between them; on the edge itself it needs no line.
+MIN_LINE_SEPARATION = 0.5
+
+
+@dataclass(frozen=True)
+class ContactLine:
+    """A line across the width (along y) at x on the bottom (z = 0) or top (z = depth) face, where a
+    rigid cylinder touches the beam at rest: the mesh gets a row of nodes on it.
+
+    source names who asked for it in error messages (the runner passes "rigid.NAME").
+    """
+
+    x: float
+    face: str
+    source: str = "contact line"
+
+
+class ContactLineError(ValueError):
+    """A contact line that is not on its face; `source` is the line's source (e.g. "rigid.support_left")."""
+
+    def __init__(self, message: str, source: str):
+        super().__init__(message)
+        self.source = source
+
 
 def transition_distance(h: float, h_far: float) -> float:
     """Distance (m) over which the target size ramps from h to h_far: (h_far - h) / GRADING_SLOPE."""
@@ -52,7 +80,7 @@ def transition_distance(h: float, h_far: float) -> float:
 
 
 def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | None = None,
-                      half: bool = False) -> Discretisation:
+                      half: bool = False, contact_lines: Any = ()) -> Discretisation:
     """Discretise the notched beam for OTM.
 
     geometry: any object with attributes length, depth, width, notch_depth, notch_width (m).
@@ -61,19 +89,22 @@ def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | N
     cache_dir: where meshes are cached; default $OTMFRAC_CACHE, else ~/.cache/otmfrac/meshes.
     half: mesh only y <= 0 (the symmetric half model): the mid-width plane y = 0 is then a face of
     the mesh and its vertices lie on it exactly (y == 0.0), where the symmetry condition holds them.
+    contact_lines: ContactLine objects (or anything with x, face, source); each is cut into its face
+    across the whole (modelled) width, so mesh vertices lie on it (validated by check_contact_lines).
 
     Returns a Discretisation whose info holds n_nodes, n_points, quality_min, quality_median
     (gmsh minSICN, 1 for a regular tetrahedron, <= 0 for an inverted one), quality_measure,
     gamma_min, gamma_median, volume, h, h_far, refine_halfwidth, transition, mesh_seconds,
-    cache_hit, cache_file, gmsh_version.
+    cache_hit, cache_file, gmsh_version, and contact_lines (face, x and the number of vertices on each).
     """
     params = _validated_parameters(geometry, mesh)
     if half:
         params["half_y"] = 1.0  # only then: the full meshes keep their cache keys
+    lines = check_contact_lines(params, contact_lines)
     import gmsh  # deferred: importing gmsh loads a large shared library
 
     gmsh_version = gmsh.__version__
-    key = _cache_key(params, gmsh_version)
+    key = _cache_key(params, gmsh_version, lines)
     path = _cache_path(cache_dir, key)
 
     cached = _load_cache(path, key)
@@ -84,8 +115,8 @@ def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | N
 
     start = time.perf_counter()
     with _GMSH_LOCK:
-        node_x, cells, quality = _run_gmsh(params)
-    disc = _assemble(params, node_x, cells)
+        node_x, cells, quality = _run_gmsh(params, lines)
+    disc = _assemble(params, node_x, cells, lines)
     disc.info.update(quality)
     disc.info["mesh_seconds"] = time.perf_counter() - start
     disc.info["gmsh_version"] = gmsh_version
@@ -147,13 +178,76 @@ def _validated_parameters(geometry: Any, mesh: Any) -> dict[str, float]:
     return p
 
 
+def target_size(p: dict[str, float], x: float) -> float:
+    """The size field (m) at x: the formula of _set_size_field (docs/mesh.md "Size field")."""
+    h, h_far, r, t = p["h"], p["h_far"], p["refine_halfwidth"], p["transition"]
+    if abs(x) <= r or h_far == h:
+        return h
+    return h_far if t == 0.0 else h + (h_far - h) * min(1.0, (abs(x) - r) / t)
+
+
+def check_contact_lines(params: Any, lines: Any, body: str = "the beam") -> list[tuple[str, float]]:
+    """The distinct lines as sorted (face, x) pairs, after checking each lies on its face.
+
+    params: the validated parameters (_validated_parameters), or a (geometry, mesh) pair of objects;
+    body: how the messages name the beam (the runner passes "bodies.NAME").
+    Raises ContactLineError (a ValueError) naming the line's source, its x and the face's extent
+    when a line is off its face, not a number, on an unknown face, or so near an edge of the face
+    or another line (< MIN_LINE_SEPARATION of the local size) that slivers would fill the strip
+    between; a line on an edge of the face is dropped (the edge carries vertices already).
+    """
+    if isinstance(params, tuple):
+        params = _validated_parameters(*params)
+    L, w = params["length"], params["notch_width"]
+    # the x-intervals each face covers: the slot interrupts the bottom face only
+    faces = {"bottom": [(-L / 2, -w / 2), (w / 2, L / 2)], "top": [(-L / 2, L / 2)]}
+    on_edge = 1e-12 * L
+    kept: dict[tuple[str, float], str] = {}
+    for line in lines:
+        source = str(getattr(line, "source", "contact line"))
+        face = getattr(line, "face", None)
+        if face not in faces:
+            raise ContactLineError(f"{source}: contact line face {face!r}: expected 'bottom' or 'top'", source)
+        try:
+            x = float(line.x)
+        except (TypeError, ValueError, AttributeError):
+            raise ContactLineError(f"{source}: contact line x = {getattr(line, 'x', None)!r}: expected a number (m)",
+                                   source) from None
+        extent = " or ".join(f"[{lo:g}, {hi:g}]" for lo, hi in faces[face])
+        interval = next(((lo, hi) for lo, hi in faces[face] if lo - on_edge <= x <= hi + on_edge), None)
+        if interval is None:  # also NaN and infinities, which compare false
+            raise ContactLineError(
+                f"{source}: the contact line at x = {x:g} m is off the {face} face of {body}; expected x in "
+                f"{extent} m (a cylinder touching the beam's edge or the slot there has no face to rest on)",
+                source)
+        margin = MIN_LINE_SEPARATION * target_size(params, x)
+        to_edge = min(abs(x - interval[0]), abs(x - interval[1]))
+        if to_edge <= on_edge:
+            continue
+        if to_edge < margin:
+            raise ContactLineError(
+                f"{source}: the contact line at x = {x:g} m is {to_edge * 1e3:.3g} mm from an edge of the "
+                f"{face} face of {body} ({extent} m); expected on the edge or at least {margin * 1e3:.3g} mm "
+                f"({MIN_LINE_SEPARATION:g} of the local mesh size) from it", source)
+        for (other_face, other_x), other_source in kept.items():
+            if other_face == face and 0.0 < abs(other_x - x) < margin:
+                raise ContactLineError(
+                    f"{source}: the contact line at x = {x:g} m is {abs(other_x - x) * 1e3:.3g} mm from that of "
+                    f"{other_source} on the {face} face of {body}; expected the same line or at least {margin * 1e3:.3g} mm "
+                    f"apart ({MIN_LINE_SEPARATION:g} of the local mesh size)", source)
+        kept.setdefault((face, x), source)
+    return sorted(kept)
+
+
 # ---------------------------------------------------------------------------------------------
 # cache
 
-def _cache_key(params: dict[str, float], gmsh_version: str) -> str:
+def _cache_key(params: dict[str, float], gmsh_version: str, lines: list[tuple[str, float]] = ()) -> str:
     # repr of a float round-trips exactly, so equal parameters give equal keys and any change
     # in the last bit gives a new one.
     record = {k: repr(params[k]) for k in sorted(params)}
+    if lines:
+        record["contact_lines"] = [[face, repr(x)] for face, x in lines]
     record["gmsh"] = gmsh_version
     record["format"] = MESH_FORMAT_VERSION
     text = json.dumps(record, sort_keys=True)
@@ -219,7 +313,7 @@ def _write_cache(path: Path, key: str, disc: Discretisation) -> None:
 # ---------------------------------------------------------------------------------------------
 # gmsh
 
-def _run_gmsh(p: dict[str, float]) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
+def _run_gmsh(p: dict[str, float], lines: list[tuple[str, float]] = ()) -> tuple[np.ndarray, np.ndarray, dict[str, float]]:
     """Mesh the beam; returns vertex coordinates (N, 3), tetrahedra (M, 4) as 0-based indices, quality."""
     import gmsh
 
@@ -239,7 +333,7 @@ def _run_gmsh(p: dict[str, float]) -> tuple[np.ndarray, np.ndarray, dict[str, fl
         gmsh.option.setNumber("General.Verbosity", 2)
         gmsh.option.setNumber("General.NumThreads", 1)
         gmsh.model.add(model_name)
-        _build_geometry(p)
+        _build_geometry(p, lines)
         _set_size_field(p)
         gmsh.option.setNumber("Mesh.ElementOrder", 1)
         gmsh.option.setNumber("Mesh.Algorithm3D", 1)          # Delaunay
@@ -265,7 +359,7 @@ def _run_gmsh(p: dict[str, float]) -> tuple[np.ndarray, np.ndarray, dict[str, fl
     return node_x, cells, quality
 
 
-def _build_geometry(p: dict[str, float]) -> None:
+def _build_geometry(p: dict[str, float], lines: list[tuple[str, float]] = ()) -> None:
     import gmsh
 
     occ = gmsh.model.occ
@@ -279,6 +373,16 @@ def _build_geometry(p: dict[str, float]) -> None:
     margin = 0.1 * min(B, D)
     slot = occ.addBox(-w / 2, -B / 2 - margin, -margin, w, B + 2 * margin, a + margin)
     occ.cut([(3, beam)], [(3, slot)])
+    if lines:
+        # Fragmenting the solid with segments lying on its faces splits each face along its segment:
+        # the segment becomes a curve of the model, meshed first (at the size field's spacing), so
+        # vertices lie on it exactly and the faces' triangles and the tetrahedra conform to it.
+        y_lo, y_hi = -B / 2, (0.0 if p.get("half_y") else B / 2)
+        segments = []
+        for face, x in lines:
+            z = 0.0 if face == "bottom" else D
+            segments.append((1, occ.addLine(occ.addPoint(x, y_lo, z), occ.addPoint(x, y_hi, z))))
+        occ.fragment(occ.getEntities(3), segments)
     occ.synchronize()
     volumes = gmsh.model.getEntities(3)
     if len(volumes) != 1:
@@ -346,7 +450,8 @@ def _quality(elem_tags: np.ndarray) -> dict[str, float]:
 # ---------------------------------------------------------------------------------------------
 # nodes and material points
 
-def _assemble(p: dict[str, float], node_x: np.ndarray, cells: np.ndarray) -> Discretisation:
+def _assemble(p: dict[str, float], node_x: np.ndarray, cells: np.ndarray,
+              lines: list[tuple[str, float]] = ()) -> Discretisation:
     cells = np.array(cells, dtype=np.int64)
     if p.get("half_y"):
         # gmsh places the vertices of the face y = 0 within rounding of it; the symmetry condition
@@ -387,6 +492,17 @@ def _assemble(p: dict[str, float], node_x: np.ndarray, cells: np.ndarray) -> Dis
         "refine_halfwidth": p["refine_halfwidth"],
         "transition": p["transition"],
     }
+    if lines:
+        info["contact_lines"] = []
+        for face, x in lines:
+            z = 0.0 if face == "bottom" else p["depth"]
+            # gmsh puts a curve's vertices on its OCC segment to rounding; the count goes to info
+            n_on = int(np.count_nonzero((np.abs(node_x[:, 0] - x) <= 1e-12 * p["length"])
+                                        & (np.abs(node_x[:, 2] - z) <= 1e-12 * p["depth"])))
+            if n_on < 2:
+                raise RuntimeError(f"the contact line ({face}, x = {x!r}) got {n_on} mesh vertices; expected "
+                                   f"a row across the width")
+            info["contact_lines"].append({"face": face, "x": x, "nodes": n_on})
     return Discretisation(node_x=node_x, node_h=node_h, point_x=point_x, point_volume=point_volume,
                           point_h=point_h, cells=cells, blockers=blockers, info=info)
 
