@@ -250,7 +250,7 @@ def test_drop_weight_half_against_full_with_fracture(drop_weight_pair):
     #   largest strain energy (J)            12.41 / 12.73 / 12.83 -> 12.59 / 12.51 / 12.29   bound 10 %
     # With the lines the rollers and the tup each rest on a row of nodes, and in the half that row ends
     # on the symmetry plane in a node whose lumped mass (one-sided, boundary LME functions) is 0.3 g
-    # where the full mesh's middle node has 1.1 g: the mirrored rows carry 10 % (tup) and 20 % (rollers)
+    # where the full mesh's middle node has 1.2 g: the mirrored rows carry 10 % (tup) and 20 % (rollers)
     # less mass than the full mesh's, and the penalty stiffness goes with the nodal mass, so the half's
     # contacts are softer and its impact force runs ~5 % under the full's from the first microseconds:
     # the impulse is 8.4 % lower (the full meshes agree within 1 %). Hence 12 % for the impulse.

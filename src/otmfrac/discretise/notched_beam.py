@@ -58,7 +58,7 @@ class ContactLine:
     """A line across the width (along y) at x on the bottom (z = 0) or top (z = depth) face, where a
     rigid cylinder touches the beam at rest: the mesh gets a row of nodes on it.
 
-    source names who asked for it in error messages (the runner passes "rigid.NAME").
+    source names who asked for it in error messages (the runner passes "rigid.NAME.shape.center").
     """
 
     x: float
