@@ -248,12 +248,12 @@ def test_drop_weight_half_against_full_with_fracture(drop_weight_pair):
     #   reaction peak, 40 us average (kN)    31.7 /  25.1 /  38.0 ->  53.3 /  55.0 /  48.5   bound 30 %
     #   crack initiation (first failure, ms) 0.1404 / 0.1403 / 0.1363 -> 0.1004 / 0.0983 / 0.1025  bound 10 us
     #   largest strain energy (J)            12.41 / 12.73 / 12.83 -> 12.59 / 12.51 / 12.29   bound 10 %
-    # With the lines the rollers and the tup each rest on a row of nodes, and in the half that row ends
-    # on the symmetry plane in a node whose lumped mass (one-sided, boundary LME functions) is 0.3 g
-    # where the full mesh's middle node has 1.2 g: the mirrored rows carry 10 % (tup) and 20 % (rollers)
-    # less mass than the full mesh's, and the penalty stiffness goes with the nodal mass, so the half's
-    # contacts are softer and its impact force runs ~5 % under the full's from the first microseconds:
-    # the impulse is 8.4 % lower (the full meshes agree within 1 %). Hence 12 % for the impulse.
+    # With the lines the rollers and the tup each rest on a row of nodes; the half's mirrored rows carry
+    # 10 % (tup) and 20 % (rollers) less lumped mass than the full mesh's (its plane node on the tup
+    # line, on a hull edge, has 0.3 g where the full's middle node has 1.2 g; docs/mesh.md), and the
+    # penalty stiffness goes with the nodal mass, so the half's contacts are softer and its impact
+    # force runs ~5 % under the full's from the first microseconds: the impulse is 8.4 % lower (the
+    # full meshes agree within 1 %). Hence 12 % for the impulse.
     # A half model reported without the mirroring would be off by a factor 2 in all but the time.
     half, full = drop_weight_pair
 
