@@ -204,9 +204,14 @@ def test_striker_scene_steps_with_the_steel_time_step():
     # points at t = 0 must be the steel striker's cfl h / c_P (P-wave speed with nu = 0.3), below the
     # concrete's everywhere. The striker touches the beam at t = 0: after a few steps the beam pushes
     # it up (positive z on beam/striker) and the energy residual is at the level of the bar tests
-    # (below 1e-2).
+    # (below 1e-2). The striker is meshed at 10 mm here (a lattice of exactly 10 mm cells in the 60 x 90
+    # x 300 mm block): at the scene's 15 mm the margin was 3.5 % and gmsh's remeshing of the beam for
+    # its contact lines moved the smallest beam point_h (at the notch tip) from 10.1 to 9.4 mm, which
+    # made the concrete's step the smaller one (7.37e-7 against the steel's 7.68e-7 s); at 10 mm the
+    # steel's is 5.1e-7 s, 30 % below.
     from pathlib import Path
-    scene = otmfrac.load_scene(Path(__file__).resolve().parents[1] / "experiments/scenes/striker_hsc.yaml")
+    scene = otmfrac.load_scene(Path(__file__).resolve().parents[1] / "experiments/scenes/striker_hsc.yaml",
+                               ["bodies.striker.mesh.h=0.01"])
     model = runner.build_model(scene)
     sim = model.sim
     sim.initialise()

@@ -5,6 +5,9 @@
 # stability case (experiments/validation/stability.py), not a reproduction of the experiment.
 # The striker is a 60 x 90 x 300 mm steel block (12.7 kg) at the hammer's 2.64 m/s, touching the
 # beam's top face at t = 0 (node-to-surface contact, docs/contact.md).
+# Since the beam's mesh has nodes on the roller lines (docs/mesh.md "Contact lines") its smallest point
+# (at the notch tip, point_h 9.4 mm) sets the step at this 15 mm striker: 7.37e-7 s against the steel's
+# 7.68e-7 s; a 10 mm striker gives the steel's 5.1e-7 s (tests/test_deformable_contact.py).
 name: striker-hsc
 description: "Deformable steel striker on the notched HSC beam (contact between deformable bodies), coarse"
 end_time: 3.0e-4
