@@ -29,7 +29,8 @@ def _without(key):
 # (case id, scene dict or None for the valid one, --set overrides, substrings the message must hold)
 CASES = [
     ("unknown top-level key", None, ["colour=red"], ["colour", "unknown key"]),
-    ("unknown nested key", None, ["bodies.beam.mesh.spacing=0.01"], ["bodies.beam.mesh.spacing", "unknown key"]),
+    ("unknown nested key", None, ["bodies.beam.mesh.size=0.01"], ["bodies.beam.mesh.size", "unknown key"]),
+    ("unknown mesh spacing", None, ["bodies.beam.mesh.spacing=vol"], ["bodies.beam.mesh.spacing", "'vol'", "'volume'"]),
     ("missing name", _without("name"), [], ["name", "required"]),
     ("missing end_time", _without("end_time"), [], ["end_time", "required"]),
     ("zero E", None, ["materials.hsc.youngs_modulus=0"], ["materials.hsc.youngs_modulus", "got 0", "greater than 0"]),

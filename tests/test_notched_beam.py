@@ -9,7 +9,8 @@ import pytest
 pytest.importorskip("gmsh")
 
 from otmfrac.discretise.base import Discretisation  # noqa: E402
-from otmfrac.discretise.notched_beam import mesh_notched_beam  # noqa: E402
+from otmfrac.discretise.box import discretise_box  # noqa: E402
+from otmfrac.discretise.notched_beam import mesh_notched_beam, nodal_spacing  # noqa: E402
 
 # A short, stubby beam with a deep, wide-ish notch keeps every mesh here to a few thousand
 # tetrahedra while still exercising the slot, the grading and the notch tip.
@@ -84,6 +85,40 @@ def test_node_spacing_follows_the_size_field(graded):
     assert near.sum() > 50 and ends.sum() > 20
     assert np.mean(graded.node_h[near]) == pytest.approx(m.h, rel=0.3)
     assert np.mean(graded.node_h[ends]) == pytest.approx(m.h_far, rel=0.3)
+
+
+def test_volume_spacing_is_the_lattice_spacing_on_the_kuhn_lattice():
+    # Independent check of the "volume" measure: on box.py's Kuhn lattice (six tetrahedra of a^3 / 6
+    # per cube) (6 V)^(1/3) of the mean incident volume is the lattice spacing a at every node, the
+    # boundary ones included (a mean, not a sum). The mean edge length is longer (edges a, a sqrt 2,
+    # a sqrt 3), which is why the two measures differ; the tolerance is rounding only.
+    a = 0.01
+    box = discretise_box(SimpleNamespace(min=[0, 0, 0], max=[0.04, 0.03, 0.05]), SimpleNamespace(h=a))
+    volume = nodal_spacing(box.node_x, box.cells, box.point_volume, "volume")
+    assert np.allclose(volume, a, rtol=1e-12, atol=0)
+    edge = nodal_spacing(box.node_x, box.cells, box.point_volume, "edge")
+    assert np.all(edge > 1.1 * a)
+    with pytest.raises(ValueError, match="'cube'"):
+        nodal_spacing(box.node_x, box.cells, box.point_volume, "cube")
+
+
+def test_volume_spacing_changes_only_node_h_and_the_cache_key(graded, tmp_path):
+    # mesh.spacing = volume meshes the same beam (gmsh is deterministic on one thread: same nodes and
+    # cells) and changes node_h / point_h only; it is cached under its own key. The gmsh mesh's mean
+    # edge is 1.13-1.22 times the volume spacing (5th-95th percentile on the paper mesh,
+    # docs/performance.md); on this small graded mesh the median must fall in 1.1-1.3.
+    mesh = SimpleNamespace(**vars(GRADED), spacing="volume")
+    vol = mesh_notched_beam(GEOMETRY, mesh, cache_dir=tmp_path)
+    assert vol.info["spacing"] == "volume" and graded.info["spacing"] == "edge"
+    assert np.array_equal(vol.node_x, graded.node_x) and np.array_equal(vol.cells, graded.cells)
+    assert np.allclose(vol.node_h, nodal_spacing(vol.node_x, vol.cells, vol.point_volume, "volume"), rtol=1e-14)
+    assert np.allclose(vol.point_h, vol.node_h[vol.cells].mean(axis=1), rtol=1e-14)
+    assert 1.1 < np.median(graded.node_h / vol.node_h) < 1.3
+    again = mesh_notched_beam(GEOMETRY, SimpleNamespace(**vars(mesh)), cache_dir=tmp_path)
+    assert again.info["cache_hit"] is True and np.array_equal(again.node_h, vol.node_h)
+    edge = mesh_notched_beam(GEOMETRY, GRADED, cache_dir=tmp_path)
+    assert edge.info["cache_hit"] is False and np.array_equal(edge.node_h, graded.node_h)
+    assert len(list(tmp_path.glob("*.npz"))) == 2
 
 
 def test_no_tetrahedron_bridges_the_slot(graded):
@@ -173,6 +208,7 @@ def test_cache_dir_from_environment(tmp_path, monkeypatch):
     ("mesh", "h_far", 0.004, "mesh.h_far"),
     ("mesh", "refine_halfwidth", -0.01, "refine_halfwidth"),
     ("mesh", "h", "fine", "mesh.h"),
+    ("mesh", "spacing", "vol", "mesh.spacing"),
 ])
 def test_invalid_parameters_name_key_and_value(tmp_path, group, key, value, expected):
     # Each bad value must be refused before gmsh runs, naming the parameter and echoing the value.

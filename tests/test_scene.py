@@ -31,7 +31,7 @@ def test_defaults_resolved():
     assert r["contact"] == {"penalty": 0.3, "damping_ratio": 0.0}
     assert r["output"] == {"interval": 1.0e-4 / 200, "snapshots": 0, "fields": []}
     body = r["bodies"]["b"]
-    assert body["mesh"] == {"h": 0.01, "h_far": 0.01, "refine_halfwidth": 0.0}
+    assert body["mesh"] == {"h": 0.01, "h_far": 0.01, "refine_halfwidth": 0.0, "spacing": "edge"}
     assert body["velocity"] == [0.0, 0.0, 0.0] and body["fixed"] == []
     assert r["rigid"] == {} and r["gauges"] == []
     assert r["materials"]["m"]["fracture"] is None

@@ -7,8 +7,9 @@ first longitudinal mode, exact period 2 L / c) is meshed with gmsh instead of th
 `h` within 20 mm of the mid-length plane z = L/2, growing linearly to `h_far` over 40 mm, the same
 kind of size field and mesher settings as the notched beam. The same mesh is run with two
 definitions of the nodal spacing h_p, which sets beta = gamma / h_p^2, the support radius and the
-time step: "edge", the mean length of the edges at each node (the discretiser's, notched_beam.py),
-and "volume", `volume_spacing` below (lattice-consistent; measured, not adopted: docs/performance.md).
+time step, both `notched_beam.nodal_spacing` (scene key `bodies.NAME.mesh.spacing`): "edge", the mean
+length of the edges at each node, and "volume", (6 V)^(1/3) of the node's mean tetrahedron volume V
+(lattice-consistent; docs/performance.md).
 Prints per definition the period error against theory, the nonzero shape functions per point and the
 first time step.
 """
@@ -23,8 +24,8 @@ import numpy as np
 import otmfrac
 from otmfrac import runner
 from otmfrac.discretise.base import Discretisation
-# The discretiser's definition: the mean length of the distinct edges at each node.
-from otmfrac.discretise.notched_beam import _mean_edge_length as edge_spacing
+# The discretiser's two definitions (scene key bodies.NAME.mesh.spacing).
+from otmfrac.discretise.notched_beam import nodal_spacing
 
 ROOT = Path(__file__).resolve().parents[2]
 L, A = 0.2, 0.025  # the test helper's bar
@@ -65,20 +66,6 @@ def mesh_graded_bar(h: float, h_far: float) -> tuple[np.ndarray, np.ndarray]:
         gmsh.finalize()
 
 
-def volume_spacing(cells: np.ndarray, volume: np.ndarray, n_nodes: int) -> np.ndarray:
-    """Nodal spacing: the edge of a cube that six tetrahedra of the node's mean incident volume fill.
-
-    On the Kuhn lattice of box.py (six tetrahedra of a^3 / 6 per cube) this is the lattice spacing a,
-    the h that box.py gives, so gamma and the support tolerance would mean the same on both meshes.
-    The mean edge length is 1.13 to 1.22 times larger on gmsh meshes (a Delaunay mesh's edges are
-    longer than its node spacing, and at a graded node they reach into coarser cells). A mean of the
-    incident volumes, not their sum, keeps boundary nodes at their interior spacing.
-    """
-    total = np.bincount(cells.ravel(), weights=np.repeat(volume, cells.shape[1]), minlength=n_nodes)
-    count = np.bincount(cells.ravel(), minlength=n_nodes)
-    return np.cbrt(6.0 * total / count)
-
-
 def discretisation(node_x: np.ndarray, cells: np.ndarray, node_h: np.ndarray) -> Discretisation:
     c = node_x[cells]
     signed = np.einsum("ij,ij->i", np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), c[:, 3] - c[:, 0]) / 6.0
@@ -99,9 +86,10 @@ def main() -> None:
     volume = np.abs(np.einsum("ij,ij->i", np.cross(c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]), c[:, 3] - c[:, 0])) / 6.0
     print(f"graded bar: {len(node_x)} nodes, {len(cells)} points, h {args.h} -> h_far {args.h_far} m")
     original = runner.discretise
-    for name, node_h in (("edge", edge_spacing(node_x, cells)), ("volume", volume_spacing(cells, volume, len(node_x)))):
+    for name in ("edge", "volume"):
+        node_h = nodal_spacing(node_x, cells, volume, name)
         disc = discretisation(node_x, cells, node_h)
-        runner.discretise = lambda body, disc=disc: disc  # the helper's scene has a box body: use the gmsh bar
+        runner.discretise = lambda body, disc=disc, **_: disc  # the helper's scene has a box body: use the gmsh bar
         try:
             period, exact = _free_free_period(args.h)
             model = runner.build_model(otmfrac.scene.scene_from_mapping(SUPPORT_SCENE))

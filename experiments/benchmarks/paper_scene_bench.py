@@ -64,21 +64,6 @@ def state_hash(sim) -> str:
     return h.hexdigest()
 
 
-def use_volume_spacing() -> None:
-    """Make the runner's gmsh discretisations use the volume spacing of graded_spacing_check.py."""
-    from otmfrac import runner
-    from graded_spacing_check import volume_spacing
-    original = runner.discretise
-
-    def discretise(body):
-        disc = original(body)
-        if disc.cells is not None and body.geometry.type == "notched_beam":
-            disc.node_h = volume_spacing(disc.cells, disc.point_volume, disc.n_nodes)
-            disc.point_h = disc.node_h[disc.cells].mean(axis=1)
-        return disc
-    runner.discretise = discretise
-
-
 def run_once(scene, steps: int, warmup: int, reference_kernel) -> dict:
     from otmfrac import runner
     model = runner.build_model(scene)
@@ -110,8 +95,8 @@ def main() -> None:
                          "about 2x and 4x the points); peak RSS is the process's, so give them ascending")
     ap.add_argument("--core", default=None, help="path of another build of otmfrac._core")
     ap.add_argument("--volume-spacing", action="store_true",
-                    help="h_p from the incident tetrahedron volumes instead of the mean edge length "
-                         "(graded_spacing_check.volume_spacing; measured, not adopted)")
+                    help="short for --set bodies.beam.mesh.spacing=volume: h_p from the incident "
+                         "tetrahedron volumes instead of the mean edge length (docs/performance.md)")
     args = ap.parse_args()
     for name, value in (("--steps", args.steps), ("--warmup", args.warmup), ("--repeat", args.repeat),
                         ("--threads", args.threads)):
@@ -124,15 +109,15 @@ def main() -> None:
     sys.path.insert(0, str(HERE))
     from step_benchmark import reference_kernel
 
-    if args.volume_spacing:
-        use_volume_spacing()
     try:
         scales = [float(v) for v in args.scale.split(",")]
     except ValueError:
         ap.error(f"--scale: got {args.scale!r}; expected comma-separated positive numbers")
     if not all(0.0 < v <= 10.0 for v in scales) or (args.coarse and scales != [1.0]):
         ap.error(f"--scale: got {args.scale!r}; expected factors in (0, 10], and none with --coarse")
-    runs = [(scale, otmfrac.scene.load_scene(SCENE, ([] if args.coarse else paper_mesh(scale)) + args.overrides))
+    spacing = ["bodies.beam.mesh.spacing=volume"] if args.volume_spacing else []
+    runs = [(scale, otmfrac.scene.load_scene(SCENE, ([] if args.coarse else paper_mesh(scale)) + args.overrides
+                                             + spacing))
             for scale in scales]
     for (scale, scene), _ in itertools.product(runs, range(args.repeat)):
         r = run_once(scene, args.steps, args.warmup, reference_kernel)

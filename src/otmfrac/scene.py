@@ -43,6 +43,8 @@ DEFAULT_SUPPORT_TOLERANCE = 1.0e-4   # LME shape functions are cut where they fa
 DEFAULT_CONTACT_PENALTY = 0.3        # contact spring as a fraction of m_a / dt^2
 DEFAULT_EPSILON_OVER_H = 2.0         # eigen-erosion neighbourhood radius in units of h
 DEFAULT_EROSION_CONSTANT = 5.0       # C of Eq. (9): calibrated against the LEFM near-tip field (otmfrac.calibration)
+# h_p on gmsh meshes (Mesh.spacing): see docs/performance.md "Why 40 nodes per point: the gmsh spacing".
+DEFAULT_MESH_SPACING = "edge"
 DEFAULT_SAMPLES = 200                # output.interval = end_time / DEFAULT_SAMPLES when omitted
 OVERLAP_TOLERANCE = 1.0e-9           # m: rigid/deformable interpenetration allowed at t = 0 (touching)
 SYMMETRY_TOLERANCE = 1.0e-9          # m (lengths) and 1 (directions, relative): how far from mirror-symmetric a scene with `symmetry` may be
@@ -191,6 +193,12 @@ class Mesh(_Model):
     h: Positive = Field(description="nodal spacing (m)")
     h_far: Positive | None = Field(None, description="spacing far from the notch plane (m); null: h")
     refine_halfwidth: NonNegative = Field(0.0, description="half-width around x = 0 meshed at h (m)")
+    spacing: Literal["edge", "volume"] = Field(
+        DEFAULT_MESH_SPACING,
+        description="gmsh meshes (notched_beam): the nodal spacing h_p that sets the LME width, the support "
+                    "and the time step; edge: the mean length of the edges at the node; volume: (6 V)^(1/3), "
+                    "V the mean volume of the node's tetrahedra (the box lattice's h; 0.85 of edge, "
+                    "docs/performance.md). Box bodies: the lattice spacing h either way")
 
     @model_validator(mode="after")
     def _fill(self) -> "Mesh":

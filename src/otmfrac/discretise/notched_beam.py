@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ..scene import DEFAULT_MESH_SPACING
 from .base import Discretisation
 
 # Bump whenever the arrays written to the cache change meaning or the meshing recipe changes,
@@ -40,6 +41,7 @@ QUALITY_MEASURE = "minSICN"
 
 _GEOMETRY_KEYS = ("length", "depth", "width", "notch_depth", "notch_width")
 _MESH_KEYS = ("h", "h_far", "refine_halfwidth")
+SPACINGS = ("edge", "volume")  # nodal_spacing's measures (scene key bodies.NAME.mesh.spacing)
 # gmsh keeps one global state per process: two threads meshing at once would corrupt each other.
 _GMSH_LOCK = threading.Lock()
 
@@ -57,19 +59,22 @@ def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | N
 
     geometry: any object with attributes length, depth, width, notch_depth, notch_width (m).
     mesh: any object with attributes h, h_far, refine_halfwidth (m); an optional attribute
-    `transition` (m) overrides the ramp length from h to h_far (default transition_distance()).
+    `transition` (m) overrides the ramp length from h to h_far (default transition_distance()), and an
+    optional `spacing`, "edge" or "volume", picks the nodal spacing node_h (see nodal_spacing).
     cache_dir: where meshes are cached; default $OTMFRAC_CACHE, else ~/.cache/otmfrac/meshes.
     half: mesh only y <= 0 (the symmetric half model): the mid-width plane y = 0 is then a face of
     the mesh and its vertices lie on it exactly (y == 0.0), where the symmetry condition holds them.
 
     Returns a Discretisation whose info holds n_nodes, n_points, quality_min, quality_median
     (gmsh minSICN, 1 for a regular tetrahedron, <= 0 for an inverted one), quality_measure,
-    gamma_min, gamma_median, volume, h, h_far, refine_halfwidth, transition, mesh_seconds,
+    gamma_min, gamma_median, volume, h, h_far, refine_halfwidth, transition, spacing, mesh_seconds,
     cache_hit, cache_file, gmsh_version.
     """
     params = _validated_parameters(geometry, mesh)
     if half:
         params["half_y"] = 1.0  # only then: the full meshes keep their cache keys
+    if _validated_spacing(mesh) == "volume":
+        params["volume_spacing"] = 1.0  # only then: the edge-spacing meshes keep their cache keys
     import gmsh  # deferred: importing gmsh loads a large shared library
 
     gmsh_version = gmsh.__version__
@@ -78,6 +83,7 @@ def mesh_notched_beam(geometry: Any, mesh: Any, cache_dir: str | os.PathLike | N
 
     cached = _load_cache(path, key)
     if cached is not None:
+        cached.info["spacing"] = "volume" if params.get("volume_spacing") else "edge"  # files written before the key
         cached.info["cache_hit"] = True
         cached.info["cache_file"] = str(path)
         return cached
@@ -109,6 +115,13 @@ def _read_positive_float(obj: Any, name: str, group: str) -> float:
     if not math.isfinite(value) or value <= 0.0:
         raise ValueError(f"{group}.{name} = {raw!r}: expected a finite length > 0 (m)")
     return value
+
+
+def _validated_spacing(mesh: Any) -> str:
+    spacing = getattr(mesh, "spacing", DEFAULT_MESH_SPACING)
+    if spacing not in SPACINGS:
+        raise ValueError(f"mesh.spacing = {spacing!r}: expected one of {', '.join(map(repr, SPACINGS))}")
+    return spacing
 
 
 def _validated_parameters(geometry: Any, mesh: Any) -> dict[str, float]:
@@ -368,7 +381,7 @@ def _assemble(p: dict[str, float], node_x: np.ndarray, cells: np.ndarray) -> Dis
     if np.any(point_volume <= 0.0):
         raise RuntimeError(f"gmsh produced {int(np.sum(point_volume <= 0))} degenerate tetrahedra")
 
-    node_h = _mean_edge_length(node_x, cells)
+    node_h = nodal_spacing(node_x, cells, point_volume, "volume" if p.get("volume_spacing") else "edge")
     point_h = node_h[cells].mean(axis=1)
     point_x = corners.mean(axis=1)
 
@@ -386,9 +399,33 @@ def _assemble(p: dict[str, float], node_x: np.ndarray, cells: np.ndarray) -> Dis
         "h_far": p["h_far"],
         "refine_halfwidth": p["refine_halfwidth"],
         "transition": p["transition"],
+        "spacing": "volume" if p.get("volume_spacing") else "edge",
     }
     return Discretisation(node_x=node_x, node_h=node_h, point_x=point_x, point_volume=point_volume,
                           point_h=point_h, cells=cells, blockers=blockers, info=info)
+
+
+def nodal_spacing(node_x: np.ndarray, cells: np.ndarray, volume: np.ndarray, spacing: str) -> np.ndarray:
+    """The nodal spacing h_p of a tetrahedral mesh, by `spacing` ("edge" or "volume").
+
+    "edge": the mean length of the distinct edges at the node. "volume": (6 V)^(1/3), V the mean volume
+    of the node's tetrahedra, the edge of a cube that six such tetrahedra fill. On the Kuhn lattice of
+    box.py (six tetrahedra of a^3 / 6 per cube) that is the lattice spacing a, the h box.py gives, so
+    gamma and the support tolerance mean the same on both kinds of mesh. The mean edge is 1.13 to 1.22
+    times larger on gmsh meshes (a Delaunay mesh's edges are longer than its node spacing, and at a graded
+    node they reach into coarser cells). A mean of the incident volumes, not their sum, keeps boundary
+    nodes at their interior spacing.
+    """
+    if spacing == "edge":
+        return _mean_edge_length(node_x, cells)
+    if spacing != "volume":
+        raise ValueError(f"spacing = {spacing!r}: expected one of {', '.join(map(repr, SPACINGS))}")
+    n = len(node_x)
+    total = np.bincount(cells.ravel(), weights=np.repeat(volume, cells.shape[1]), minlength=n)
+    count = np.bincount(cells.ravel(), minlength=n)
+    if np.any(count == 0):
+        raise RuntimeError("a mesh node belongs to no tetrahedron")
+    return np.cbrt(6.0 * total / count)
 
 
 def _mean_edge_length(node_x: np.ndarray, cells: np.ndarray) -> np.ndarray:
