@@ -332,6 +332,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("n_tracers", &Simulation::n_tracers)
       .def_property_readonly("n_failed", &Simulation::n_failed)
       .def_property_readonly("n_isolated", &Simulation::n_isolated)
+      .def_property_readonly("added_mass", &Simulation::added_mass)
       .def("n_fragments",
            [](const Simulation& s) {
              const int n = s.n_fragments();
@@ -340,6 +341,21 @@ PYBIND11_MODULE(_core, m) {
            })
       .def("highest_frequency2", &Simulation::highest_frequency2, py::arg("iterations") = 100,
            py::call_guard<py::gil_scoped_release>())
+      .def("gershgorin_rows",
+           [](Simulation& s, bool mass_scaled) {
+             py::array_t<double> out(s.n_nodes());
+             s.gershgorin_rows(mass_scaled, out.mutable_data());
+             return out;
+           },
+           py::arg("mass_scaled") = false)
+      .def("node_support_counts",
+           [](const Simulation& s) {
+             py::array_t<int> out({static_cast<py::ssize_t>(s.n_nodes()), py::ssize_t(2)});
+             std::vector<int> intact(s.n_nodes()), failed(s.n_nodes());
+             s.node_support_counts(intact.data(), failed.data());
+             for (int a = 0; a < s.n_nodes(); ++a) { out.mutable_at(a, 0) = intact[a]; out.mutable_at(a, 1) = failed[a]; }
+             return out;
+           })
       .def("fragment_labels",
            [](const Simulation& s) {
              py::array_t<int> out(s.n_points());

@@ -32,12 +32,13 @@ using Clock = std::chrono::steady_clock;
 
 // Gradient growth (squared) past which a point next to a crack counts as cut off: 10x in |grad N|.
 constexpr double isolation_gradient_ratio2 = 100.0;
-// The critical cfl of the intact state, taken as 1.0, and the fraction of the critical step, so
-// estimated, that a cracked body may take (the contact springs need room too: omega dt = sqrt(kappa)).
-// Measured by power iteration (docs/stability.md) the critical cfl is 1.025 for the bar, 0.997 for the
-// coarse drop-weight beam and 0.92 at the paper's 2 mm: 1.0 overestimates it by up to 8 %, which the
-// margin of 0.5 covers (the cap stays below 0.55 of the critical step).
-constexpr double measured_cfl_limit = 1.0, crack_step_margin = 0.5;
+// Fraction of the stability limit 2 / omega_S that a cracked body may take, omega_S from the
+// mass-scaled Gershgorin bound (gershgorin_omega2). The bound is an upper bound of the linearised
+// system's omega_max (contact springs included), so the fraction only covers what linearisation
+// leaves out: the stiffening in compression and the state changing within the step. It is loose
+// besides: at t = 0, 2 / omega_S is 0.50-0.55 of the critical step power iteration measures
+// (docs/stability.md), so a step at 0.8 of it stays below 0.45 of the critical one.
+constexpr double crack_step_fraction = 0.8;
 // Radius of the sphere around a failed point that cuts supports, in units of the nodal spacing.
 constexpr double crack_blocker_fraction = 0.65;
 // failed_ values: a point eroded by Eq. (9) (or given as failed) cuts the supports across it; a
@@ -285,6 +286,9 @@ bool Simulation::initialise(Instability& error) {
   grad2_0_ = grad2_;
   if (!update_stress(error)) return false;
   assemble_nodal();
+  m0_ = nm_;
+  crack_rows_.assign(n_nodes_, 0.0);
+  crack_added_.assign(n_nodes_, 0.0);
   double total_mass = 0.0;
   for (double m : nm_) total_mass += m;
   mass_floor_ = 1e-12 * total_mass / std::max(1, n_nodes_);
@@ -297,10 +301,6 @@ bool Simulation::initialise(Instability& error) {
   estimate_time_step();
   contact_dt_ = dt_next_;
 
-  if (erosion_.active()) {
-    gershgorin_omega2_0_ = gershgorin_omega2();
-    gershgorin_dt_0_ = dt_next_ / settings_.cfl;
-  }
   if (!check_time_step(error)) return false;
   contact_forces();
   dt_prev_ = 0.0;
@@ -750,11 +750,22 @@ double Simulation::dashpot_power() const {
   return power;
 }
 
-double Simulation::gershgorin_omega2() {
-  // Gershgorin's bound on the lumped-mass stiffness, omega^2 <= max_a R_a / m_a with
-  // R_a = sum_p V_p M_p |grad N_ap| sum_b |grad N_bp|.
+double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
+  // Gershgorin's bound on the eigenvalues of the lumped-mass system, by nodal 3x3 blocks whose norm
+  // is at most sum_p V_p M_p |grad N_ap| |grad N_bp| (M_p the P-wave modulus: the linearised
+  // material's K_ab = V (lambda g_a g_b^T + mu g_b g_a^T + mu g_a.g_b I) has norm <= M |g_a||g_b|).
+  //   plain (M^-1 K):            omega^2 <= max_a sum_p V_p M_p |grad N_ap| sum_b |grad N_bp| / m_a
+  //   mass_scaled (M^-1/2 K M^-1/2, same eigenvalues):
+  //                              omega^2 <= max_a sum_p V_p M_p |grad N_ap| / sqrt(m_a) sum_b |grad N_bp| / sqrt(m_b)
+  // The plain row charges a node's coupling to its neighbours to its own mass: a node that a crack
+  // has left with 1 % of its mass beside intact neighbours gets a row 100x its diagonal, while its
+  // coupling to heavy neighbours only weighs 1 / sqrt(m_a m_b) in the symmetric form. Nodes that do
+  // not move (no mass, or held in all three directions) have no row or column in the scaled form.
+  // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
   const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
   gsum_.assign(n_points_, 0.0);
+  auto moves = [&](int a) { return nm_[a] > mass_floor_ && fixed_[a] != 7; };
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
@@ -763,7 +774,11 @@ double Simulation::gershgorin_omega2() {
     double sum = 0.0;
     for (int e = off[p]; e < off[p + 1]; ++e) {
       const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-      sum += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+      const double gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+      if (!mass_scaled)
+        sum += gn;
+      else if (gn > 0.0 && moves(idx[e]))
+        sum += gn / std::sqrt(nm_[idx[e]]);
     }
     gsum_[p] = sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
   }
@@ -772,7 +787,8 @@ double Simulation::gershgorin_omega2() {
 #pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
-    if (nm_[a] <= mass_floor_ || fixed_[a] == 7) continue;
+    if (rows) rows[a] = 0.0;
+    if (!moves(a)) continue;
     double row = 0.0;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
       const int e = t_entries_[j];
@@ -781,9 +797,21 @@ double Simulation::gershgorin_omega2() {
       const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
       row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];
     }
-    omega2 = std::max(omega2, row / nm_[a]);
+    row /= mass_scaled ? std::sqrt(nm_[a]) : nm_[a];
+    omega2 = std::max(omega2, row);
+    if (rows) rows[a] = row;
   }
   return omega2;
+}
+
+void Simulation::node_support_counts(int* intact, int* failed) const {
+  for (int a = 0; a < n_nodes_; ++a) {
+    intact[a] = failed[a] = 0;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      if (N_[t_entries_[j]] == 0.0) continue;
+      (failed_[t_points_[j]] ? failed : intact)[a] += 1;
+    }
+  }
 }
 
 void Simulation::body_contact_forces() {
@@ -906,9 +934,9 @@ void Simulation::body_contact_forces() {
 
 std::vector<double> Simulation::take_pair_impulses() { return drain(pair_impulse_); }
 
-void Simulation::estimate_time_step() {
-  // dt = cfl * min_p h_p lambda_min,p / c_p: the nodal spacing around each point, shrunk by its
-  // smallest principal stretch, over the P-wave speed at its current density.
+double Simulation::spacing_step() const {
+  // min_p h_p lambda_min,p / c_p over the intact points: the nodal spacing around each point, shrunk
+  // by its smallest principal stretch, over the P-wave speed at its current density.
   double dt = std::numeric_limits<double>::infinity();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.cheap)
@@ -920,20 +948,64 @@ void Simulation::estimate_time_step() {
     const double c = std::sqrt(m.p_wave_modulus() / rho);
     dt = std::min(dt, ph_[p] * stretch_[p] / c);
   }
-  // A node that a crack has left with little mass but stiff neighbours (cut supports steepen the
-  // gradients) can be far stiffer than the spacing suggests. Gershgorin's bound on the lumped-mass
-  // stiffness sees both the mass and the gradients, but in absolute terms it is loose (at t = 0 in the
-  // drop-weight scene 2/omega_G is 0.59 of the spacing estimate, which itself is stable up to
-  // cfl 0.92-1.02, docs/stability.md): applied as is, with the old per-point steepening factor, it cut
-  // the step of the whole drop-weight run fourfold at the first failure. So it is used as a ratio:
-  // the critical step of the intact state is at least measured_cfl_limit x its spacing estimate, the
-  // stiffest mode grows by at most sqrt(omega2 / omega2_0), and the step stays below
-  // crack_step_margin of that.
-  if (n_failed_ > 0 && gershgorin_omega2_0_ > 0.0) {
-    const double omega2 = gershgorin_omega2();
-    if (omega2 > gershgorin_omega2_0_)
-      dt = std::min(dt, crack_step_margin * measured_cfl_limit / settings_.cfl * gershgorin_dt_0_ *
-                            std::sqrt(gershgorin_omega2_0_ / omega2));
+  return dt;
+}
+
+double Simulation::contact_omega2() const {
+  // A contact spring adds k / m = kappa / dt_c^2 to its node's row (the reduced mass of a pair
+  // gives k / m_a <= kappa / dt_c^2 as well).
+  return (!rigid_.empty() || n_bodies_ > 1) ? settings_.contact_penalty / (contact_dt_ * contact_dt_) : 0.0;
+}
+
+void Simulation::add_crack_mass() {
+  added_mass_ = 0.0;
+  if (!(n_failed_ > 0 && erosion_.active()) || m0_.size() != static_cast<std::size_t>(n_nodes_)) return;
+  PhaseTimer t{timers_, phase_erosion};
+  // A node that the crack has stripped of most of its mass but that still supports an intact point
+  // oscillates on its own at omega_a^2 ~ R_a / m_a, which can be tens of times the intact omega_max^2
+  // (measured by power iteration, docs/stability.md "After the first failure"): it would set the step
+  // of the whole body. Such a node stands for no resolved material (the mass lumped from the points is
+  // what is left of a crack face), so it gets the inertia that brings its plain Gershgorin row R_a /
+  // m_a down to the step the spacing allows (fraction crack_step_fraction of it, the contact springs'
+  // share left free), never more than the mass it had at t = 0, and only next to failed points. The
+  // added mass has no weight (gravity acts on the points) and carries momentum like the rest.
+  const double dt = settings_.cfl * spacing_step();
+  if (!std::isfinite(dt)) return;
+  const double target2 = std::pow(2.0 * crack_step_fraction / dt, 2) - contact_omega2();
+  if (!(target2 > 0.0)) return;
+  gershgorin_omega2(false, crack_rows_.data());
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    crack_added_[a] = 0.0;
+    const double m = nm_[a];
+    if (!(crack_rows_[a] > target2) || m >= m0_[a]) continue;  // slow enough already, or not stripped
+    bool next_to_crack = false;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1] && !next_to_crack; ++j)
+      next_to_crack = failed_[t_points_[j]] && N_[t_entries_[j]] != 0.0;
+    if (!next_to_crack) continue;
+    const double need = std::min(crack_rows_[a] * m / target2, m0_[a]);
+    if (need > m) crack_added_[a] = need - m;
+  }
+  for (int a = 0; a < n_nodes_; ++a) {  // in node order: the same sum whatever the thread count
+    nm_[a] += crack_added_[a];
+    added_mass_ += crack_added_[a];
+  }
+}
+
+void Simulation::estimate_time_step() {
+  double dt = spacing_step();
+  // A crack that cuts supports steepens gradients and strips nodes of mass, so the stiffest mode can
+  // rise past what the spacing suggests. After the first failure the step is also held below a
+  // fraction of 2 / omega_S, with omega_S^2 the mass-scaled Gershgorin bound (a bound of the whole
+  // spectrum, not an estimate): it is cheap (one pass over the support entries), it sees both the
+  // masses and the gradients, and it stays tight where the plain bound is not, at nodes left with
+  // little mass beside heavy neighbours (docs/stability.md "After the first failure").
+  if (n_failed_ > 0 && erosion_.active()) {
+    // The contact springs' share, added to the largest row: a bound still.
+    const double omega2 = gershgorin_omega2(true) + contact_omega2();
+    if (omega2 > 0.0) dt = std::min(dt, crack_step_fraction * 2.0 / std::sqrt(omega2) / settings_.cfl);
   }
   if (!std::isfinite(dt)) {
     // Everything has failed: keep the last step.
@@ -952,7 +1024,7 @@ bool Simulation::check_time_step(Instability& error) {
   // energy residual catches late or, in a fracturing body, not at all: the growing energy fails
   // points as if by fracture and the run ends with an early crack (1.05 <= cfl <= 1.8 on that beam).
   const double dt = dt_next_;
-  const double bound2 = gershgorin_omega2_0_ > 0.0 ? gershgorin_omega2_0_ : gershgorin_omega2();
+  const double bound2 = gershgorin_omega2(true);
   if (bound2 * dt * dt <= 4.0) return true;
   const double omega2 = highest_frequency2(stability_iterations);
   if (omega2 * dt * dt <= 4.0) return true;
@@ -1091,6 +1163,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     }
     // Nothing between the shape functions and here reads the nodal mass: one pass for all three.
     assemble_nodal();
+    add_crack_mass();
     // When the shape functions change, the points' mass moves between nodes; its momentum must move
     // with it: l_a += sum_p m_p v_p (N_ap,new - N_ap,old). The sum over a is zero (partition of unity),
     // so total momentum is untouched, and where nothing changes nothing happens. Without it a node
@@ -1188,6 +1261,7 @@ bool Simulation::rederive(Instability& error) {
   compute_shape_functions(false, error);
   if (error.happened) return false;
   assemble_nodal();
+  add_crack_mass();
   estimate_time_step();
   contact_forces();
   return true;

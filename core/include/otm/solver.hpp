@@ -126,6 +126,8 @@ class Simulation {
   int n_rigid() const { return static_cast<int>(rigid_.size()); }
   int n_failed() const { return n_failed_; }
   long n_isolated() const { return n_isolated_; }
+  // Mass added this step to nodes a crack has stripped (add_crack_mass), kg; 0 before the first failure.
+  double added_mass() const { return added_mass_; }
   // Pieces the deformable bodies are in now (connected components of the intact points through
   // shared support nodes; fragments.hpp). One pass over the support lists: call it at output times.
   // -1 before initialise() (no support lists yet). label (n_points, may be null): each point's piece
@@ -138,6 +140,11 @@ class Simulation {
   // omega_max^2 of the lumped-mass system linearised at the current state, from below, by power
   // iteration (stability.cpp); the central-difference step is stable for omega_max dt < 2.
   double highest_frequency2(int iterations) const;
+  // Diagnostics of the time-step cap: Gershgorin's bound node by node (omega2_rows, n_nodes: each
+  // node's row sum over its mass, 0 for skipped nodes; returns the max), and how many intact and
+  // failed points each node supports with N > 0.
+  double gershgorin_rows(bool mass_scaled, double* omega2_rows) { return gershgorin_omega2(mass_scaled, omega2_rows); }
+  void node_support_counts(int* intact, int* failed) const;
   Energies energies() const;
   double energy_residual() const;
   std::vector<double> take_impulses();  // 3 per rigid body, N s, since the last call
@@ -183,7 +190,10 @@ class Simulation {
   void body_contact_forces();  // between deformable bodies, into nf_ and pair_force_
   int pair_index(int i, int j) const { return i * (2 * n_bodies_ - i - 1) / 2 + (j - i - 1); }  // i < j
   void estimate_time_step();
-  double gershgorin_omega2();
+  double spacing_step() const;    // min_p h_p lambda_min / c_p (intact points)
+  double contact_omega2() const;  // the contact springs' kappa / dt_c^2 (0 without contact)
+  void add_crack_mass();          // inertia for the nodes a crack has stripped (after the first failure)
+  double gershgorin_omega2(bool mass_scaled, double* rows = nullptr);
   void build_transpose();
   bool check_finite(Instability& error);
   bool check_time_step(Instability& error);  // at initialise: dt against 2 / omega_max
@@ -240,8 +250,6 @@ class Simulation {
   double dashpot_power_before_ = 0.0;
   double contact_dissipation_ = 0.0;
   double dashpot_power() const;
-  double gershgorin_omega2_0_ = 0.0;  // Gershgorin bound of the intact initial state (erosion only)
-  double gershgorin_dt_0_ = 0.0;      // its step (spacing estimate, without cfl)
   std::vector<double> contact_force_, contact_spring_, contact_damp_;  // per node, for the body being processed
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
   // deformable bodies
@@ -262,6 +270,8 @@ class Simulation {
   int n_failed_ = 0;
   long n_isolated_ = 0;  // failed because a crack cut all their supports
   std::vector<std::uint8_t> can_isolate_, exempt_;
+  std::vector<double> m0_, crack_rows_, crack_added_;  // nodal masses at t = 0; add_crack_mass scratch
+  double added_mass_ = 0.0;
   std::vector<std::uint8_t> in_contact_;  // node in contact with another deformable body (this step)
 
   std::vector<int> newly_failed_, changed_;

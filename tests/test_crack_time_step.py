@@ -1,0 +1,68 @@
+"""The time step after the first failure (docs/stability.md "After the first failure").
+
+A crack strips some nodes of most of their lumped mass while an intact point still stiffens them; such a
+node oscillates on its own far above the intact omega_max (power iteration: omega_max^2 up 40x on the
+coarse beam at 195 us), and with the old Gershgorin-ratio cap it set the step of the whole run. The
+kernel now gives those nodes the inertia that brings them back to the spacing step (add_crack_mass) and
+holds the step below 0.8 of 2 / omega_S, omega_S from the mass-scaled Gershgorin bound.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import otmfrac
+from conftest import SCENES, requires_kernel
+from otmfrac import runner
+
+BEAM = SCENES / "drop_weight_hsc.yaml"
+# The coarse beam of experiments/validation/stability.py at the scene's 2.64 m/s: the crack starts at
+# 132 us and 425-560 points fail by 0.3 ms; 3,837 points, about 5 s on one thread.
+COARSE_BEAM = ["bodies.beam.mesh.h=0.015", "bodies.beam.mesh.h_far=0.02", "end_time=3e-4"]
+
+
+@pytest.fixture(scope="module")
+def coarse_beam_run():
+    core = pytest.importorskip("otmfrac._core")
+    core.set_num_threads(1)
+    model = runner.build_model(otmfrac.load_scene(BEAM, COARSE_BEAM))
+    sim = model.sim
+    sim.initialise()
+    beam_mass = float(np.sum(sim.node_mass))
+    rows = []
+
+    def record():
+        rows.append((sim.time, sim.dt, sim.n_failed, sim.added_mass))
+        return True
+
+    sim.advance(3e-4, record, 1)
+    return sim, beam_mass, np.array(rows)
+
+
+@requires_kernel
+def test_post_failure_step_stays_near_the_intact_one(coarse_beam_run):
+    # Before: the step fell to 4.72e-7 s from 8.11e-7 (0.58, docs/stability.md "All cases"), and with the
+    # mass-scaled bound alone to 2.70e-7 (0.35), because the stripped nodes' modes are real (power
+    # iteration confirms them). With their inertia restored it stays at the spacing step (measured
+    # ratio 1.0: the spacing estimate itself moves by a few per cent as the beam deforms). 0.9 leaves
+    # that drift room and fails both earlier versions.
+    sim, _, rows = coarse_beam_run
+    t, dt, failed = rows[:, 0], rows[:, 1], rows[:, 2]
+    assert failed[-1] > 300  # the crack did run: the case tests the cracked state
+    intact = dt[failed == 0][1:]  # step 0 is the Taylor start
+    cracked = dt[failed > 0]
+    assert cracked.min() > 0.9 * intact.min()
+
+
+@requires_kernel
+def test_added_inertia_is_negligible_and_the_energy_balance_holds(coarse_beam_run):
+    # The inertia given to stripped crack-face nodes is not in the beam's mass: it must stay a small
+    # fraction of it (measured: at most 2.9e-4 of the beam's 9.9 kg, 2.9 g at 220 us) so that the
+    # momentum and kinetic energy it carries do not matter, and the energy residual must stay at the
+    # level of the runs before the change (1.67e-3 at 0.3 ms; 1.0e-3 at the end, 2.0e-3 at most,
+    # measured here): 5e-3 flags a run made unstable.
+    sim, beam_mass, rows = coarse_beam_run
+    added = rows[:, 3]
+    assert added.max() > 0.0  # the mechanism was used (else the first test proves nothing about it)
+    assert added.max() < 1e-3 * beam_mass
+    assert sim.energy_residual() < 5e-3
