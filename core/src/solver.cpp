@@ -1015,9 +1015,9 @@ void Simulation::estimate_time_step() {
 }
 
 bool Simulation::check_time_step(Instability& error) {
-  // The central-difference scheme is stable for omega_max dt < 2. Gershgorin's bound (cheap, above
-  // omega_max) clears the step at the usual cfl (at t = 0 it allows about 0.59 of the spacing
-  // estimate); past it, power iteration gives omega_max from below, so a step it refuses is
+  // The central-difference scheme is stable for omega_max dt < 2. The mass-scaled Gershgorin bound
+  // (cheap, above omega_max) clears the step at the usual cfl (at t = 0 it allows 0.47-0.55 of the
+  // spacing estimate on the drop-weight meshes of 2-15 mm); past it, power iteration gives omega_max from below, so a step it refuses is
   // certainly unstable (docs/stability.md: it puts the limit at cfl 1.025 for the bar and 0.997 for
   // the coarse drop-weight beam, where runs were measured stable at 1.02 / 0.975 and unstable
   // beyond 1.03 / 1.0). A run refused here would otherwise grow a mode at omega_max, which the
