@@ -35,9 +35,10 @@ constexpr double isolation_gradient_ratio2 = 100.0;
 // Fraction of the stability limit 2 / omega_S that a cracked body may take, omega_S from the
 // mass-scaled Gershgorin bound (gershgorin_omega2). The bound is an upper bound of the linearised
 // system's omega_max (contact springs included), so the fraction only covers what linearisation
-// leaves out: the stiffening in compression and the state changing within the step. It is loose
-// besides: at t = 0, 2 / omega_S is 0.50-0.55 of the critical step power iteration measures
-// (docs/stability.md), so a step at 0.8 of it stays below 0.45 of the critical one.
+// leaves out: the stiffening in compression and the state changing within the step. The bound is
+// loose besides: 2 / omega_S is 0.50-0.53 of the critical step power iteration measures at t = 0
+// and 0.8-0.9 of it on cracked states (docs/stability.md), so a step at 0.8 of it stays below
+// about 0.7 of the critical one.
 constexpr double crack_step_fraction = 0.8;
 // Radius of the sphere around a failed point that cuts supports, in units of the nodal spacing.
 constexpr double crack_blocker_fraction = 0.65;
@@ -1017,8 +1018,8 @@ void Simulation::estimate_time_step() {
 bool Simulation::check_time_step(Instability& error) {
   // The central-difference scheme is stable for omega_max dt < 2. The mass-scaled Gershgorin bound
   // (cheap, above omega_max) clears the step at the usual cfl (at t = 0 it allows 0.47-0.55 of the
-  // spacing estimate on the drop-weight meshes of 2-15 mm); past it, power iteration gives omega_max from below, so a step it refuses is
-  // certainly unstable (docs/stability.md: it puts the limit at cfl 1.025 for the bar and 0.997 for
+  // spacing estimate on the drop-weight meshes of 2-15 mm); past it, power iteration gives
+  // omega_max from below, so a step it refuses is certainly unstable (docs/stability.md: it puts the limit at cfl 1.025 for the bar and 0.997 for
   // the coarse drop-weight beam, where runs were measured stable at 1.02 / 0.975 and unstable
   // beyond 1.03 / 1.0). A run refused here would otherwise grow a mode at omega_max, which the
   // energy residual catches late or, in a fracturing body, not at all: the growing energy fails
