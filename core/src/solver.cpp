@@ -37,7 +37,7 @@ constexpr double isolation_gradient_ratio2 = 100.0;
 // system's omega_max (contact springs included), so the fraction only covers what linearisation
 // leaves out: the stiffening in compression and the state changing within the step. The bound is
 // loose besides: 2 / omega_S is 0.50-0.53 of the critical step power iteration measures at t = 0
-// and 0.8-0.9 of it on cracked states (docs/stability.md), so a step at 0.8 of it stays below
+// and 0.6-0.9 of it on cracked states (docs/stability.md), so a step at 0.8 of it stays below
 // about 0.7 of the critical one.
 constexpr double crack_step_fraction = 0.8;
 // Radius of the sphere around a failed point that cuts supports, in units of the nodal spacing.
