@@ -288,7 +288,6 @@ bool Simulation::initialise(Instability& error) {
   if (!update_stress(error)) return false;
   assemble_nodal();
   m0_ = nm_;
-  crack_rows_.assign(n_nodes_, 0.0);
   crack_added_.assign(n_nodes_, 0.0);
   double total_mass = 0.0;
   for (double m : nm_) total_mass += m;
@@ -763,10 +762,26 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // coupling to heavy neighbours only weighs 1 / sqrt(m_a m_b) in the symmetric form. Nodes that do
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
+  gershgorin_point_sums(mass_scaled);
+  double omega2 = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    const double row = gershgorin_row(a, mass_scaled);
+    omega2 = std::max(omega2, row);
+    if (rows) rows[a] = row;
+  }
+  return omega2;
+}
+
+bool Simulation::node_moves(int a) const { return nm_[a] > mass_floor_ && fixed_[a] != 7; }
+
+void Simulation::gershgorin_point_sums(bool mass_scaled) {
+  // gsum_p = V_p M_p sum_b |grad N_bp| (mass_scaled: each term over sqrt(m_b)); 0 for failed points.
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   gsum_.assign(n_points_, 0.0);
-  auto moves = [&](int a) { return nm_[a] > mass_floor_ && fixed_[a] != 7; };
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
@@ -778,31 +793,26 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
       const double gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
       if (!mass_scaled)
         sum += gn;
-      else if (gn > 0.0 && moves(idx[e]))
+      else if (gn > 0.0 && node_moves(idx[e]))
         sum += gn / std::sqrt(nm_[idx[e]]);
     }
     gsum_[p] = sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
   }
-  double omega2 = 0.0;
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
-#endif
-  for (int a = 0; a < n_nodes_; ++a) {
-    if (rows) rows[a] = 0.0;
-    if (!moves(a)) continue;
-    double row = 0.0;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      const int p = t_points_[j];
-      if (failed_[p]) continue;
-      const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-      row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];
-    }
-    row /= mass_scaled ? std::sqrt(nm_[a]) : nm_[a];
-    omega2 = std::max(omega2, row);
-    if (rows) rows[a] = row;
+}
+
+double Simulation::gershgorin_row(int a, bool mass_scaled) const {
+  // Node a's row from gsum_ (gershgorin_point_sums with the same mass_scaled); 0 for a node that
+  // does not move.
+  if (!node_moves(a)) return 0.0;
+  double row = 0.0;
+  for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+    const int e = t_entries_[j];
+    const int p = t_points_[j];
+    if (failed_[p]) continue;
+    const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
+    row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];
   }
-  return omega2;
+  return row / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]);
 }
 
 void Simulation::node_support_counts(int* intact, int* failed) const {
@@ -974,19 +984,22 @@ void Simulation::add_crack_mass() {
   if (!std::isfinite(dt)) return;
   const double target2 = std::pow(2.0 * crack_step_fraction / dt, 2) - contact_omega2();
   if (!(target2 > 0.0)) return;
-  gershgorin_omega2(false, crack_rows_.data());
+  gershgorin_point_sums(false);
+  // Rows only for the nodes that can take mass: most nodes are neither stripped nor by the crack.
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     crack_added_[a] = 0.0;
     const double m = nm_[a];
-    if (!(crack_rows_[a] > target2) || m >= m0_[a]) continue;  // slow enough already, or not stripped
+    if (m >= m0_[a]) continue;  // not stripped
     bool next_to_crack = false;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1] && !next_to_crack; ++j)
       next_to_crack = failed_[t_points_[j]] && N_[t_entries_[j]] != 0.0;
     if (!next_to_crack) continue;
-    const double need = std::min(crack_rows_[a] * m / target2, m0_[a]);
+    const double row = gershgorin_row(a, false);  // R_a / m_a
+    if (!(row > target2)) continue;               // slow enough already
+    const double need = std::min(row * m / target2, m0_[a]);
     if (need > m) crack_added_[a] = need - m;
   }
   for (int a = 0; a < n_nodes_; ++a) {  // in node order: the same sum whatever the thread count

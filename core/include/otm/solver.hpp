@@ -194,6 +194,9 @@ class Simulation {
   double contact_omega2() const;  // the contact springs' kappa / dt_c^2 (0 without contact)
   void add_crack_mass();          // inertia for the nodes a crack has stripped (after the first failure)
   double gershgorin_omega2(bool mass_scaled, double* rows = nullptr);
+  bool node_moves(int a) const;                // has mass and is not held in all three directions
+  void gershgorin_point_sums(bool mass_scaled);  // gsum_ for gershgorin_row
+  double gershgorin_row(int a, bool mass_scaled) const;
   void build_transpose();
   bool check_finite(Instability& error);
   bool check_time_step(Instability& error);  // at initialise: dt against 2 / omega_max
@@ -270,7 +273,7 @@ class Simulation {
   int n_failed_ = 0;
   long n_isolated_ = 0;  // failed because a crack cut all their supports
   std::vector<std::uint8_t> can_isolate_, exempt_;
-  std::vector<double> m0_, crack_rows_, crack_added_;  // nodal masses at t = 0; add_crack_mass scratch
+  std::vector<double> m0_, crack_added_;  // nodal masses at t = 0; add_crack_mass scratch
   double added_mass_ = 0.0;
   std::vector<std::uint8_t> in_contact_;  // node in contact with another deformable body (this step)
 
