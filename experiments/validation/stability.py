@@ -43,8 +43,9 @@ CASES = [
     ("beam, cfl 0.975 (just below the limit)", BEAM, COARSE_BEAM + ["cfl=0.975"]),
     ("beam, cfl 1.05 (just past the limit)", BEAM, COARSE_BEAM + ["cfl=1.05"]),
     ("beam, cfl 1.5", BEAM, COARSE_BEAM + ["cfl=1.5"]),
-    ("beam broken into pieces: 20 m/s, fracture over the whole span", BEAM,
-     COARSE_BEAM + ["rigid.hammer.velocity=[0, 0, -20]"] + WHOLE_SPAN),
+    # to 0.5 ms: with the stripped nodes' inertia (docs/stability.md) the pieces part at 340-421 us
+    ("beam broken into pieces: 20 m/s, fracture over the whole span, 0.5 ms", BEAM,
+     COARSE_BEAM + ["rigid.hammer.velocity=[0, 0, -20]", "end_time=5e-4"] + WHOLE_SPAN),
     # the default scene (h = 10 mm) to 8 ms; drift after the break: docs/stability.md
     ("beam, 10x the end time (8 ms, default mesh)", BEAM, ["end_time=8e-3", "output.interval=1e-5",
                                                            "output.snapshots=0"]),
