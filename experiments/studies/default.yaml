@@ -7,9 +7,9 @@ name: default
 description: drop-weight HSC beam, 3 coarse discretisations x 3 impact speeds, to 1 ms
 scene: experiments/scenes/drop_weight_hsc.yaml
 set:
-  # Far from the notch as coarse as the coarsest swept h allows, and no coarser: at 20 mm the
-  # bottom nodes straddle the 10 mm rollers, which then slip between them, and the reaction at
-  # h = 10 mm and 0.881 m/s never rose within 1 ms (19 kN at 15 mm, 26 kN at the scene's 12 mm).
+  # Far from the notch as coarse as the coarsest swept h, so that the three spacings differ only
+  # near the notch. (Before the beam mesh had nodes on the rollers' lines, 20 mm also let the
+  # 10 mm rollers slip between the bottom nodes; docs/mesh.md "Contact lines".)
   bodies.beam.mesh.h_far: 0.015
   # Impact, crack initiation at the notch, the run up the ligament and the break (about 0.3 ms
   # at 2.64 m/s at these resolutions, later at the lower speeds), and the halves flying apart.
