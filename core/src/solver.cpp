@@ -299,7 +299,7 @@ bool Simulation::initialise(Instability& error) {
       if (fixed_[a] & (1u << d)) nv_[3 * a + d] = 0.0;
       nl_[3 * a + d] = nm_[a] * nv_[3 * a + d];
     }
-  estimate_time_step();
+  estimate_time_step(spacing_step());
   contact_dt_ = dt_next_;
 
   if (!check_time_step(error)) return false;
@@ -969,7 +969,7 @@ double Simulation::contact_omega2() const {
   return (!rigid_.empty() || n_bodies_ > 1) ? settings_.contact_penalty / (contact_dt_ * contact_dt_) : 0.0;
 }
 
-void Simulation::add_crack_mass() {
+void Simulation::add_crack_mass(double spacing) {
   added_mass_ = 0.0;
   if (!(n_failed_ > 0 && erosion_.active()) || m0_.size() != static_cast<std::size_t>(n_nodes_)) return;
   PhaseTimer t{timers_, phase_erosion};
@@ -981,7 +981,7 @@ void Simulation::add_crack_mass() {
   // m_a down to the step the spacing allows (fraction crack_step_fraction of it, the contact springs'
   // share left free), never more than the mass it had at t = 0, and only next to failed points. The
   // added mass has no weight (gravity acts on the points) and carries momentum like the rest.
-  const double dt = settings_.cfl * spacing_step();
+  const double dt = settings_.cfl * spacing;
   if (!std::isfinite(dt)) return;
   const double target2 = std::pow(2.0 * crack_step_fraction / dt, 2) - contact_omega2();
   if (!(target2 > 0.0)) return;
@@ -1009,8 +1009,8 @@ void Simulation::add_crack_mass() {
   }
 }
 
-void Simulation::estimate_time_step() {
-  double dt = spacing_step();
+void Simulation::estimate_time_step(double spacing) {
+  double dt = spacing;
   // A crack that cuts supports steepens gradients and strips nodes of mass, so the stiffest mode can
   // rise past what the spacing suggests. After the first failure the step is also held below a
   // fraction of 2 / omega_S, with omega_S^2 the mass-scaled Gershgorin bound (a bound of the whole
@@ -1178,7 +1178,9 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     }
     // Nothing between the shape functions and here reads the nodal mass: one pass for all three.
     assemble_nodal();
-    add_crack_mass();
+    // Nothing from here to estimate_time_step changes the points' spacing, stretch or density.
+    const double spacing = spacing_step();
+    add_crack_mass(spacing);
     // When the shape functions change, the points' mass moves between nodes; its momentum must move
     // with it: l_a += sum_p m_p v_p (N_ap,new - N_ap,old). The sum over a is zero (partition of unity),
     // so total momentum is untouched, and where nothing changes nothing happens. Without it a node
@@ -1209,7 +1211,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       }
     }
     remap_energy_ += remap_before - remap_after;
-    estimate_time_step();
+    estimate_time_step(spacing);
     contact_forces();
     for (std::size_t r = 0; r < rigid_.size(); ++r)
       if (!rigid_[r].is_free()) prescribed_work_ += 0.5 * (-rigid_force_[r]).dot(rigid_[r].velocity) * dt;
@@ -1288,8 +1290,9 @@ bool Simulation::rederive(Instability& error) {
   compute_shape_functions(false, error);
   if (error.happened) return false;
   assemble_nodal();
-  add_crack_mass();
-  estimate_time_step();
+  const double spacing = spacing_step();
+  add_crack_mass(spacing);
+  estimate_time_step(spacing);
   contact_forces();
   return true;
 }

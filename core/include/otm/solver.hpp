@@ -195,10 +195,11 @@ class Simulation {
   void contact_forces();
   void body_contact_forces();  // between deformable bodies, into nf_ and pair_force_
   int pair_index(int i, int j) const { return i * (2 * n_bodies_ - i - 1) / 2 + (j - i - 1); }  // i < j
-  void estimate_time_step();
+  // spacing: spacing_step() of the current state (both callers of a step share one evaluation).
+  void estimate_time_step(double spacing);
   double spacing_step() const;    // min_p h_p lambda_min / c_p (intact points)
   double contact_omega2() const;  // the contact springs' kappa / dt_c^2 (0 without contact)
-  void add_crack_mass();          // inertia for the nodes a crack has stripped (after the first failure)
+  void add_crack_mass(double spacing);  // inertia for the nodes a crack has stripped (after the first failure)
   double gershgorin_omega2(bool mass_scaled, double* rows = nullptr);
   bool node_moves(int a) const;                // has mass and is not held in all three directions
   void gershgorin_point_sums(bool mass_scaled);  // gsum_ for gershgorin_row
