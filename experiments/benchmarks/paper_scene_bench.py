@@ -2,6 +2,7 @@
 
     python experiments/benchmarks/paper_scene_bench.py [--threads 1] [--warmup 20] [--steps 40]
         [--set KEY=VALUE ...] [--coarse] [--scale 1,0.8,0.63] [--core PATH/_core.so] [--repeat 1]
+        [--start T [--state FILE.npz]]
 
 The scene is experiments/scenes/drop_weight_hsc.yaml with the paper's mesh (h 2 mm, h_far 16 mm,
 refine_halfwidth 3 mm: 77,656 points, 16,301 nodes; the mesh is cached by the discretiser, so only the
@@ -13,6 +14,13 @@ nonzero shape functions per point, support-list rebuilds, peak RSS, the ratio of
 to the fixed numpy reference kernel of step_benchmark.py timed in the same run, and a state hash
 (BLAKE2 over node positions, velocities and F): two builds or thread counts that print the same hash
 computed bitwise the same run.
+
+`--start T` times the steps after simulated time T instead of after t = 0: past the first failure
+(about 0.09 ms at the paper's resolution) the step pays for the crack too (support pruning, the
+re-evaluated shape functions, the post-failure time step), which the intact steps do not show.
+`--state FILE.npz` keeps the state reached at T (Simulation.save_state) so that later runs of the same
+scene, overrides and T load it instead of running up to T again; the file records those three and is
+refused for any other.
 
 `--core` loads another build of the extension (for A/B comparisons of kernel builds made from
 `git archive` snapshots, docs/performance.md), in place of the installed otmfrac._core.
@@ -64,11 +72,37 @@ def state_hash(sim) -> str:
     return h.hexdigest()
 
 
-def run_once(scene, steps: int, warmup: int, reference_kernel) -> dict:
+def state_key(scene, start: float) -> str:
+    """What a saved start state depends on: the validated scene (overrides included) and the start time."""
+    return hashlib.blake2b(f"{scene.model_dump_json()}|{start!r}".encode(), digest_size=16).hexdigest()
+
+
+def reach_start(sim, scene, start: float, state_file: Path | None) -> None:
+    """Brings `sim` to simulated time `start`, from `state_file` when it holds this scene's state at `start`."""
+    key = state_key(scene, start)
+    if state_file is not None and state_file.exists():
+        with np.load(state_file) as saved:
+            if str(saved["key"]) != key:
+                raise SystemExit(f"--state: {state_file} holds the state of another scene or start time "
+                                 f"(key {saved['key']}, expected {key}); give another file or delete it")
+            sim.load_state({k[len("state/"):]: saved[k] for k in saved.files if k.startswith("state/")})
+        return
+    sim.advance(start)
+    if state_file is not None:
+        state = sim.save_state()
+        tmp = state_file.with_name(state_file.name + ".part.npz")
+        np.savez(tmp, key=np.array(key), **{f"state/{k}": v for k, v in state.items()})
+        tmp.replace(state_file)
+
+
+def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.0,
+             state_file: Path | None = None) -> dict:
     from otmfrac import runner
     model = runner.build_model(scene)
     sim = model.sim
     sim.initialise()
+    if start > 0.0:
+        reach_start(sim, scene, start, state_file)
     sim.advance(sim.time + sim.dt_next * (warmup - 0.5))
     t0, step0 = sim.timers(), sim.step
     wall0, cpu0 = time.perf_counter(), time.process_time()
@@ -97,7 +131,16 @@ def main() -> None:
     ap.add_argument("--volume-spacing", action="store_true",
                     help="short for --set bodies.beam.mesh.spacing=volume: h_p from the incident "
                          "tetrahedron volumes instead of the mean edge length (docs/performance.md)")
+    ap.add_argument("--start", type=float, default=0.0, metavar="T",
+                    help="simulated time (s) to reach before the warm-up: past the first failure the step "
+                         "pays for the crack too")
+    ap.add_argument("--state", type=Path, default=None, metavar="FILE.npz",
+                    help="keep the state at --start in this file, and load it from there when it exists")
     args = ap.parse_args()
+    if not args.start >= 0.0:
+        ap.error(f"--start: got {args.start}; expected a simulated time >= 0 s")
+    if args.state is not None and (args.start == 0.0 or args.state.suffix != ".npz"):
+        ap.error(f"--state: got {str(args.state)!r} with --start {args.start}; expected a .npz file and --start > 0")
     for name, value in (("--steps", args.steps), ("--warmup", args.warmup), ("--repeat", args.repeat),
                         ("--threads", args.threads)):
         if value < 1:
@@ -120,10 +163,13 @@ def main() -> None:
                                              + spacing))
             for scale in scales]
     for (scale, scene), _ in itertools.product(runs, range(args.repeat)):
-        r = run_once(scene, args.steps, args.warmup, reference_kernel)
+        state_file = args.state
+        if state_file is not None and len(runs) > 1:
+            state_file = state_file.with_name(f"{state_file.stem}_scale{scale:g}.npz")
+        r = run_once(scene, args.steps, args.warmup, reference_kernel, args.start, state_file)
         sim = r["sim"]
         ms, cpu_ms = 1e3 * r["wall"], 1e3 * r["cpu"]
-        print(f"scale {scale:g}: points {sim.n_points} nodes {sim.n_nodes} threads {args.threads} steps {r['steps']} "
+        print(f"scale {scale:g}: t {sim.time * 1e3:.4f} ms, points {sim.n_points} nodes {sim.n_nodes} threads {args.threads} steps {r['steps']} "
               f"(after {args.warmup}): {ms:.1f} ms/step wall, {cpu_ms:.1f} ms/step CPU, "
               f"{1e3 * ms / sim.n_points:.2f} us/point/step, ratio to reference {r['wall'] / r['ref']:.2f}, "
               f"dt {sim.dt:.4g} s, Newton {sim.newton_mean:.2f}/point/step, "
