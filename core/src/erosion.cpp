@@ -7,6 +7,11 @@
 
 namespace otm {
 
+namespace {
+// Relative slack of the per-point bound in evaluate (a few hundred ulp).
+constexpr double bound_margin = 1e-13;
+}  // namespace
+
 void EigenErosion::configure(std::vector<int> candidates, std::vector<double> epsilon,
                              std::vector<double> constant, std::vector<double> critical, std::vector<int> body) {
   candidates_ = std::move(candidates);
@@ -43,6 +48,22 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   for (int i = 0; i < n; ++i)
     for (int d = 0; d < 3; ++d) xc_[3 * i + d] = point_x[3 * candidates_[i] + d];
   grid_.build(xc_.data(), n, max_epsilon_);
+  // The same bound per point: G_p <= C eps max w over the cells its neighbourhood touches. Once a
+  // crack runs, the energy is high only about its tip, and most points are cleared by 8 to 27 cell
+  // maxima instead of a sum over the few hundred neighbours that decides nothing.
+  const int cells = grid_.cell_count();
+  cell_max_.assign(cells, 0.0);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n >= parallel_thresholds.heavy)
+#endif
+  for (int c = 0; c < cells; ++c) {
+    double m = 0.0;
+    for (int s = grid_.cell_begin(c); s < grid_.cell_end(c); ++s) {
+      const int q = candidates_[grid_.item(s)];
+      if (!failed[q]) m = std::max(m, tensile_energy[q]);
+    }
+    cell_max_[c] = m;
+  }
   double max_ratio = 0.0;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) reduction(max : max_ratio) if (n >= parallel_thresholds.heavy)
@@ -51,8 +72,17 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     decide_[i] = 0;
     const int p = candidates_[i];
     if (failed[p] || (exempt && exempt[p])) continue;
-    double mass = 0.0, weighted = 0.0;
     const double eps = epsilon_[i];
+    double w_near = 0.0;
+    grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { w_near = std::max(w_near, cell_max_[c]); });
+    const double bound = constant_[i] * eps * w_near / critical_[i];
+    // The mass-weighted mean can round a few ulp above the largest w it averages: the margin keeps
+    // every point that the exact sum could put at 1 (the decisions are those of the full sum).
+    if (bound < 1.0 - bound_margin) {
+      max_ratio = std::max(max_ratio, bound);
+      continue;
+    }
+    double mass = 0.0, weighted = 0.0;
     const bool by_body = !body_.empty();
     grid_.for_each_within(&xc_[3 * i], eps, [&](int j, double) {
       if (by_body && body_[j] != body_[i]) return;

@@ -778,27 +778,29 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
 
 bool Simulation::node_moves(int a) const { return nm_[a] > mass_floor_ && fixed_[a] != 7; }
 
-void Simulation::gershgorin_point_sums(bool mass_scaled) {
+double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
   // gsum_p = V_p M_p sum_b |grad N_bp| (mass_scaled: each term over sqrt(m_b)); 0 for failed points.
+  if (failed_[p]) return 0.0;
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
-  gsum_.assign(n_points_, 0.0);
+  double sum = 0.0;
+  for (int e = off[p]; e < off[p + 1]; ++e) {
+    const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
+    const double gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    if (!mass_scaled)
+      sum += gn;
+    else if (gn > 0.0 && node_moves(idx[e]))
+      sum += gn / std::sqrt(nm_[idx[e]]);
+  }
+  return sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
+}
+
+void Simulation::gershgorin_point_sums(bool mass_scaled) {
+  gsum_.resize(n_points_);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
-  for (int p = 0; p < n_points_; ++p) {
-    if (failed_[p]) continue;
-    double sum = 0.0;
-    for (int e = off[p]; e < off[p + 1]; ++e) {
-      const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-      const double gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-      if (!mass_scaled)
-        sum += gn;
-      else if (gn > 0.0 && node_moves(idx[e]))
-        sum += gn / std::sqrt(nm_[idx[e]]);
-    }
-    gsum_[p] = sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
-  }
+  for (int p = 0; p < n_points_; ++p) gsum_[p] = gershgorin_point_sum(p, mass_scaled);
 }
 
 double Simulation::gershgorin_row(int a, bool mass_scaled) const {
@@ -985,19 +987,47 @@ void Simulation::add_crack_mass(double spacing) {
   if (!std::isfinite(dt)) return;
   const double target2 = std::pow(2.0 * crack_step_fraction / dt, 2) - contact_omega2();
   if (!(target2 > 0.0)) return;
-  gershgorin_point_sums(false);
-  // Rows only for the nodes that can take mass: most nodes are neither stripped nor by the crack.
+  // Rows only for the nodes that can take mass: most nodes are neither stripped nor by the crack,
+  // so only the points those few nodes support need their sums.
+  node_flag_.resize(n_nodes_);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     crack_added_[a] = 0.0;
-    const double m = nm_[a];
-    if (m >= m0_[a]) continue;  // not stripped
     bool next_to_crack = false;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1] && !next_to_crack; ++j)
-      next_to_crack = failed_[t_points_[j]] && N_[t_entries_[j]] != 0.0;
-    if (!next_to_crack) continue;
+    if (nm_[a] < m0_[a])
+      for (int j = t_offsets_[a]; j < t_offsets_[a + 1] && !next_to_crack; ++j)
+        next_to_crack = failed_[t_points_[j]] && N_[t_entries_[j]] != 0.0;
+    node_flag_[a] = next_to_crack;
+  }
+  stripped_.clear();
+  for (int a = 0; a < n_nodes_; ++a)
+    if (node_flag_[a]) stripped_.push_back(a);
+  if (stripped_.empty()) return;
+  gsum_.resize(n_points_);
+  point_needed_.assign(n_points_, 0);
+  needed_points_.clear();
+  for (int a : stripped_)
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int p = t_points_[j];
+      if (!point_needed_[p]) {
+        point_needed_[p] = 1;
+        needed_points_.push_back(p);
+      }
+    }
+  const int n_needed = static_cast<int>(needed_points_.size());
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_needed >= parallel_thresholds.heavy)
+#endif
+  for (int i = 0; i < n_needed; ++i) gsum_[needed_points_[i]] = gershgorin_point_sum(needed_points_[i], false);
+  const int n_stripped = static_cast<int>(stripped_.size());
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_stripped >= parallel_thresholds.cheap)
+#endif
+  for (int i = 0; i < n_stripped; ++i) {
+    const int a = stripped_[i];
+    const double m = nm_[a];
     const double row = gershgorin_row(a, false);  // R_a / m_a
     if (!(row > target2)) continue;               // slow enough already
     const double need = std::min(row * m / target2, m0_[a]);

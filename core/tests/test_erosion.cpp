@@ -1,6 +1,8 @@
 // Eigen-erosion neighbourhoods with several bodies (otm/erosion.hpp).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -29,4 +31,72 @@ TEST(EigenErosion, NeighbourhoodsStayWithinABody) {
       EXPECT_DOUBLE_EQ(e.last_max_release_rate(), 0.75);
     }
   }
+}
+
+TEST(EigenErosion, CellBoundDecidesAsTheFullSum) {
+  // evaluate() clears most points by an upper bound (C eps times the largest w in the cells about
+  // them) and sums only the rest. Compared: its failures and, when some point reaches G_c, its largest
+  // G / G_c against the plain O(n^2) mass-weighted sums of Eq. (9) over the same points. The energy is
+  // a bump about one spot and spikes, scaled so that about 40 points fail and many lie within ten percent
+  // of G_c on either side, where a wrong skip would show. Failures must be the same set;
+  // the ratio agrees to the rounding of two sums in different order (1e-12 relative).
+  const int n = 4000;
+  const double eps = 0.012, c = 1.0, gc = 141.0;
+  std::vector<double> x(3 * n), mass(n), w(n);
+  std::uint64_t state = 12345;
+  auto uniform = [&state]() {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * (1.0 / 9007199254740992.0);
+  };
+  for (int i = 0; i < n; ++i) {
+    for (int d = 0; d < 3; ++d) x[3 * i + d] = 0.1 * uniform();
+    mass[i] = 0.5 + uniform();
+    // A smooth bump plus isolated spikes: a spike lifts the ratio of points up to eps away, in
+    // cells other than its own, which a bound that missed a cell would clear wrongly.
+    const double r2 = std::pow(x[3 * i] - 0.05, 2) + std::pow(x[3 * i + 1] - 0.05, 2) + std::pow(x[3 * i + 2] - 0.05, 2);
+    w[i] = std::exp(-r2 / (2.0 * 0.01 * 0.01)) * (0.3 + 1.4 * uniform()) + (i % 150 == 7 ? 40.0 * uniform() : 0.0);
+  }
+  std::vector<std::int8_t> failed(n, 0);
+  for (int i = 0; i < n; i += 97) failed[i] = 1;  // failed points weigh in the mass only
+  auto brute_ratio = [&](int i) {
+    double m = 0.0, mw = 0.0;
+    for (int j = 0; j < n; ++j) {
+      const double d2 = std::pow(x[3 * i] - x[3 * j], 2) + std::pow(x[3 * i + 1] - x[3 * j + 1], 2) +
+                        std::pow(x[3 * i + 2] - x[3 * j + 2], 2);
+      if (d2 > eps * eps) continue;
+      m += mass[j];
+      if (!failed[j]) mw += mass[j] * w[j];
+    }
+    return c * eps * mw / m / gc;
+  };
+  // Scaled so that G_c falls between the 40th and 41st largest ratios: about 40 points fail and
+  // their neighbours in rank lie just below.
+  std::vector<double> ranked;
+  for (int i = 0; i < n; ++i)
+    if (!failed[i]) ranked.push_back(brute_ratio(i));
+  std::sort(ranked.rbegin(), ranked.rend());
+  const double scale = 2.0 / (ranked[39] + ranked[40]);
+  for (double& v : w) v *= scale;
+  std::vector<int> expected;
+  double expected_max = 0.0;
+  int near_one = 0;
+  for (int i = 0; i < n; ++i) {
+    if (failed[i]) continue;
+    const double r = brute_ratio(i);
+    expected_max = std::max(expected_max, r);
+    if (r >= 1.0) expected.push_back(i);
+    if (std::abs(r - 1.0) < 0.1) ++near_one;
+  }
+  ASSERT_GT(near_one, 5);  // the test probes the threshold
+  ASSERT_FALSE(expected.empty());
+  ASSERT_LT(static_cast<int>(expected.size()), n / 10);  // most points are cleared by the bound
+  std::vector<int> all(n);
+  for (int i = 0; i < n; ++i) all[i] = i;
+  otm::EigenErosion e;
+  e.configure(all, std::vector<double>(n, eps), std::vector<double>(n, c), std::vector<double>(n, gc));
+  std::vector<int> out;
+  e.evaluate(x.data(), mass.data(), w.data(), failed.data(), nullptr, out);
+  std::sort(out.begin(), out.end());
+  EXPECT_EQ(out, expected);
+  EXPECT_NEAR(e.last_max_release_rate(), expected_max, 1e-12 * expected_max);
 }

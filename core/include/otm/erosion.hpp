@@ -25,6 +25,9 @@ class EigenErosion {
   // exempt (may be null): points that may not fail this step (in a contact zone).
   void evaluate(const double* point_x, const double* point_mass, const double* tensile_energy,
                 const std::int8_t* failed, const std::uint8_t* exempt, std::vector<int>& newly_failed);
+  // The largest G_p / G_c of the last evaluate: exact when some point reached G_c (every point
+  // that can is summed exactly), else an upper bound below 1 (points that cannot fail are only
+  // bounded, by the largest w near them).
   double last_max_release_rate() const { return max_ratio_; }
 
  private:
@@ -33,6 +36,7 @@ class EigenErosion {
   std::vector<int> body_;
   std::vector<double> xc_;  // candidate positions, gathered
   CellGrid grid_;
+  std::vector<double> cell_max_;  // largest intact w per cell of grid_
   std::vector<std::uint8_t> decide_;
   double max_epsilon_ = 0.0;
   double max_ratio_ = 0.0;

@@ -32,16 +32,8 @@ class CellGrid {
   // Calls f(j, d2) for every point j with d2 = |x_j - q|^2 <= r^2, in cell order.
   template <class F>
   void for_each_within(const double* q, double r, F&& f) const {
-    if (n_ == 0 || !(r >= 0.0)) return;
     int lo[3], hi[3];
-    for (int k = 0; k < 3; ++k) {
-      // Widened by 1e-9 cell so that rounding can never drop a point at distance ~r.
-      const double a = (q[k] - r - origin_[k]) * inv_cell_ - 1e-9;
-      const double b = (q[k] + r - origin_[k]) * inv_cell_ + 1e-9;
-      if (!(b >= 0.0) || !(a < static_cast<double>(dims_[k]))) return;  // also catches NaN
-      lo[k] = a <= 0.0 ? 0 : static_cast<int>(a);
-      hi[k] = b >= static_cast<double>(dims_[k] - 1) ? dims_[k] - 1 : static_cast<int>(b);
-    }
+    if (!cell_range(q, r, lo, hi)) return;
     const double r2 = r * r;
     for (int i = lo[0]; i <= hi[0]; ++i) {
       for (int j = lo[1]; j <= hi[1]; ++j) {
@@ -58,10 +50,42 @@ class CellGrid {
     }
   }
 
+  // Calls f(c) for every cell c that for_each_within(q, r, ...) scans (a superset of the cells
+  // holding points within r of q).
+  template <class F>
+  void for_each_cell_within(const double* q, double r, F&& f) const {
+    int lo[3], hi[3];
+    if (!cell_range(q, r, lo, hi)) return;
+    for (int i = lo[0]; i <= hi[0]; ++i)
+      for (int j = lo[1]; j <= hi[1]; ++j) {
+        const long row = (static_cast<long>(i) * dims_[1] + j) * dims_[2];
+        for (int k = lo[2]; k <= hi[2]; ++k) f(static_cast<int>(row + k));
+      }
+  }
+  // Cells and their points (the original indices given to build).
+  int cell_count() const { return static_cast<int>(start_.size()) - 1; }
+  int cell_begin(int c) const { return start_[c]; }
+  int cell_end(int c) const { return start_[c + 1]; }
+  int item(int slot) const { return item_[slot]; }
+
   int size() const { return n_; }
   double cell_size() const { return inv_cell_ > 0.0 ? 1.0 / inv_cell_ : 0.0; }
 
  private:
+  // The block of cells [lo, hi] that the box q +- r overlaps; false when it overlaps none.
+  bool cell_range(const double* q, double r, int lo[3], int hi[3]) const {
+    if (n_ == 0 || !(r >= 0.0)) return false;
+    for (int k = 0; k < 3; ++k) {
+      // Widened by 1e-9 cell so that rounding can never drop a point at distance ~r.
+      const double a = (q[k] - r - origin_[k]) * inv_cell_ - 1e-9;
+      const double b = (q[k] + r - origin_[k]) * inv_cell_ + 1e-9;
+      if (!(b >= 0.0) || !(a < static_cast<double>(dims_[k]))) return false;  // also catches NaN
+      lo[k] = a <= 0.0 ? 0 : static_cast<int>(a);
+      hi[k] = b >= static_cast<double>(dims_[k] - 1) ? dims_[k] - 1 : static_cast<int>(b);
+    }
+    return true;
+  }
+
   int n_ = 0;
   double origin_[3] = {0.0, 0.0, 0.0};
   double inv_cell_ = 0.0;

@@ -202,6 +202,7 @@ class Simulation {
   void add_crack_mass(double spacing);  // inertia for the nodes a crack has stripped (after the first failure)
   double gershgorin_omega2(bool mass_scaled, double* rows = nullptr);
   bool node_moves(int a) const;                // has mass and is not held in all three directions
+  double gershgorin_point_sum(int p, bool mass_scaled) const;
   void gershgorin_point_sums(bool mass_scaled);  // gsum_ for gershgorin_row
   double gershgorin_row(int a, bool mass_scaled) const;
   void build_transpose();
@@ -222,6 +223,8 @@ class Simulation {
   int mirror_axis_ = -1;
   // material points (then tracers)
   std::vector<double> grad2_, grad2_0_, gsum_;
+  std::vector<int> stripped_, needed_points_;  // add_crack_mass: its candidate nodes and their points
+  std::vector<std::uint8_t> point_needed_, node_flag_;
   // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.
   std::vector<double, CacheAligned<double>> carry_;
   std::vector<double> q_old_, q_new_, m_old_;  // momentum projections
