@@ -23,7 +23,11 @@ void EigenErosion::configure(std::vector<int> candidates, std::vector<double> ep
   constant_ = std::move(constant);
   critical_ = std::move(critical);
   max_epsilon_ = 0.0;
-  for (double e : epsilon_) max_epsilon_ = std::max(max_epsilon_, e);
+  min_epsilon_ = epsilon_.empty() ? 0.0 : epsilon_.front();
+  for (double e : epsilon_) {
+    max_epsilon_ = std::max(max_epsilon_, e);
+    min_epsilon_ = std::min(min_epsilon_, e);
+  }
   xc_.resize(3 * candidates_.size());
   decide_.resize(candidates_.size());
 }
@@ -49,17 +53,21 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     for (int d = 0; d < 3; ++d) xc_[3 * i + d] = point_x[3 * candidates_[i] + d];
   grid_.build(xc_.data(), n, max_epsilon_);
   // The same bound per point: G_p <= C eps max w over the cells its neighbourhood touches. Once a
-  // crack runs, the energy is high only about its tip, and most points are cleared by 8 to 27 cell
-  // maxima instead of a sum over the few hundred neighbours that decides nothing.
-  const int cells = grid_.cell_count();
+  // crack runs, the energy is high only about its tip, and most points are cleared by a few cell
+  // maxima instead of a sum over the few hundred neighbours that decides nothing. The cells are as
+  // small as the smallest neighbourhood (the finest mesh, where the crack runs), so that the box of
+  // cells about a point is not much larger than its ball; the sums keep grid_ (their order, and so
+  // their bits, stay those of the plain sums).
+  bound_grid_.build(xc_.data(), n, min_epsilon_);
+  const int cells = bound_grid_.cell_count();
   cell_max_.assign(cells, 0.0);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n >= parallel_thresholds.heavy)
 #endif
   for (int c = 0; c < cells; ++c) {
     double m = 0.0;
-    for (int s = grid_.cell_begin(c); s < grid_.cell_end(c); ++s) {
-      const int q = candidates_[grid_.item(s)];
+    for (int s = bound_grid_.cell_begin(c); s < bound_grid_.cell_end(c); ++s) {
+      const int q = candidates_[bound_grid_.item(s)];
       if (!failed[q]) m = std::max(m, tensile_energy[q]);
     }
     cell_max_[c] = m;
@@ -74,7 +82,7 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     if (failed[p] || (exempt && exempt[p])) continue;
     const double eps = epsilon_[i];
     double w_near = 0.0;
-    grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { w_near = std::max(w_near, cell_max_[c]); });
+    bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { w_near = std::max(w_near, cell_max_[c]); });
     const double bound = constant_[i] * eps * w_near / critical_[i];
     // The mass-weighted mean can round a few ulp above the largest w it averages: the margin keeps
     // every point that the exact sum could put at 1 (the decisions are those of the full sum).

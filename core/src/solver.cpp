@@ -23,8 +23,8 @@
 
 namespace otm {
 
-const char* const phase_names[n_phases] = {"search", "shape_functions", "gather", "stress",
-                                           "scatter", "update", "contact", "erosion"};
+const char* const phase_names[n_phases] = {"search", "shape_functions", "gather", "stress", "scatter",
+                                           "update", "contact", "erosion", "time_step"};
 
 namespace {
 
@@ -787,16 +787,26 @@ double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
   for (int e = off[p]; e < off[p + 1]; ++e) {
     const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
     const double gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-    if (!mass_scaled)
+    if (!mass_scaled) {
       sum += gn;
-    else if (gn > 0.0 && node_moves(idx[e]))
-      sum += gn / std::sqrt(nm_[idx[e]]);
+    } else {
+      const double root_m = root_mass_[idx[e]];  // 0: the node does not move
+      if (gn > 0.0 && root_m > 0.0) sum += gn / root_m;
+    }
   }
   return sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
 }
 
 void Simulation::gershgorin_point_sums(bool mass_scaled) {
   gsum_.resize(n_points_);
+  if (mass_scaled) {
+    // Each node's sqrt(m) once, not once per support entry (the same quotients bit for bit).
+    root_mass_.resize(n_nodes_);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
+#endif
+    for (int a = 0; a < n_nodes_; ++a) root_mass_[a] = node_moves(a) ? std::sqrt(nm_[a]) : 0.0;
+  }
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
@@ -809,11 +819,10 @@ double Simulation::gershgorin_row(int a, bool mass_scaled) const {
   if (!node_moves(a)) return 0.0;
   double row = 0.0;
   for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-    const int e = t_entries_[j];
-    const int p = t_points_[j];
-    if (failed_[p]) continue;
-    const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-    row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * gsum_[p];
+    const double point_sum = gsum_[t_points_[j]];
+    if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
+    const double* g = &nd_[nd_stride * static_cast<std::size_t>(t_entries_[j]) + 1];
+    row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * point_sum;
   }
   return row / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]);
 }
@@ -974,7 +983,7 @@ double Simulation::contact_omega2() const {
 void Simulation::add_crack_mass(double spacing) {
   added_mass_ = 0.0;
   if (!(n_failed_ > 0 && erosion_.active()) || m0_.size() != static_cast<std::size_t>(n_nodes_)) return;
-  PhaseTimer t{timers_, phase_erosion};
+  PhaseTimer t{timers_, phase_time_step};
   // A node that the crack has stripped of most of its mass but that still supports an intact point
   // oscillates on its own at omega_a^2 ~ R_a / m_a, which can be tens of times the intact omega_max^2
   // (measured by power iteration, docs/stability.md "After the first failure"): it would set the step
@@ -989,21 +998,20 @@ void Simulation::add_crack_mass(double spacing) {
   if (!(target2 > 0.0)) return;
   // Rows only for the nodes that can take mass: most nodes are neither stripped nor by the crack,
   // so only the points those few nodes support need their sums.
-  node_flag_.resize(n_nodes_);
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
-#endif
-  for (int a = 0; a < n_nodes_; ++a) {
-    crack_added_[a] = 0.0;
-    bool next_to_crack = false;
-    if (nm_[a] < m0_[a])
-      for (int j = t_offsets_[a]; j < t_offsets_[a + 1] && !next_to_crack; ++j)
-        next_to_crack = failed_[t_points_[j]] && N_[t_entries_[j]] != 0.0;
-    node_flag_[a] = next_to_crack;
+  // Next to the crack: supporting a failed point (found from the failed points' own lists, far
+  // fewer than the nodes' lists).
+  std::fill(crack_added_.begin(), crack_added_.end(), 0.0);
+  node_flag_.assign(n_nodes_, 0);
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  for (int p = 0; p < n_points_; ++p) {
+    if (!failed_[p]) continue;
+    for (int e = off[p]; e < off[p + 1]; ++e)
+      if (N_[e] != 0.0) node_flag_[idx[e]] = 1;
   }
   stripped_.clear();
   for (int a = 0; a < n_nodes_; ++a)
-    if (node_flag_[a]) stripped_.push_back(a);
+    if (node_flag_[a] && nm_[a] < m0_[a]) stripped_.push_back(a);
   if (stripped_.empty()) return;
   gsum_.resize(n_points_);
   point_needed_.assign(n_points_, 0);
@@ -1040,6 +1048,7 @@ void Simulation::add_crack_mass(double spacing) {
 }
 
 void Simulation::estimate_time_step(double spacing) {
+  PhaseTimer t{timers_, phase_time_step};
   double dt = spacing;
   // A crack that cuts supports steepens gradients and strips nodes of mass, so the stiffest mode can
   // rise past what the spacing suggests. After the first failure the step is also held below a
@@ -1225,19 +1234,22 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     // schemes (docs/stability.md "Energy drift": 5 % of the largest energy over 2 ms of the
     // drop-weight beam, the drift that the balance otherwise showed as missing).
     double remap_before = 0.0, remap_after = 0.0;
-    for (int a = 0; a < N; ++a) {
-      const double ratio = m_old_[a] > 0.0 ? nm_[a] / m_old_[a] : 1.0;
-      const double keep = ratio < abrupt_mass_loss ? ratio : 1.0;
-      for (int d = 0; d < 3; ++d) {
-        const int i = 3 * a + d;
-        const double own = nl_[i] - q_old_[i];
-        const double l_new = q_new_[i] + keep * own;
-        momentum_defect_[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
-        if (!(fixed_[a] & (1u << d))) {
-          if (m_old_[a] > mass_floor_) remap_before += 0.5 * nl_[i] * nl_[i] / m_old_[a];
-          if (nm_[a] > mass_floor_) remap_after += 0.5 * l_new * l_new / nm_[a];
+    {
+      PhaseTimer t{timers_, phase_scatter};
+      for (int a = 0; a < N; ++a) {
+        const double ratio = m_old_[a] > 0.0 ? nm_[a] / m_old_[a] : 1.0;
+        const double keep = ratio < abrupt_mass_loss ? ratio : 1.0;
+        for (int d = 0; d < 3; ++d) {
+          const int i = 3 * a + d;
+          const double own = nl_[i] - q_old_[i];
+          const double l_new = q_new_[i] + keep * own;
+          momentum_defect_[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
+          if (!(fixed_[a] & (1u << d))) {
+            if (m_old_[a] > mass_floor_) remap_before += 0.5 * nl_[i] * nl_[i] / m_old_[a];
+            if (nm_[a] > mass_floor_) remap_after += 0.5 * l_new * l_new / nm_[a];
+          }
+          nl_[i] = l_new;
         }
-        nl_[i] = l_new;
       }
     }
     remap_energy_ += remap_before - remap_after;

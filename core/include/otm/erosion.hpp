@@ -35,10 +35,11 @@ class EigenErosion {
   std::vector<double> epsilon_, constant_, critical_;
   std::vector<int> body_;
   std::vector<double> xc_;  // candidate positions, gathered
-  CellGrid grid_;
-  std::vector<double> cell_max_;  // largest intact w per cell of grid_
+  CellGrid grid_;        // the neighbourhood sums (cells of the largest epsilon)
+  CellGrid bound_grid_;  // the per-point bound (cells of the smallest epsilon)
+  std::vector<double> cell_max_;  // largest intact w per cell of bound_grid_
   std::vector<std::uint8_t> decide_;
-  double max_epsilon_ = 0.0;
+  double max_epsilon_ = 0.0, min_epsilon_ = 0.0;
   double max_ratio_ = 0.0;
 };
 

@@ -69,7 +69,7 @@ struct Energies {
 };
 
 enum Phase { phase_search, phase_shape, phase_gather, phase_stress, phase_scatter, phase_update,
-             phase_contact, phase_erosion, n_phases };
+             phase_contact, phase_erosion, phase_time_step, n_phases };
 extern const char* const phase_names[n_phases];
 
 class Simulation {
@@ -222,7 +222,7 @@ class Simulation {
   std::vector<std::uint8_t> fixed_;
   int mirror_axis_ = -1;
   // material points (then tracers)
-  std::vector<double> grad2_, grad2_0_, gsum_;
+  std::vector<double> grad2_, grad2_0_, gsum_, root_mass_;
   std::vector<int> stripped_, needed_points_;  // add_crack_mass: its candidate nodes and their points
   std::vector<std::uint8_t> point_needed_, node_flag_;
   // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.
