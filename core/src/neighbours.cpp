@@ -188,6 +188,10 @@ void SupportLists::set_reference(const double* node_X0, int n_nodes, const doubl
   point_X0_.assign(point_X0, point_X0 + 3 * static_cast<size_t>(n_points));
   offsets_.assign(n_points + 1, 0);
   indices_.clear();
+  blocked_.clear();
+  any_blocked_ = false;
+  point_grid_stale_ = true;
+  lists_valid_ = false;
   max_count_ = 0;
   reference_set_ = true;
   dirty_ = true;
@@ -217,6 +221,7 @@ void SupportLists::set_blockers(std::vector<Rect> rects) {
   }
   rects_ = std::move(rects);
   dirty_ = true;
+  lists_valid_ = false;
 }
 
 // A failed point's sphere cuts the support of node X_node for point X_point when the segment between
@@ -249,12 +254,16 @@ void SupportLists::add_sphere_blockers(const double* centres_X0, const double* r
     }
     new_max = std::max(new_max, radii[i]);
   }
+  pruned_points_.clear();
   const int first = n_spheres();
   sphere_centre_.insert(sphere_centre_.end(), centres_X0, centres_X0 + 3 * static_cast<size_t>(n));
   sphere_radius_.insert(sphere_radius_.end(), radii, radii + n);
   sphere_radius_max_ = std::max(sphere_radius_max_, new_max);
   sphere_grid_.build(sphere_centre_.data(), n_spheres(), 2.0 * sphere_radius_max_);
-  if (!dirty_ && reference_set_) prune_spheres(first);
+  if (!dirty_ && reference_set_)
+    prune_spheres(first);
+  else
+    lists_valid_ = false;  // these spheres never met the lists: the next rebuild tests every pair
 }
 
 void SupportLists::set_groups(std::vector<int> node_group, std::vector<int> point_group) {
@@ -269,6 +278,7 @@ void SupportLists::set_groups(std::vector<int> node_group, std::vector<int> poin
   node_group_ = std::move(node_group);
   point_group_ = std::move(point_group);
   dirty_ = true;
+  lists_valid_ = false;
 }
 
 bool SupportLists::blocked_by_rects(const double* node_X0, const double* point_X0,
@@ -287,55 +297,64 @@ void SupportLists::prune_spheres(int first_sphere) {
   for (int s = first_sphere; s < n_spheres(); ++s) fresh_max = std::max(fresh_max, sphere_radius_[s]);
   fresh.build(sphere_centre_.data() + 3 * static_cast<size_t>(first_sphere), n_new,
               2.0 * fresh_max);
-  // Mark blocked pairs with -1 in place, then compact.
+  // Only points within reach of a new sphere can lose a pair: found from the reference positions
+  // (they do not move) instead of testing every list.
+  if (point_grid_stale_) {
+    point_grid_X0_.build(point_X0_.data(), n_points_, std::max(reach_max_, 1e-12));
+    point_grid_stale_ = false;
+  }
+  point_mark_.resize(n_points_, 0);
+  std::vector<int> near_points;
+  for (int s = first_sphere; s < n_spheres(); ++s)
+    point_grid_X0_.for_each_within(&sphere_centre_[3 * static_cast<size_t>(s)], reach_max_ + sphere_radius_[s],
+                                   [&](int p, double) {
+                                     if (!point_mark_[p]) {
+                                       point_mark_[p] = 1;
+                                       near_points.push_back(p);
+                                     }
+                                   });
+  std::sort(near_points.begin(), near_points.end());
+  const int n_near = static_cast<int>(near_points.size());
+  // Blocked pairs are masked in place: the lists keep their layout, so whatever was built on it
+  // (shape-function storage, the node -> entry transpose) stays valid.
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel
+#pragma omp parallel if (n_near >= 256)
 #endif
   {
     std::vector<int> near;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(static)
 #endif
-    for (int p = 0; p < n_points_; ++p) {
+    for (int i = 0; i < n_near; ++i) {
+      const int p = near_points[i];
+      point_mark_[p] = 0;
       const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
       const int b = offsets_[p], e = offsets_[p + 1];
-      double lmax2 = 0.0;
-      for (int s = b; s < e; ++s) {
-        const double* Xj = &node_X0_[3 * static_cast<size_t>(indices_[s])];
-        const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
-        lmax2 = std::max(lmax2, dot3(d, d));
-      }
       near.clear();
-      fresh.for_each_within(Xp, std::sqrt(lmax2) + fresh_max,
-                            [&](int s, double) { near.push_back(s + first_sphere); });
+      // reach_[p] bounds the reference length of every pair of p (masked or not): the spheres
+      // found include all that can cut one.
+      fresh.for_each_within(Xp, reach_[p] + fresh_max, [&](int s, double) { near.push_back(s + first_sphere); });
       if (near.empty()) continue;
+      bool cut = false;
       for (int s = b; s < e; ++s) {
+        if (blocked_[s]) continue;
         const double* Xj = &node_X0_[3 * static_cast<size_t>(indices_[s])];
         for (int q : near) {
-          const double r = sphere_radius_[q];
-          if (sphere_cuts(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(q)], r)) {
-            indices_[s] = -1;
+          if (sphere_cuts(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(q)], sphere_radius_[q])) {
+            blocked_[s] = 1;
+            cut = true;
             break;
           }
         }
       }
+      if (cut) point_mark_[p] = 2;
     }
   }
-  int out = 0;
-  int max_count = 0;
-  int begin = offsets_[0];
-  for (int p = 0; p < n_points_; ++p) {
-    const int end = offsets_[p + 1];
-    const int start_out = out;
-    for (int s = begin; s < end; ++s) {
-      if (indices_[s] >= 0) indices_[out++] = indices_[s];
-    }
-    begin = end;
-    offsets_[p + 1] = out;
-    max_count = std::max(max_count, out - start_out);
+  for (int p : near_points) {
+    if (point_mark_[p] == 2) pruned_points_.push_back(p);
+    point_mark_[p] = 0;
   }
-  indices_.resize(out);
-  max_count_ = max_count;
+  if (!pruned_points_.empty()) any_blocked_ = true;
 }
 
 bool SupportLists::update(const double* node_x, const double* point_x, const double* radius,
@@ -424,6 +443,9 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
   const bool have_rects = !rects_.empty();
   const bool have_spheres = !sphere_radius_.empty();
   const bool have_groups = !node_group_.empty();
+  // The last lists (still in indices_ until the concatenation below) hold every pair's verdict.
+  const bool reuse = lists_valid_;
+  const std::uint8_t* old_blocked = any_blocked_ ? blocked_.data() : nullptr;
   int used_threads = 1;
 
 #ifdef OTM_HAVE_OPENMP
@@ -446,6 +468,8 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
     out.clear();
     counts.assign(end - begin, 0);
     std::vector<int> cand, near_rects, near_spheres;
+    enum Verdict : std::uint8_t { unknown, kept, blocked };
+    std::vector<std::uint8_t> status;
     for (int p = begin; p < end; ++p) {
       cand.clear();
       const double reach = radius[p] + skin;
@@ -459,46 +483,63 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
         node_grid_.for_each_within(point_x + 3 * static_cast<size_t>(p), reach,
                                    [&](int j, double) { cand.push_back(j); });
       }
-      if ((have_rects || have_spheres) && !cand.empty()) {
-        const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
-        double lmax2 = 0.0;
-        for (int j : cand) {
-          const double* Xj = &node_X0_[3 * static_cast<size_t>(j)];
-          const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
-          lmax2 = std::max(lmax2, dot3(d, d));
-        }
-        const double lmax = std::sqrt(lmax2);
-        // Only blockers that can meet a segment of length <= lmax from Xp are tested.
-        near_rects.clear();
-        for (size_t k = 0; k < rects_.size(); ++k) {
-          const double* c = rects_[k].centre;
-          const double d[3] = {c[0] - Xp[0], c[1] - Xp[1], c[2] - Xp[2]};
-          const double reach_k = lmax + rect_reach_[k];
-          if (dot3(d, d) <= reach_k * reach_k) near_rects.push_back(static_cast<int>(k));
-        }
-        near_spheres.clear();
-        if (have_spheres) {
-          sphere_grid_.for_each_within(Xp, lmax + sphere_radius_max_,
-                                       [&](int s, double) { near_spheres.push_back(s); });
-        }
-        if (!near_rects.empty() || !near_spheres.empty()) {
-          size_t keep = 0;
-          for (size_t c = 0; c < cand.size(); ++c) {
-            const int j = cand[c];
-            const double* Xj = &node_X0_[3 * static_cast<size_t>(j)];
-            bool blocked = blocked_by_rects(Xj, Xp, near_rects.data(),
-                                            static_cast<int>(near_rects.size()));
-            for (size_t k = 0; !blocked && k < near_spheres.size(); ++k) {
-              const int s = near_spheres[k];
-              const double r = sphere_radius_[s];
-              blocked = sphere_cuts(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(s)], r);
-            }
-            if (!blocked) cand[keep++] = j;
-          }
-          cand.resize(keep);
-        }
-      }
       std::sort(cand.begin(), cand.end());
+      if ((have_rects || have_spheres) && !cand.empty()) {
+        // Blockers live in the reference configuration, so a pair that was in the last lists keeps
+        // its verdict (masked: blocked by a sphere added since; not masked: blocked by none); only
+        // the nodes new to the list are tested (the lists are sorted: one merge walk).
+        status.assign(cand.size(), unknown);
+        std::size_t n_unknown = cand.size();
+        if (reuse) {
+          n_unknown = 0;
+          int k = offsets_[p];
+          const int k_end = offsets_[p + 1];
+          for (std::size_t c = 0; c < cand.size(); ++c) {
+            while (k < k_end && indices_[k] < cand[c]) ++k;
+            if (k < k_end && indices_[k] == cand[c])
+              status[c] = (old_blocked && old_blocked[k]) ? blocked : kept;
+            else
+              ++n_unknown;
+          }
+        }
+        if (n_unknown > 0) {
+          const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
+          double lmax2 = 0.0;
+          for (int j : cand) {
+            const double* Xj = &node_X0_[3 * static_cast<size_t>(j)];
+            const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
+            lmax2 = std::max(lmax2, dot3(d, d));
+          }
+          const double lmax = std::sqrt(lmax2);
+          // Only blockers that can meet a segment of length <= lmax from Xp are tested.
+          near_rects.clear();
+          for (size_t k = 0; k < rects_.size(); ++k) {
+            const double* c = rects_[k].centre;
+            const double d[3] = {c[0] - Xp[0], c[1] - Xp[1], c[2] - Xp[2]};
+            const double reach_k = lmax + rect_reach_[k];
+            if (dot3(d, d) <= reach_k * reach_k) near_rects.push_back(static_cast<int>(k));
+          }
+          near_spheres.clear();
+          if (have_spheres) {
+            sphere_grid_.for_each_within(Xp, lmax + sphere_radius_max_,
+                                         [&](int s, double) { near_spheres.push_back(s); });
+          }
+          for (size_t c = 0; c < cand.size(); ++c) {
+            if (status[c] != unknown) continue;
+            const double* Xj = &node_X0_[3 * static_cast<size_t>(cand[c])];
+            bool cut = blocked_by_rects(Xj, Xp, near_rects.data(), static_cast<int>(near_rects.size()));
+            for (size_t k = 0; !cut && k < near_spheres.size(); ++k) {
+              const int s = near_spheres[k];
+              cut = sphere_cuts(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(s)], sphere_radius_[s]);
+            }
+            status[c] = cut ? blocked : kept;
+          }
+        }
+        size_t keep = 0;
+        for (size_t c = 0; c < cand.size(); ++c)
+          if (status[c] != blocked) cand[keep++] = cand[c];
+        cand.resize(keep);
+      }
       counts[p - begin] = static_cast<int>(cand.size());
       out.insert(out.end(), cand.begin(), cand.end());
     }
@@ -532,6 +573,28 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
     }
   }
   max_count_ = max_count;
+  blocked_.assign(indices_.size(), 0);
+  any_blocked_ = false;
+  // Each point's longest pair in the reference configuration, for prune_spheres.
+  reach_.resize(n_points_);
+  double reach_max = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : reach_max)
+#endif
+  for (int p = 0; p < n_points_; ++p) {
+    const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
+    double l2 = 0.0;
+    for (int e = offsets_[p]; e < offsets_[p + 1]; ++e) {
+      const double* Xj = &node_X0_[3 * static_cast<size_t>(indices_[e])];
+      const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
+      l2 = std::max(l2, dot3(d, d));
+    }
+    reach_[p] = std::sqrt(l2);
+    reach_max = std::max(reach_max, reach_[p]);
+  }
+  if (reach_max != reach_max_) point_grid_stale_ = true;
+  lists_valid_ = true;
+  reach_max_ = reach_max;
   node_x_build_.assign(node_x, node_x + 3 * static_cast<size_t>(n_nodes_));
   point_x_build_.assign(point_x, point_x + 3 * static_cast<size_t>(n_points_));
   radius_build_.assign(radius, radius + n_points_);

@@ -64,6 +64,9 @@ constexpr double body_contact_exempt_weight = 1e-9;
 constexpr int stability_iterations = 100;
 // Newton iterations per step for the shape functions of a failed point (see evaluate_shape_functions).
 constexpr int failed_point_max_iterations = 4;
+// Where a blocked pair's node is put for the shape-function solve, in units of the point's h_p: far
+// beyond the support radius (sqrt(-ln(support_tolerance) / gamma) h_p, 2.8 h_p at the defaults).
+constexpr double blocked_pair_offset = 1e3;
 
 struct PhaseTimer {
   std::array<double, n_phases>& acc;
@@ -358,6 +361,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   PhaseTimer t{timers_, phase_shape};
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
+  const std::uint8_t* blocked = supports_.blocked();
   const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
   if (N_.size() < nnz) { N_.resize(nnz); nd_.resize(nd_stride * nnz); }
   long newton = 0;
@@ -388,6 +392,14 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
         dx[3 * j + 1] = x[1] - xa[1];
         dx[3 * j + 2] = x[2] - xa[2];
       }
+      // A pair that a crack blocked is put far outside the support radius: the solve leaves it out
+      // (N = grad N = 0) exactly as if it were not in the list.
+      if (blocked)
+        for (int j = 0; j < k; ++j)
+          if (blocked[begin + j]) {
+            dx[3 * j] = blocked_pair_offset * ph_[p];
+            dx[3 * j + 1] = dx[3 * j + 2] = 0.0;
+          }
       const bool failed_point = p < n_points_ && failed_[p];
       double* nd = &nd_[nd_stride * static_cast<std::size_t>(begin)];
       const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
@@ -607,10 +619,8 @@ void Simulation::fail(const std::vector<int>& pts, bool cut_supports) {
     for (int d = 0; d < 3; ++d) centres.push_back(pX0_[3 * p + d]);
     radii.push_back(crack_blocker_radius(p));
   }
-  if (!radii.empty()) {
-    supports_.add_sphere_blockers(centres.data(), radii.data(), static_cast<int>(radii.size()));
-    ++layout_;
-  }
+  // The blocked pairs are masked, not removed: the layout (and the transpose built on it) stays.
+  if (!radii.empty()) supports_.add_sphere_blockers(centres.data(), radii.data(), static_cast<int>(radii.size()));
 }
 
 bool Simulation::erode() {
@@ -641,25 +651,9 @@ bool Simulation::erode() {
   }
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
   if (newly_failed_.empty()) return false;
-  const std::vector<int> old_offsets(supports_.offsets(), supports_.offsets() + n_all_ + 1);
   fail(newly_failed_);
-  // Pruning only removes entries, so the lists keep their order and only move towards the front:
-  // points whose list kept its length keep their shape functions (moved in place); the others
-  // (next to the new cut) are re-evaluated.
-  const int* off = supports_.offsets();
-  changed_.clear();
-  for (int p = 0; p < n_all_; ++p) {
-    const int k_old = old_offsets[p + 1] - old_offsets[p];
-    if (off[p + 1] - off[p] != k_old) {
-      changed_.push_back(p);
-      continue;
-    }
-    if (off[p] != old_offsets[p]) {
-      std::copy(N_.begin() + old_offsets[p], N_.begin() + old_offsets[p] + k_old, N_.begin() + off[p]);
-      std::copy(nd_.begin() + nd_stride * old_offsets[p], nd_.begin() + nd_stride * (old_offsets[p] + k_old),
-                nd_.begin() + nd_stride * off[p]);
-    }
-  }
+  // Only the points next to the new cut lost pairs: they are re-evaluated, the others keep theirs.
+  changed_ = supports_.pruned_points();
   return true;
 }
 

@@ -1,6 +1,8 @@
 // Tests of the cell list and the support lists (otm/neighbours.hpp), against brute force.
 #include <gtest/gtest.h>
 
+#include <cstdint>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -101,8 +103,19 @@ std::vector<int> brute_list(const Scene& sc, const std::vector<double>& x_nodes,
   return out;
 }
 
+// The pairs of p that support it: its list without the entries a sphere masked.
 std::vector<int> list_of(const otm::SupportLists& sl, int p) {
-  return std::vector<int>(sl.indices() + sl.offsets()[p], sl.indices() + sl.offsets()[p + 1]);
+  std::vector<int> out;
+  const std::uint8_t* blocked = sl.blocked();
+  for (int e = sl.offsets()[p]; e < sl.offsets()[p + 1]; ++e)
+    if (!blocked || !blocked[e]) out.push_back(sl.indices()[e]);
+  return out;
+}
+
+long visible_pairs(const otm::SupportLists& sl) {
+  long n = 0;
+  for (int p = 0; p < sl.n_points(); ++p) n += static_cast<long>(list_of(sl, p).size());
+  return n;
 }
 
 TEST(CellGrid, MatchesBruteForce) {
@@ -290,17 +303,45 @@ TEST(SupportLists, SphereBlockersPruneAndPersist) {
       c.insert(c.end(), &sc.X0_points[3 * p], &sc.X0_points[3 * p] + 3);
       r.push_back(ur(rng));
     }
+    std::vector<std::size_t> size_before(np);
+    for (int p = 0; p < np; ++p) size_before[p] = list_of(sl, p).size();
+    const long layout_before = sl.total_pairs();
     sl.add_sphere_blockers(c.data(), r.data(), 20);
     sc.sphere_c.insert(sc.sphere_c.end(), c.begin(), c.end());
     sc.sphere_r.insert(sc.sphere_r.end(), r.begin(), r.end());
-    EXPECT_EQ(sl.rebuilds(), 1);  // pruned in place, no rebuild
-    for (int p = 0; p < np; ++p)
+    EXPECT_EQ(sl.rebuilds(), 1);  // masked in place, no rebuild
+    EXPECT_EQ(sl.total_pairs(), layout_before);  // the layout stays
+    std::vector<int> shrunk;
+    for (int p = 0; p < np; ++p) {
       ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
+      if (list_of(sl, p).size() < size_before[p]) shrunk.push_back(p);
+    }
+    EXPECT_EQ(sl.pruned_points(), shrunk);  // exactly the points that lost a pair
   }
-  EXPECT_LT(sl.total_pairs(), before);  // non-vacuous: the spheres cut pairs
+  EXPECT_LT(visible_pairs(sl), before);  // non-vacuous: the spheres cut pairs
   // A point inside a sphere keeps its supports (the sphere is centred on point 5 itself).
   EXPECT_GT(sl.count(5), 0);
   // After a rebuild the spheres still apply.
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin, true));
+  EXPECT_EQ(sl.blocked(), nullptr);  // the rebuild leaves blocked pairs out instead of masking them
+  EXPECT_EQ(sl.total_pairs(), visible_pairs(sl));
+  for (int p = 0; p < np; ++p)
+    ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
+  // A rebuild takes the verdicts of pairs it already had from the last lists and tests only the new
+  // ones: after a motion that brings new nodes into the lists (and more spheres, masked first) the
+  // lists must still be the brute-force ones.
+  std::uniform_real_distribution<double> move(-0.02, 0.02);
+  for (double& v : xn) v += move(rng);
+  for (double& v : xp) v += move(rng);
+  std::vector<double> c2, r2;
+  for (int i = 0; i < 10; ++i) {
+    const int p = 53 * i + 11;
+    c2.insert(c2.end(), &sc.X0_points[3 * p], &sc.X0_points[3 * p] + 3);
+    r2.push_back(ur(rng));
+  }
+  sl.add_sphere_blockers(c2.data(), r2.data(), 10);
+  sc.sphere_c.insert(sc.sphere_c.end(), c2.begin(), c2.end());
+  sc.sphere_r.insert(sc.sphere_r.end(), r2.begin(), r2.end());
   EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin, true));
   for (int p = 0; p < np; ++p)
     ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;

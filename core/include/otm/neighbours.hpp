@@ -2,6 +2,7 @@
 // (support) lists with a Verlet skin and visibility blockers. See docs/lme.md.
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 namespace otm {
@@ -115,9 +116,14 @@ class SupportLists {
   // Group (body) of each node and point: a node supports only points of its own group. Empty
   // vectors (the default) put everything in one group. The next update() rebuilds.
   void set_groups(std::vector<int> node_group, std::vector<int> point_group);
-  // Adds sphere blockers (reference centres, radii > 0) and removes the pairs they block
-  // from the current lists at once (no rebuild needed). Throws on radius <= 0 or non-finite.
+  // Adds sphere blockers (reference centres, radii > 0) and masks the pairs they block in the
+  // current lists at once (blocked(); no rebuild needed, the layout stays); the next rebuild leaves
+  // them out. Throws on radius <= 0 or non-finite.
   void add_sphere_blockers(const double* centres_X0, const double* radii, int n);
+  // Per entry, 1 where a sphere added since the last rebuild blocks the pair; null when none does.
+  const std::uint8_t* blocked() const { return any_blocked_ ? blocked_.data() : nullptr; }
+  // The points that lost a pair in the last add_sphere_blockers, ascending.
+  const std::vector<int>& pruned_points() const { return pruned_points_; }
   // Rebuilds if needed (or if force) and returns whether it did. node_x (n_nodes x 3),
   // point_x (n_points x 3), radius (n_points) in the current configuration, skin >= 0.
   // Throws std::invalid_argument on bad input (negative/non-finite radius or skin, NaN
@@ -127,7 +133,7 @@ class SupportLists {
 
   const int* offsets() const { return offsets_.data(); }  // n_points + 1 entries
   const int* indices() const { return indices_.data(); }
-  int count(int p) const { return offsets_[p + 1] - offsets_[p]; }
+  int count(int p) const { return offsets_[p + 1] - offsets_[p]; }  // masked pairs included
   int max_count() const { return max_count_; }
   long rebuilds() const { return rebuilds_; }
   int n_nodes() const { return n_nodes_; }
@@ -158,6 +164,15 @@ class SupportLists {
   std::vector<double> node_x_build_, point_x_build_, radius_build_;
   std::vector<int> offsets_{0};
   std::vector<int> indices_;
+  std::vector<std::uint8_t> blocked_;  // per entry, see blocked()
+  bool any_blocked_ = false;
+  std::vector<int> pruned_points_;
+  std::vector<double> reach_;  // per point, its longest pair (reference lengths) at the last rebuild
+  double reach_max_ = 0.0;
+  CellGrid point_grid_X0_;     // the points' reference positions, cells of reach_max_
+  bool point_grid_stale_ = true;
+  bool lists_valid_ = false;   // the lists and masks hold the verdicts of every blocker added so far
+  std::vector<std::uint8_t> point_mark_;
   int max_count_ = 0;
   long rebuilds_ = 0;
   double last_motion_ = 0.0;
