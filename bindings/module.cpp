@@ -373,11 +373,13 @@ PYBIND11_MODULE(_core, m) {
            [](const Simulation& s) {
              const otm::Energies e = s.energies();
              py::dict d;
-             d["kinetic"] = e.kinetic;
-             d["rigid_kinetic"] = e.rigid_kinetic;
-             d["strain"] = e.strain;
-             d["contact"] = e.contact;
-             d["fracture"] = e.fracture;
+             // The names of otmfrac.variables.ENERGY_TERMS (the result variables), so that Python
+             // reads the balance by the registry without a table of its own.
+             d["kinetic_energy"] = e.kinetic;
+             d["rigid_kinetic_energy"] = e.rigid_kinetic;
+             d["strain_energy"] = e.strain;
+             d["contact_energy"] = e.contact;
+             d["fracture_energy"] = e.fracture;
              d["contact_dissipation"] = e.contact_dissipation;
              d["remap_energy"] = e.remap;
              d["external_work"] = e.external_work;

@@ -115,3 +115,27 @@ def test_runner_and_analysis_read_one_list_of_energy_terms(zeta):
     # a term left out of one of the two sums would show here: the dashpots' work is 1.7 % of the
     # impact energy and the residual with it 0.4 % (test above)
     assert float(ds.energy_error.values[-1]) < 0.01
+
+
+def test_kernel_energies_are_keyed_by_the_registry():
+    # The kernel's sim.energies() names its terms as variables.ENERGY_TERMS does, so the runner's
+    # sampler and the scripts read the balance by the registry alone: a term added to one and not the
+    # other, or renamed in one, fails here. The balance summed from the dict with the registry's
+    # signs must give the kernel's own residual (Energies::total against its t = 0 value, over the
+    # largest term seen at any step), step by step through the impact, up to round-off; a wrong sign
+    # would be off by the size of that term (the bar's kinetic energy moves into strain energy).
+    from otmfrac import runner
+    from otmfrac.variables import ENERGY_TERMS
+    sim = runner.build_model(otmfrac.load_scene(BAR)).sim
+    sim.initialise()
+    e0 = sim.energies()
+    assert set(e0) == set(ENERGY_TERMS)
+    total0 = sum(sign * e0[k] for k, sign in ENERGY_TERMS.items())
+    scale = max(abs(v) for v in e0.values())
+    for _ in range(40):
+        sim.advance(sim.time + 0.5 * sim.dt_next)  # one step
+        e = sim.energies()
+        scale = max(scale, max(abs(v) for v in e.values()))
+        total = sum(sign * e[k] for k, sign in ENERGY_TERMS.items())
+        assert abs(total - total0) / scale == pytest.approx(sim.energy_residual(), abs=1e-12)
+    assert e["strain_energy"] > 1e-3 * scale  # the impact has begun: the terms are not all constant

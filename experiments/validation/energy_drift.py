@@ -17,16 +17,11 @@ import otmfrac
 from otmfrac import _core, runner, variables
 
 SCENE = Path(__file__).resolve().parents[1] / "scenes" / "drop_weight_hsc.yaml"
-# sim.energies() keys of the ENERGY_TERMS variables
-KERNEL_NAMES = {"kinetic_energy": "kinetic", "rigid_kinetic_energy": "rigid_kinetic", "strain_energy": "strain",
-                "contact_energy": "contact", "fracture_energy": "fracture",
-                "contact_dissipation": "contact_dissipation", "remap_energy": "remap_energy",
-                "external_work": "external_work"}
 
 
 def total(e: dict, with_remap: bool) -> float:
-    return sum(sign * e[KERNEL_NAMES[k]] for k, sign in variables.ENERGY_TERMS.items()
-               if with_remap or k != "remap_energy")
+    """The balance from sim.energies(), whose keys are the ENERGY_TERMS names."""
+    return sum(sign * e[k] for k, sign in variables.ENERGY_TERMS.items() if with_remap or k != "remap_energy")
 
 
 def main() -> None:
@@ -52,7 +47,7 @@ def main() -> None:
         pct = 100.0 / largest
         print(f"{1e3 * sim.time:.3f} | {pct * (total(e, False) - start[0]):+.3f} | {pct * e['remap_energy']:.3f} | "
               f"{pct * (total(e, True) - start[1]):+.3f} | {int(np.count_nonzero(sim.point_failed))} | "
-              f"{e['kinetic']:.2f} | {e['strain']:.2f} | {e['rigid_kinetic']:.1f} | {sim.dt:.3g}", flush=True)
+              f"{e['kinetic_energy']:.2f} | {e['strain_energy']:.2f} | {e['rigid_kinetic_energy']:.1f} | {sim.dt:.3g}", flush=True)
 
 
 if __name__ == "__main__":

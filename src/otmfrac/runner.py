@@ -359,15 +359,9 @@ class _Recorder:
             r["body_contact_force"].append(pair / interval if interval > 0 else np.zeros_like(pair))
         r["rigid_position"].append(sim.rigid_position())
         r["rigid_velocity"].append(sim.rigid_velocity())
-        r["kinetic_energy"].append(e["kinetic"])
-        r["rigid_kinetic_energy"].append(e["rigid_kinetic"])
-        r["strain_energy"].append(e["strain"])
-        r["contact_energy"].append(e["contact"])
-        r["fracture_energy"].append(e["fracture"])
-        if self.has_damping:
-            r["contact_dissipation"].append(e["contact_dissipation"])
-        r["remap_energy"].append(e["remap_energy"])
-        r["external_work"].append(e["external_work"])
+        for name in variables.ENERGY_TERMS:
+            if name != "contact_dissipation" or self.has_damping:
+                r[name].append(e[name])
         r["n_failed"].append(sim.n_failed)
         r["time_step"].append(sim.dt_next)
         if self.has_fracture:
