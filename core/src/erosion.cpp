@@ -74,7 +74,7 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   }
   double max_ratio = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : max_ratio) if (n >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(dynamic, 128) reduction(max : max_ratio) if (n >= parallel_thresholds.heavy)
 #endif
   for (int i = 0; i < n; ++i) {
     decide_[i] = 0;

@@ -760,7 +760,7 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   gershgorin_point_sums(mass_scaled);
   double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(dynamic, 256) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     const double row = gershgorin_row(a, mass_scaled);
@@ -802,7 +802,7 @@ void Simulation::gershgorin_point_sums(bool mass_scaled) {
     for (int a = 0; a < n_nodes_; ++a) root_mass_[a] = node_moves(a) ? std::sqrt(nm_[a]) : 0.0;
   }
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) gsum_[p] = gershgorin_point_sum(p, mass_scaled);
 }
@@ -1317,7 +1317,7 @@ bool Simulation::fail_points(const std::vector<int>& points, Instability& error)
   return true;
 }
 
-bool Simulation::rederive(Instability& error) {
+bool Simulation::rederive(Instability& error, const std::vector<double>* mass_before) {
   {
     PhaseTimer t{timers_, phase_search};
     supports_.update(nx_.data(), px_.data(), radius_.data(), skin_, true);
@@ -1328,6 +1328,18 @@ bool Simulation::rederive(Instability& error) {
   assemble_nodal();
   const double spacing = spacing_step();
   add_crack_mass(spacing);
+  if (mass_before) {
+    // The rebuilt supports and shape functions lump the masses afresh, a little differently where the
+    // crack left nodes with almost none. Each node keeps the velocity it had (its momentum scaled by
+    // the new mass over the old), and a node that had no mass to move keeps no momentum: a momentum
+    // left on a node whose mass rose from below mass_floor_ to 1e-15 kg would count as 5e4 J of
+    // kinetic energy (the 2 mm half model restarted at 0.5 ms; docs/reliability.md).
+    for (int a = 0; a < n_nodes_; ++a) {
+      const double m_old = (*mass_before)[a];
+      const double scale = (m_old > mass_floor_ && nm_[a] > mass_floor_) ? nm_[a] / m_old : 0.0;
+      for (int d = 0; d < 3; ++d) nl_[3 * a + d] *= scale;
+    }
+  }
   estimate_time_step(spacing);
   contact_forces();
   return true;
@@ -1338,6 +1350,7 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("node_x", nx_);
   s.emplace_back("node_momentum", nl_);
   s.emplace_back("node_v", nv_);
+  s.emplace_back("node_mass", nm_);
   s.emplace_back("point_x", px_);
   s.emplace_back("point_F", pF_);
   s.emplace_back("point_volume", pV_);
@@ -1367,7 +1380,8 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
                                                 double(newton_sum_), double(newton_count_), contact_dissipation_,
                                                 remap_energy_});
-  rederive(error);
+  const std::vector<double> mass_before = nm_;
+  rederive(error, &mass_before);
   return s;
 }
 
@@ -1391,6 +1405,8 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
   OTM_LOAD("node_x", 3 * N, nx_);
   OTM_LOAD("node_momentum", 3 * N, nl_);
   OTM_LOAD("node_v", 3 * N, nv_);
+  std::vector<double> mass_before;
+  OTM_LOAD("node_mass", N, mass_before);
   OTM_LOAD("point_x", 3 * P, px_);
   OTM_LOAD("point_F", 9 * P, pF_);
   OTM_LOAD("point_volume", M, pV_);
@@ -1433,7 +1449,7 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
       radii.push_back(crack_blocker_radius(p));
     }
   if (!radii.empty()) supports_.add_sphere_blockers(centres.data(), radii.data(), static_cast<int>(radii.size()));
-  return rederive(error);
+  return rederive(error, &mass_before);
 }
 
 Energies Simulation::energies() const {

@@ -19,8 +19,8 @@ computed bitwise the same run.
 (about 0.09 ms at the paper's resolution) the step pays for the crack too (support pruning, the
 re-evaluated shape functions, the post-failure time step), which the intact steps do not show.
 `--state FILE.npz` keeps the state reached at T (Simulation.save_state) so that later runs of the same
-scene, overrides and T load it instead of running up to T again; the file records those three and is
-refused for any other.
+scene, overrides and T load it instead of running up to T again; the file records those three and the
+checkpoint format, and is refused for any other.
 
 `--core` loads another build of the extension (for A/B comparisons of kernel builds made from
 `git archive` snapshots, docs/performance.md), in place of the installed otmfrac._core.
@@ -73,8 +73,11 @@ def state_hash(sim) -> str:
 
 
 def state_key(scene, start: float) -> str:
-    """What a saved start state depends on: the validated scene (overrides included) and the start time."""
-    return hashlib.blake2b(f"{scene.model_dump_json()}|{start!r}".encode(), digest_size=16).hexdigest()
+    """What a saved start state depends on: the validated scene (overrides included), the start time and
+    the layout of Simulation.save_state (the checkpoint format)."""
+    from otmfrac.checkpoint import FORMAT_VERSION
+    return hashlib.blake2b(f"{scene.model_dump_json()}|{start!r}|{FORMAT_VERSION}".encode(),
+                           digest_size=16).hexdigest()
 
 
 def reach_start(sim, scene, start: float, state_file: Path | None) -> None:

@@ -209,7 +209,9 @@ class Simulation {
   bool check_finite(Instability& error);
   bool check_time_step(Instability& error);  // at initialise: dt against 2 / omega_max
   void fail(const std::vector<int>& pts, bool cut_supports = true);
-  bool rederive(Instability& error);
+  // mass_before (n_nodes, may be null): the nodal masses the momenta belong to; each node then
+  // keeps its velocity under the rederived mass.
+  bool rederive(Instability& error, const std::vector<double>* mass_before = nullptr);
   double crack_blocker_radius(int p) const;
   void project_momentum(std::vector<double>& out);  // sum_p m_p N_ap v_p
   void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
