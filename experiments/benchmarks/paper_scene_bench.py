@@ -9,7 +9,7 @@ refine_halfwidth 3 mm: 77,656 points, 16,301 nodes; the mesh is cached by the di
 first run meshes). Contact, gravity and eigen-erosion are on, as in a real run. After `--warmup` steps
 (the warm start of lambda settles, the hammer is in contact) it times `--steps` steps and prints:
 ms per step (wall and process CPU), us per point and step, the phases of Simulation.timers(), the
-Newton evaluations per point and step (the mean over all steps since initialise), the mean number of
+Newton iterations per point and step (over the timed steps, and over all steps since t = 0), the mean number of
 nonzero shape functions per point, support-list rebuilds, peak RSS, the ratio of the step's wall time
 to the fixed numpy reference kernel of step_benchmark.py timed in the same run, and a state hash
 (BLAKE2 over node positions, velocities and F): two builds or thread counts that print the same hash
@@ -107,7 +107,7 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
     if start > 0.0:
         reach_start(sim, scene, start, state_file)
     sim.advance(sim.time + sim.dt_next * (warmup - 0.5))
-    t0, step0 = sim.timers(), sim.step
+    t0, step0, newton0 = sim.timers(), sim.step, sim.newton_mean
     wall0, cpu0 = time.perf_counter(), time.process_time()
     # dt changes little from step to step: aim at the middle of the last step.
     target = sim.time + sim.dt_next * (steps - 0.5)
@@ -115,7 +115,10 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     n = sim.step - step0
     t1 = sim.timers()
-    return dict(sim=sim, steps=n, wall=wall / n, cpu=cpu / n,
+    # newton_mean is over every step since t = 0 (one full shape-function pass per step): the
+    # window's own mean from the two running means.
+    newton = (sim.newton_mean * sim.step - newton0 * step0) / n
+    return dict(sim=sim, steps=n, wall=wall / n, cpu=cpu / n, newton=newton,
                 phases={k: (t1[k] - t0[k]) / n for k in t1}, ref=reference_kernel(sim.n_points))
 
 
@@ -175,7 +178,7 @@ def main() -> None:
         print(f"scale {scale:g}: t {sim.time * 1e3:.4f} ms, points {sim.n_points} nodes {sim.n_nodes} threads {args.threads} steps {r['steps']} "
               f"(after {args.warmup}): {ms:.1f} ms/step wall, {cpu_ms:.1f} ms/step CPU, "
               f"{1e3 * ms / sim.n_points:.2f} us/point/step, ratio to reference {r['wall'] / r['ref']:.2f}, "
-              f"dt {sim.dt:.4g} s, Newton {sim.newton_mean:.2f}/point/step, "
+              f"dt {sim.dt:.4g} s, Newton {r['newton']:.2f}/point/step ({sim.newton_mean:.2f} since t = 0), "
               f"nonzero N {sim.mean_support_size():.1f}/point, rebuilds {sim.support_rebuilds}, failed {int(np.count_nonzero(sim.point_failed))}, "
               f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB, "
               f"hash {state_hash(sim)}", flush=True)
