@@ -147,6 +147,8 @@ def main() -> None:
         ap.error(f"--start: got {args.start}; expected a simulated time >= 0 s")
     if args.state is not None and (args.start == 0.0 or args.state.suffix != ".npz"):
         ap.error(f"--state: got {str(args.state)!r} with --start {args.start}; expected a .npz file and --start > 0")
+    if args.state is not None and not args.state.parent.is_dir():
+        ap.error(f"--state: got {str(args.state)!r}; expected a file in an existing directory")
     for name, value in (("--steps", args.steps), ("--warmup", args.warmup), ("--repeat", args.repeat),
                         ("--threads", args.threads)):
         if value < 1:
