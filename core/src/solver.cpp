@@ -367,6 +367,11 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   long newton = 0;
   std::vector<int> bad;
   const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
+  // The post-failure step cap reads every gradient norm twice: kept here where the gradients are
+  // made, once a crack exists (a full pass starts the cache; subset passes keep it current).
+  if (!subset) gnorm_step_ = -1;
+  const bool keep_norms = n_failed_ > 0 && erosion_.active() && (!subset || gnorm_step_ == step_);
+  if (keep_norms && gnorm_.size() < nnz) gnorm_.resize(nnz);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel reduction(+ : newton) if (n_eval >= parallel_thresholds.heavy)
 #endif
@@ -410,7 +415,9 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
         double g2 = 0.0;
         for (int j = 0; j < k; ++j) {
           const double* g = &nd[nd_stride * j + 1];
-          g2 = std::max(g2, g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+          const double gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+          g2 = std::max(g2, gg);
+          if (keep_norms) gnorm_[begin + j] = std::sqrt(gg);
         }
         grad2_[p] = g2;
       }
@@ -424,6 +431,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   }
   std::sort(bad.begin(), bad.end());
   if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; }  // full passes only
+  if (keep_norms && !subset) gnorm_step_ = step_;
   return bad;
 }
 
@@ -778,9 +786,15 @@ double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   double sum = 0.0;
+  const bool cached = gnorm_step_ == step_;
   for (int e = off[p]; e < off[p + 1]; ++e) {
-    const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-    const double gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    double gn;
+    if (cached) {
+      gn = gnorm_[e];
+    } else {
+      const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
+      gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+    }
     if (!mass_scaled) {
       sum += gn;
     } else {
@@ -812,11 +826,16 @@ double Simulation::gershgorin_row(int a, bool mass_scaled) const {
   // does not move.
   if (!node_moves(a)) return 0.0;
   double row = 0.0;
+  const bool cached = gnorm_step_ == step_;
   for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
     const double point_sum = gsum_[t_points_[j]];
     if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
-    const double* g = &nd_[nd_stride * static_cast<std::size_t>(t_entries_[j]) + 1];
-    row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * point_sum;
+    if (cached) {
+      row += gnorm_[t_entries_[j]] * point_sum;
+    } else {
+      const double* g = &nd_[nd_stride * static_cast<std::size_t>(t_entries_[j]) + 1];
+      row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * point_sum;
+    }
   }
   return row / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]);
 }
