@@ -191,6 +191,7 @@ void SupportLists::set_reference(const double* node_X0, int n_nodes, const doubl
   blocked_.clear();
   any_blocked_ = false;
   point_grid_stale_ = true;
+  reach_stale_ = true;
   lists_valid_ = false;
   max_count_ = 0;
   reference_set_ = true;
@@ -222,6 +223,18 @@ void SupportLists::set_blockers(std::vector<Rect> rects) {
   rects_ = std::move(rects);
   dirty_ = true;
   lists_valid_ = false;
+}
+
+// The longest reference segment from point Xp to the nodes given: the reach within which a
+// blocker can cut one of these pairs.
+double SupportLists::longest_reference_pair(const double* Xp, const int* nodes, int n) const {
+  double l2 = 0.0;
+  for (int i = 0; i < n; ++i) {
+    const double* Xj = &node_X0_[3 * static_cast<size_t>(nodes[i])];
+    const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
+    l2 = std::max(l2, dot3(d, d));
+  }
+  return std::sqrt(l2);
 }
 
 // A failed point's sphere cuts the support of node X_node for point X_point when the segment between
@@ -298,7 +311,24 @@ void SupportLists::prune_spheres(int first_sphere) {
   fresh.build(sphere_centre_.data() + 3 * static_cast<size_t>(first_sphere), n_new,
               2.0 * fresh_max);
   // Only points within reach of a new sphere can lose a pair: found from the reference positions
-  // (they do not move) instead of testing every list.
+  // (they do not move) instead of testing every list. Each point's reach is that of its list at the
+  // last rebuild (masks do not change the layout), computed at the first cut after it: scenes
+  // without fracture never pay for it.
+  if (reach_stale_) {
+    reach_.resize(n_points_);
+    double reach_max = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : reach_max)
+#endif
+    for (int p = 0; p < n_points_; ++p) {
+      reach_[p] = longest_reference_pair(&point_X0_[3 * static_cast<size_t>(p)], &indices_[offsets_[p]],
+                                         offsets_[p + 1] - offsets_[p]);
+      reach_max = std::max(reach_max, reach_[p]);
+    }
+    if (reach_max != reach_max_) point_grid_stale_ = true;
+    reach_max_ = reach_max;
+    reach_stale_ = false;
+  }
   if (point_grid_stale_) {
     point_grid_X0_.build(point_X0_.data(), n_points_, std::max(reach_max_, 1e-12));
     point_grid_stale_ = false;
@@ -504,13 +534,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
         }
         if (n_unknown > 0) {
           const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
-          double lmax2 = 0.0;
-          for (int j : cand) {
-            const double* Xj = &node_X0_[3 * static_cast<size_t>(j)];
-            const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
-            lmax2 = std::max(lmax2, dot3(d, d));
-          }
-          const double lmax = std::sqrt(lmax2);
+          const double lmax = longest_reference_pair(Xp, cand.data(), static_cast<int>(cand.size()));
           // Only blockers that can meet a segment of length <= lmax from Xp are tested.
           near_rects.clear();
           for (size_t k = 0; k < rects_.size(); ++k) {
@@ -575,26 +599,8 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
   max_count_ = max_count;
   blocked_.assign(indices_.size(), 0);
   any_blocked_ = false;
-  // Each point's longest pair in the reference configuration, for prune_spheres.
-  reach_.resize(n_points_);
-  double reach_max = 0.0;
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : reach_max)
-#endif
-  for (int p = 0; p < n_points_; ++p) {
-    const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
-    double l2 = 0.0;
-    for (int e = offsets_[p]; e < offsets_[p + 1]; ++e) {
-      const double* Xj = &node_X0_[3 * static_cast<size_t>(indices_[e])];
-      const double d[3] = {Xj[0] - Xp[0], Xj[1] - Xp[1], Xj[2] - Xp[2]};
-      l2 = std::max(l2, dot3(d, d));
-    }
-    reach_[p] = std::sqrt(l2);
-    reach_max = std::max(reach_max, reach_[p]);
-  }
-  if (reach_max != reach_max_) point_grid_stale_ = true;
+  reach_stale_ = true;
   lists_valid_ = true;
-  reach_max_ = reach_max;
   node_x_build_.assign(node_x, node_x + 3 * static_cast<size_t>(n_nodes_));
   point_x_build_.assign(point_x, point_x + 3 * static_cast<size_t>(n_points_));
   radius_build_.assign(radius, radius + n_points_);

@@ -780,6 +780,13 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
 
 bool Simulation::node_moves(int a) const { return nm_[a] > mass_floor_ && fixed_[a] != 7; }
 
+double Simulation::gradient_norm(int e, bool cached) const {
+  // The same expression as the shape-function pass that fills gnorm_: the same bits either way.
+  if (cached) return gnorm_[e];
+  const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
+  return std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+}
+
 double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
   // gsum_p = V_p M_p sum_b |grad N_bp| (mass_scaled: each term over sqrt(m_b)); 0 for failed points.
   if (failed_[p]) return 0.0;
@@ -788,13 +795,7 @@ double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
   double sum = 0.0;
   const bool cached = gnorm_step_ == step_;
   for (int e = off[p]; e < off[p + 1]; ++e) {
-    double gn;
-    if (cached) {
-      gn = gnorm_[e];
-    } else {
-      const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-      gn = std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
-    }
+    const double gn = gradient_norm(e, cached);
     if (!mass_scaled) {
       sum += gn;
     } else {
@@ -830,12 +831,7 @@ double Simulation::gershgorin_row(int a, bool mass_scaled) const {
   for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
     const double point_sum = gsum_[t_points_[j]];
     if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
-    if (cached) {
-      row += gnorm_[t_entries_[j]] * point_sum;
-    } else {
-      const double* g = &nd_[nd_stride * static_cast<std::size_t>(t_entries_[j]) + 1];
-      row += std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) * point_sum;
-    }
+    row += gradient_norm(t_entries_[j], cached) * point_sum;
   }
   return row / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]);
 }
@@ -1010,9 +1006,8 @@ void Simulation::add_crack_mass(double spacing) {
   const double target2 = std::pow(2.0 * crack_step_fraction / dt, 2) - contact_omega2();
   if (!(target2 > 0.0)) return;
   // Rows only for the nodes that can take mass: most nodes are neither stripped nor by the crack,
-  // so only the points those few nodes support need their sums.
-  // Next to the crack: supporting a failed point (found from the failed points' own lists, far
-  // fewer than the nodes' lists).
+  // so only the points those few nodes support need their sums. A node is by the crack when it
+  // supports a failed point (found from the failed points' own lists, far fewer than the nodes').
   std::fill(crack_added_.begin(), crack_added_.end(), 0.0);
   node_flag_.assign(n_nodes_, 0);
   const int* off = supports_.offsets();

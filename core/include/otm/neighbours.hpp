@@ -148,6 +148,7 @@ class SupportLists {
   bool blocked_by_rects(const double* node_X0, const double* point_X0, const int* rect_ids,
                         int n_rects) const;
   void prune_spheres(int first_sphere);
+  double longest_reference_pair(const double* Xp, const int* nodes, int n) const;
 
   int n_nodes_ = 0;
   int n_points_ = 0;
@@ -169,6 +170,7 @@ class SupportLists {
   std::vector<int> pruned_points_;
   std::vector<double> reach_;  // per point, its longest pair (reference lengths) at the last rebuild
   double reach_max_ = 0.0;
+  bool reach_stale_ = true;    // reach_ not yet computed for the current lists
   CellGrid point_grid_X0_;     // the points' reference positions, cells of reach_max_
   bool point_grid_stale_ = true;
   bool lists_valid_ = false;   // the lists and masks hold the verdicts of every blocker added so far

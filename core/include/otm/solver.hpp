@@ -202,6 +202,7 @@ class Simulation {
   void add_crack_mass(double spacing);  // inertia for the nodes a crack has stripped (after the first failure)
   double gershgorin_omega2(bool mass_scaled, double* rows = nullptr);
   bool node_moves(int a) const;                // has mass and is not held in all three directions
+  double gradient_norm(int e, bool cached) const;  // |grad N| of entry e (cached: from gnorm_)
   double gershgorin_point_sum(int p, bool mass_scaled) const;
   void gershgorin_point_sums(bool mass_scaled);  // gsum_ for gershgorin_row
   double gershgorin_row(int a, bool mass_scaled) const;
