@@ -13,6 +13,10 @@
 
 #include "otm/parallel.hpp"
 
+#ifdef OTM_HAVE_OPENMP
+#include <omp.h>
+#endif
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -74,6 +78,26 @@ struct PhaseTimer {
   Clock::time_point start = Clock::now();
   ~PhaseTimer() { acc[phase] += std::chrono::duration<double>(Clock::now() - start).count(); }
 };
+
+// How far ahead (in entries) the point-major passes ask for nd_: the hardware prefetcher of the
+// machines measured here left the plain sequential loads waiting (docs/performance.md).
+constexpr int nd_prefetch_entries = 16;
+
+inline void prefetch(const void* p) {
+#if defined(__GNUC__) || defined(__clang__)
+  __builtin_prefetch(p);
+#else
+  (void)p;
+#endif
+}
+
+inline void prefetch_for_write(const void* p) {
+#if defined(__GNUC__) || defined(__clang__)
+  __builtin_prefetch(p, 1);
+#else
+  (void)p;
+#endif
+}
 
 inline Eigen::Map<const Eigen::Vector3d> vec3(const double* p) { return Eigen::Map<const Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Vector3d> vec3(double* p) { return Eigen::Map<Eigen::Vector3d>(p); }
@@ -390,6 +414,8 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
     for (int i = 0; i < n_eval; ++i) {
       const int p = subset ? (*subset)[i] : i;
       const int begin = off[p], k = off[p + 1] - begin;
+      // The solve below takes long enough to bring in the lines this point's results go to.
+      for (int j = 0; j < k; j += 2) prefetch_for_write(&nd_[nd_stride * static_cast<std::size_t>(begin + j)]);
       const double* x = &px_[3 * p];
       for (int j = 0; j < k; ++j) {
         const double* xa = &nx_[3 * idx[begin + j]];
@@ -472,94 +498,139 @@ void Simulation::build_transpose() {
   transpose_built_for_ = layout_;
 }
 
-namespace {
-
-// How many entries ahead node_sums prefetches: 6, 12 and 24 measured alike (docs/performance.md).
-constexpr int node_sums_prefetch = 12;
-
-inline void prefetch(const void* p) {
-#if defined(__GNUC__) || defined(__clang__)
-  __builtin_prefetch(p);
-#else
-  (void)p;
-#endif
-}
-
-// One node's sums over its node -> entry list (ascending point order, so the same bits whatever the
-// thread count): mass m = sum_p m_p N_ap, the momentum the points carry q = sum_p m_p N_ap v_p and,
-// when with_force, the internal force f = -sum_p V_p sigma_p grad N_ap. `carry` holds per point the
-// mass, velocity, volume (0 for a failed point, whose stress is zero anyway) and stress
-// (Simulation::carry_stride doubles) so that an entry touches two cache lines of point data
-// instead of six separate arrays.
-template <bool with_force>
-inline void node_sums(int a, const int* t_offsets, const int* t_entries, const int* t_points, const double* nd,
-                      const double* carry, double& m, double q[3], double f[3]) {
-  // With the force nd is Simulation::nd_ (N and grad N interleaved), without it the dense N_.
-  constexpr std::size_t stride = with_force ? Simulation::nd_stride : 1;
-  double m_ = 0.0, q0 = 0.0, q1 = 0.0, q2 = 0.0, f0 = 0.0, f1 = 0.0, f2 = 0.0;
-  const int end = t_offsets[a + 1];
-  for (int j = t_offsets[a]; j < end; ++j) {
-    const int e = t_entries[j];
-    // The entries' data lie scattered over memory (a node's 100 to 300 entries belong to as many
-    // points), so the loop waits on cache misses: ask for the data a few entries ahead.
-    if (j + node_sums_prefetch < end) {
-      prefetch(&nd[stride * static_cast<std::size_t>(t_entries[j + node_sums_prefetch])]);
-      prefetch(&carry[Simulation::carry_stride * static_cast<std::size_t>(t_points[j + node_sums_prefetch])]);
-    }
-    // A candidate outside the support radius has N = grad N = 0 and would add exact zeros: skip it
-    // before touching the point's data (a third of the candidates at the default skin).
-    const double* ne = &nd[stride * static_cast<std::size_t>(e)];
-    const double n = ne[0];
-    if (n == 0.0) continue;
-    const double* c = &carry[Simulation::carry_stride * static_cast<std::size_t>(t_points[j])];
-    const double w = c[0] * n;
-    m_ += w;
-    q0 += w * c[1];
-    q1 += w * c[2];
-    q2 += w * c[3];
-    if (!with_force) continue;
-    const double* s = c + 5;
-    const double* dn = ne + 1;
-    const double v = c[4];
-    f0 -= v * (s[0] * dn[0] + s[1] * dn[1] + s[2] * dn[2]);
-    f1 -= v * (s[3] * dn[0] + s[4] * dn[1] + s[5] * dn[2]);
-    f2 -= v * (s[6] * dn[0] + s[7] * dn[1] + s[8] * dn[2]);
-  }
-  m = m_;
-  q[0] = q0;
-  q[1] = q1;
-  q[2] = q2;
-  if (with_force) {
-    f[0] = f0;
-    f[1] = f1;
-    f[2] = f2;
-  }
-}
-
-}  // namespace
-
-void Simulation::project_momentum(std::vector<double>& out) {
-  PhaseTimer t{timers_, phase_gather};
-  if (transpose_built_for_ != layout_) build_transpose();
-  out.resize(3 * n_nodes_);
+// Node ranges for the nodal sums. A node's sums run over its points in ascending order (so the bits
+// do not depend on the thread count); a node-major gather does that but reads each entry's N, grad N
+// and point data at scattered addresses. Here each thread owns a range of nodes with about equal
+// entry counts and walks, in ascending order, the points that touch its range, adding only into its
+// own nodes: the entries are read in sequence, the node sums stay in cache, nothing races, and every
+// node sees its points in the same order as a sequential pass. Points near a range boundary are
+// walked by both threads (each adds its own nodes' terms); the first entry's range updates them.
+const Simulation::NodeRanges& Simulation::node_ranges() {
+  int count = 1;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
+  if (n_all_ >= parallel_thresholds.heavy) count = std::max(1, omp_get_max_threads());
 #endif
+  count = std::min(count, std::max(1, n_nodes_));
+  if (ranges_.layout == layout_ && ranges_.count == count) return ranges_;
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  std::vector<long> load(n_nodes_, 0);
+  for (int e = 0; e < off[n_points_]; ++e) ++load[idx[e]];  // tracers carry nothing to the nodes
+  const long total = std::accumulate(load.begin(), load.end(), 0L);
+  ranges_.count = count;
+  ranges_.node_begin.assign(count + 1, n_nodes_);
+  ranges_.node_begin[0] = 0;
+  std::vector<int> node_range(n_nodes_);
+  long seen = 0;
+  int k = 0;
   for (int a = 0; a < n_nodes_; ++a) {
-    double m, q[3];
-    node_sums<false>(a, t_offsets_.data(), t_entries_.data(), t_points_.data(), N_.data(), carry_.data(), m, q,
-                     nullptr);
-    for (int d = 0; d < 3; ++d) out[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
+    while (k + 1 < count && seen >= total * (k + 1) / count) ranges_.node_begin[++k] = a;
+    node_range[a] = k;
+    seen += load[a];
+  }
+  std::vector<std::vector<int>> lists(count);
+  std::vector<std::vector<std::uint8_t>> owns(count);
+  std::vector<int> stamp(count, -1);
+  for (int p = 0; p < n_all_; ++p) {
+    const int owner = off[p + 1] > off[p] ? node_range[idx[off[p]]] : 0;
+    lists[owner].push_back(p);
+    owns[owner].push_back(1);
+    stamp[owner] = p;
+    if (p >= n_points_) continue;
+    for (int e = off[p]; e < off[p + 1]; ++e) {
+      const int r = node_range[idx[e]];
+      if (stamp[r] == p) continue;
+      stamp[r] = p;
+      lists[r].push_back(p);
+      owns[r].push_back(0);
+    }
+  }
+  ranges_.slot_begin.assign(count + 1, 0);
+  ranges_.slot_point.clear();
+  ranges_.slot_owns.clear();
+  for (int r = 0; r < count; ++r) {  // each list got its points in ascending order
+    ranges_.slot_point.insert(ranges_.slot_point.end(), lists[r].begin(), lists[r].end());
+    ranges_.slot_owns.insert(ranges_.slot_owns.end(), owns[r].begin(), owns[r].end());
+    ranges_.slot_begin[r + 1] = static_cast<int>(ranges_.slot_point.size());
+  }
+  ranges_.layout = layout_;
+  return ranges_;
+}
+
+void Simulation::update_points(double dt) {
+  PhaseTimer t{timers_, phase_gather};
+  const NodeRanges& R = node_ranges();
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  const double inv_dt = 1.0 / dt;
+  q_old_.resize(3 * n_nodes_);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
+#endif
+  for (int k = 0; k < R.count; ++k) {
+    const int lo = R.node_begin[k], hi = R.node_begin[k + 1];
+    std::fill(q_old_.begin() + 3 * lo, q_old_.begin() + 3 * hi, 0.0);
+    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
+      const int p = R.slot_point[s];
+      const bool owns = R.slot_owns[s] != 0;
+      double ux = 0, uy = 0, uz = 0;
+      Eigen::Matrix3d dF = Eigen::Matrix3d::Identity();
+      for (int e = off[p]; e < off[p + 1]; ++e) {
+        prefetch(&nd_[nd_stride * static_cast<std::size_t>(e + nd_prefetch_entries)]);
+        const double n = nd_[nd_stride * static_cast<std::size_t>(e)];
+        if (n == 0.0) continue;  // outside the support radius: N = grad N = 0, adds exact zeros
+        const double* u = &ndx_[3 * idx[e]];
+        ux += n * u[0];
+        uy += n * u[1];
+        uz += n * u[2];
+        if (!owns) continue;  // a visitor needs only the point's velocity
+        const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) dF(i, j) += u[i] * g[j];
+      }
+      const double vx = ux * inv_dt, vy = uy * inv_dt, vz = uz * inv_dt;
+      if (owns) {
+        px_[3 * p] += ux;
+        px_[3 * p + 1] += uy;
+        px_[3 * p + 2] += uz;
+        if (p < n_points_) {
+          double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+          c[1] = vx;
+          c[2] = vy;
+          c[3] = vz;
+        }
+        auto F = mat3(&pF_[9 * p]);
+        const Eigen::Matrix3d Fn = dF * F;
+        F = Fn;
+        if (p < n_points_) pV_[p] *= dF.determinant();
+      }
+      if (p >= n_points_) continue;  // tracers carry no mass
+      const double m = carry_[carry_stride * static_cast<std::size_t>(p)];
+      for (int e = off[p]; e < off[p + 1]; ++e) {
+        const int a = idx[e];
+        if (a < lo || a >= hi) continue;
+        const double n = nd_[nd_stride * static_cast<std::size_t>(e)];
+        if (n == 0.0) continue;
+        const double w = m * n;
+        double* q = &q_old_[3 * a];
+        q[0] += w * vx;
+        q[1] += w * vy;
+        q[2] += w * vz;
+      }
+    }
+    for (int a = lo; a < hi; ++a)
+      for (int d = 0; d < 3; ++d)
+        if (fixed_[a] & (1u << d)) q_old_[3 * a + d] = 0.0;
   }
 }
 
-// Mass, the momentum the points carry (into q_new_) and the internal + gravity force in one pass over
-// the node -> entry lists.
+// Mass, the momentum the points carry (into q_new_) and the internal + gravity force in one pass:
+// m_a = sum_p m_p N_ap, q_a = sum_p m_p N_ap v_p, f_a = -sum_p V_p sigma_p grad N_ap (+ m_a g).
 void Simulation::assemble_nodal() {
   PhaseTimer t{timers_, phase_scatter};
-  if (transpose_built_for_ != layout_) build_transpose();
   q_new_.resize(3 * n_nodes_);
-  // Volume and stress into the carry array (mass and velocity are there already).
+  // Volume (0 for a failed point, whose stress is zero anyway) and stress beside mass and velocity,
+  // so that a point's data for the sums are two cache lines.
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.cheap)
 #endif
@@ -568,18 +639,51 @@ void Simulation::assemble_nodal() {
     c[4] = failed_[p] ? 0.0 : pV_[p];
     for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
   }
+  const NodeRanges& R = node_ranges();
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
   const Eigen::Vector3d g = gravity_;
   const bool grav = has_gravity_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
 #endif
-  for (int a = 0; a < n_nodes_; ++a) {
-    double m, q[3], f[3];
-    node_sums<true>(a, t_offsets_.data(), t_entries_.data(), t_points_.data(), nd_.data(), carry_.data(), m, q, f);
-    nm_[a] = m;
-    for (int d = 0; d < 3; ++d) {
-      q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
-      nf_[3 * a + d] = grav ? f[d] + m * g[d] : f[d];
+  for (int k = 0; k < R.count; ++k) {
+    const int lo = R.node_begin[k], hi = R.node_begin[k + 1];
+    double* acc = &node_acc_[node_acc_stride * static_cast<std::size_t>(lo)];
+    std::fill(acc, acc + node_acc_stride * static_cast<std::size_t>(hi - lo), 0.0);
+    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
+      const int p = R.slot_point[s];
+      if (p >= n_points_) continue;  // tracers carry no mass and no stress
+      const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+      const double* sg = c + 5;
+      const double v = c[4];
+      for (int e = off[p]; e < off[p + 1]; ++e) {
+        prefetch(&nd_[nd_stride * static_cast<std::size_t>(e + nd_prefetch_entries)]);
+        const int a = idx[e];
+        if (a < lo || a >= hi) continue;
+        const double* ne = &nd_[nd_stride * static_cast<std::size_t>(e)];
+        const double n = ne[0];
+        if (n == 0.0) continue;  // outside the support radius: adds exact zeros
+        const double w = c[0] * n;
+        double* sum = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
+        sum[0] += w;
+        sum[1] += w * c[1];
+        sum[2] += w * c[2];
+        sum[3] += w * c[3];
+        const double* dn = ne + 1;
+        sum[4] -= v * (sg[0] * dn[0] + sg[1] * dn[1] + sg[2] * dn[2]);
+        sum[5] -= v * (sg[3] * dn[0] + sg[4] * dn[1] + sg[5] * dn[2]);
+        sum[6] -= v * (sg[6] * dn[0] + sg[7] * dn[1] + sg[8] * dn[2]);
+      }
+    }
+    for (int a = lo; a < hi; ++a) {
+      const double* sum = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
+      nm_[a] = sum[0];
+      for (int d = 0; d < 3; ++d) {
+        q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : sum[1 + d];
+        nf_[3 * a + d] = grav ? sum[4 + d] + sum[0] * g[d] : sum[4 + d];
+      }
     }
   }
 }
@@ -650,6 +754,7 @@ bool Simulation::erode() {
   }
   // Between deformable bodies the contact surface is a mesh face, not a shape: points supported by a
   // node in contact with another body are its contact zone.
+  if (!in_contact_.empty()) ensure_transpose();
   for (int a = 0; a < n_nodes_ && !in_contact_.empty(); ++a) {
     if (!in_contact_[a]) continue;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
@@ -766,6 +871,7 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
   gershgorin_point_sums(mass_scaled);
+  ensure_transpose();
   double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(dynamic, 256) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
@@ -837,13 +943,13 @@ double Simulation::gershgorin_row(int a, bool mass_scaled) const {
 }
 
 void Simulation::node_support_counts(int* intact, int* failed) const {
-  for (int a = 0; a < n_nodes_; ++a) {
-    intact[a] = failed[a] = 0;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      if (N_[t_entries_[j]] == 0.0) continue;
-      (failed_[t_points_[j]] ? failed : intact)[a] += 1;
-    }
-  }
+  std::fill(intact, intact + n_nodes_, 0);
+  std::fill(failed, failed + n_nodes_, 0);
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  for (int p = 0; p < n_points_; ++p)
+    for (int e = off[p]; e < off[p + 1]; ++e)
+      if (N_[e] != 0.0) (failed_[p] ? failed : intact)[idx[e]] += 1;
 }
 
 void Simulation::body_contact_forces() {
@@ -1021,6 +1127,7 @@ void Simulation::add_crack_mass(double spacing) {
   for (int a = 0; a < n_nodes_; ++a)
     if (node_flag_[a] && nm_[a] < m0_[a]) stripped_.push_back(a);
   if (stripped_.empty()) return;
+  ensure_transpose();
   gsum_.resize(n_points_);
   point_needed_.assign(n_points_, 0);
   needed_points_.clear();
@@ -1168,48 +1275,14 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       // and after this kick. (The lagged velocity alone misses a fraction of order one: at
       // omega dt = 0.55 the velocity of a critically damped node changes by that much in a step.)
       if (!dashpots_.empty()) contact_dissipation_ += 0.5 * dtbar * (dashpot_power_before_ + dashpot_power());
-      // Material points and tracers: Eq. (8) with the shape functions of configuration k.
-      const int* off = supports_.offsets();
-      const int* idx = supports_.indices();
-      const double inv_dt = 1.0 / dt;
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_all_ >= parallel_thresholds.heavy)
-#endif
-      for (int p = 0; p < n_all_; ++p) {
-        double ux = 0, uy = 0, uz = 0;
-        Eigen::Matrix3d dF = Eigen::Matrix3d::Identity();
-        for (int e = off[p]; e < off[p + 1]; ++e) {
-          const double n = nd_[nd_stride * static_cast<std::size_t>(e)];
-          if (n == 0.0) continue;  // outside the support radius: N = grad N = 0, adds exact zeros
-          const double* u = &ndx_[3 * idx[e]];
-          const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-          ux += n * u[0];
-          uy += n * u[1];
-          uz += n * u[2];
-          for (int i = 0; i < 3; ++i)
-            for (int j = 0; j < 3; ++j) dF(i, j) += u[i] * g[j];
-        }
-        px_[3 * p] += ux;
-        px_[3 * p + 1] += uy;
-        px_[3 * p + 2] += uz;
-        if (p < n_points_) {
-          double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
-          c[1] = ux * inv_dt;
-          c[2] = uy * inv_dt;
-          c[3] = uz * inv_dt;
-        }
-        auto F = mat3(&pF_[9 * p]);
-        const Eigen::Matrix3d Fn = dF * F;
-        F = Fn;
-        if (p < n_points_) pV_[p] *= dF.determinant();
-      }
     }
+    // Material points and tracers: Eq. (8) with the shape functions of configuration k, and the
+    // momentum the points carry to each node under those shape functions (see the remap below).
+    update_points(dt);
     dt_prev_ = dt;
     time_ += dt;
     ++step_;
     if (!check_finite(error)) return false;
-    // Momentum that the points carry to each node under the old shape functions (see below).
-    project_momentum(q_old_);
     m_old_ = nm_;
     {
       PhaseTimer t{timers_, phase_search};

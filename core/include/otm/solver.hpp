@@ -214,8 +214,21 @@ class Simulation {
   // keeps its velocity under the rederived mass.
   bool rederive(Instability& error, const std::vector<double>* mass_before = nullptr);
   double crack_blocker_radius(int p) const;
-  void project_momentum(std::vector<double>& out);  // sum_p m_p N_ap v_p
+  // Eq. (8) for the points (x, F, V from the nodal displacements of the step) and, in the same pass,
+  // the momentum they carry to each node under the old shape functions, q_old_ = sum_p m_p N_ap v_p.
+  void update_points(double dt);
   void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
+  // Point-major nodal sums without races: node ranges, one per thread, and the points that touch each.
+  struct NodeRanges {
+    long layout = -1;
+    int count = 0;
+    std::vector<int> node_begin;          // count + 1: range k holds nodes node_begin[k] .. node_begin[k+1] - 1
+    std::vector<int> slot_begin;          // count + 1: range k's points are slots slot_begin[k] .. slot_begin[k+1] - 1
+    std::vector<int> slot_point;          // ascending within each range
+    std::vector<std::uint8_t> slot_owns;  // 1 in the one range that updates the point
+  };
+  const NodeRanges& node_ranges();
+  void ensure_transpose() { if (transpose_built_for_ != layout_) build_transpose(); }
 
   int n_nodes_, n_points_, n_all_ = 0;
   std::vector<Material> materials_;
@@ -244,7 +257,12 @@ class Simulation {
   // so that the force sums touch one cache line per entry instead of two.
   std::vector<double> N_;
   std::vector<double, CacheAligned<double>> nd_;
-  std::vector<int> t_offsets_, t_entries_, t_points_;  // node -> slots: entry and point of each
+  // node -> slots: entry and point of each (for the loops over a few nodes' points; ensure_transpose)
+  std::vector<int> t_offsets_, t_entries_, t_points_;
+  NodeRanges ranges_;
+  // assemble_nodal's sums of a node side by side (m, q, f): one cache line per entry's update.
+  static constexpr int node_acc_stride = 8;
+  std::vector<double, CacheAligned<double>> node_acc_;
   long transpose_built_for_ = -1;
   long layout_ = 0;  // bumped whenever the candidate lists change
   std::vector<double> radius_;
