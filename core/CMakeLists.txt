@@ -10,7 +10,11 @@ add_library(otmcore STATIC
 )
 target_include_directories(otmcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(otmcore PUBLIC Eigen3::Eigen)
-set_target_properties(otmcore PROPERTIES POSITION_INDEPENDENT_CODE ON)
+# Hidden: the kernel is linked into the extension module whole, and a default-visibility symbol in PIC
+# code may be interposed, so GCC called even small members through the PLT instead of inlining them
+# (Simulation::gradient_norm: 4.6 % of a cracked step's samples, docs/performance.md).
+set_target_properties(otmcore PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden
+                      VISIBILITY_INLINES_HIDDEN ON)
 # -fno-math-errno: no errno side effect for the math calls, so loops around them can vectorise;
 # -fopenmp-simd: honour `#pragma omp simd` (the LME moment loop) even without OpenMP threads.
 target_compile_options(otmcore PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -fno-math-errno -fopenmp-simd -Wall -Wextra>)

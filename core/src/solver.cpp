@@ -871,15 +871,36 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
   gershgorin_point_sums(mass_scaled);
-  ensure_transpose();
+  // The rows point-major over the node ranges (as assemble_nodal): each node adds its points' terms in
+  // ascending order, the order of gershgorin_row, so the bits are the same.
+  const NodeRanges& R = node_ranges();
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  const bool cached = gnorm_step_ == step_;
+  row_acc_.resize(n_nodes_);
   double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(dynamic, 256) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(static, 1) num_threads(R.count) reduction(max : omega2) if (R.count > 1)
 #endif
-  for (int a = 0; a < n_nodes_; ++a) {
-    const double row = gershgorin_row(a, mass_scaled);
-    omega2 = std::max(omega2, row);
-    if (rows) rows[a] = row;
+  for (int k = 0; k < R.count; ++k) {
+    const int lo = R.node_begin[k], hi = R.node_begin[k + 1];
+    std::fill(row_acc_.begin() + lo, row_acc_.begin() + hi, 0.0);
+    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
+      const int p = R.slot_point[s];
+      if (p >= n_points_) continue;
+      const double point_sum = gsum_[p];
+      if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
+      for (int e = off[p]; e < off[p + 1]; ++e) {
+        const int a = idx[e];
+        if (a < lo || a >= hi) continue;
+        row_acc_[a] += gradient_norm(e, cached) * point_sum;
+      }
+    }
+    for (int a = lo; a < hi; ++a) {
+      const double row = node_moves(a) ? row_acc_[a] / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]) : 0.0;
+      omega2 = std::max(omega2, row);
+      if (rows) rows[a] = row;
+    }
   }
   return omega2;
 }

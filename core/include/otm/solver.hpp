@@ -238,7 +238,7 @@ class Simulation {
   std::vector<std::uint8_t> fixed_;
   int mirror_axis_ = -1;
   // material points (then tracers)
-  std::vector<double> grad2_, grad2_0_, gsum_, root_mass_, gnorm_;
+  std::vector<double> grad2_, grad2_0_, gsum_, root_mass_, gnorm_, row_acc_;
   long gnorm_step_ = -1;  // the step whose shape functions gnorm_ holds (|grad N| per entry)
   std::vector<int> stripped_, needed_points_;  // add_crack_mass: its candidate nodes and their points
   std::vector<std::uint8_t> point_needed_, node_flag_;
