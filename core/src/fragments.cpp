@@ -21,7 +21,7 @@ int find_root(std::vector<int>& parent, int p) {
 }  // namespace
 
 int count_fragments(const int* offsets, const int* indices, const double* N, const std::int8_t* failed,
-                    int n_points, int n_nodes, int* label) {
+                    int n_points, int n_nodes, int* label, int n_stride) {
   std::vector<int> parent(n_points), size(n_points, 1), first_point(n_nodes, -1);
   std::iota(parent.begin(), parent.end(), 0);
   int pieces = 0;
@@ -29,7 +29,7 @@ int count_fragments(const int* offsets, const int* indices, const double* N, con
     if (failed[p]) continue;
     ++pieces;
     for (int e = offsets[p]; e < offsets[p + 1]; ++e) {
-      if (!(N[e] > 0.0)) continue;
+      if (!(N[static_cast<std::size_t>(n_stride) * e] > 0.0)) continue;
       const int a = indices[e];
       if (first_point[a] < 0) {
         first_point[a] = p;

@@ -387,7 +387,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   const int* idx = supports_.indices();
   const std::uint8_t* blocked = supports_.blocked();
   const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
-  if (N_.size() < nnz) { N_.resize(nnz); nd_.resize(nd_stride * nnz); }
+  if (nd_.size() < nd_stride * nnz) nd_.resize(nd_stride * nnz);
   long newton = 0;
   std::vector<int> bad;
   const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
@@ -436,7 +436,6 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
       const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
                                        nd, nd + 1, nd_stride);
       newton += r.iterations;
-      for (int j = 0; j < k; ++j) N_[begin + j] = nd[nd_stride * j];
       if (p < n_points_) {
         double g2 = 0.0;
         for (int j = 0; j < k; ++j) {
@@ -759,7 +758,7 @@ bool Simulation::erode() {
     if (!in_contact_[a]) continue;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
       const int e = t_entries_[j];
-      if (N_[e] > body_contact_exempt_weight) exempt_[t_points_[j]] = 1;
+      if (shape_value(e) > body_contact_exempt_weight) exempt_[t_points_[j]] = 1;
     }
   }
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
@@ -970,7 +969,7 @@ void Simulation::node_support_counts(int* intact, int* failed) const {
   const int* idx = supports_.indices();
   for (int p = 0; p < n_points_; ++p)
     for (int e = off[p]; e < off[p + 1]; ++e)
-      if (N_[e] != 0.0) (failed_[p] ? failed : intact)[idx[e]] += 1;
+      if (shape_value(e) != 0.0) (failed_[p] ? failed : intact)[idx[e]] += 1;
 }
 
 void Simulation::body_contact_forces() {
@@ -1142,7 +1141,7 @@ void Simulation::add_crack_mass(double spacing) {
   for (int p = 0; p < n_points_; ++p) {
     if (!failed_[p]) continue;
     for (int e = off[p]; e < off[p + 1]; ++e)
-      if (N_[e] != 0.0) node_flag_[idx[e]] = 1;
+      if (shape_value(e) != 0.0) node_flag_[idx[e]] = 1;
   }
   stripped_.clear();
   for (int a = 0; a < n_nodes_; ++a)
@@ -1611,7 +1610,7 @@ double Simulation::mean_support_size() const {
   const int* off = supports_.offsets();
   long nonzero = 0;
   for (int e = 0; e < off[n_all_]; ++e)
-    if (N_[e] > 0.0) ++nonzero;
+    if (shape_value(e) > 0.0) ++nonzero;
   return n_all_ ? double(nonzero) / n_all_ : 0.0;
 }
 
@@ -1621,7 +1620,7 @@ void Simulation::point_velocity(double* out) const {
   for (int p = 0; p < n_all_; ++p) {
     double v[3] = {0, 0, 0};
     for (int e = off[p]; e < off[p + 1]; ++e)
-      for (int d = 0; d < 3; ++d) v[d] += N_[e] * nv_[3 * idx[e] + d];
+      for (int d = 0; d < 3; ++d) v[d] += shape_value(e) * nv_[3 * idx[e] + d];
     for (int d = 0; d < 3; ++d) out[3 * p + d] = v[d];
   }
 }

@@ -39,7 +39,7 @@ double Simulation::highest_frequency2(int iterations) const {
       if (failed_[p]) continue;
       Eigen::Matrix3d grad = Eigen::Matrix3d::Zero();
       for (int e = off[p]; e < off[p + 1]; ++e) {
-        if (N_[e] == 0.0) continue;
+        if (shape_value(e) == 0.0) continue;
         const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
         const double* v = &u[3 * idx[e]];
         for (int i = 0; i < 3; ++i)
@@ -50,7 +50,7 @@ double Simulation::highest_frequency2(int iterations) const {
       const Eigen::Matrix3d sigma =
           m.lame_lambda() * eps.trace() * Eigen::Matrix3d::Identity() + 2.0 * m.shear_modulus() * eps;
       for (int e = off[p]; e < off[p + 1]; ++e) {
-        if (N_[e] == 0.0) continue;
+        if (shape_value(e) == 0.0) continue;
         const Eigen::Vector3d f = pV_[p] * (sigma * Eigen::Map<const Eigen::Vector3d>(&nd_[nd_stride * static_cast<std::size_t>(e) + 1]));
         for (int i = 0; i < 3; ++i) ku[3 * idx[e] + i] += f[i];
       }

@@ -138,8 +138,8 @@ class Simulation {
   // (-1 failed).
   int n_fragments(int* label = nullptr) const {
     if (!initialised_) return -1;
-    return count_fragments(supports_.offsets(), supports_.indices(), N_.data(), failed_.data(), n_points_,
-                           n_nodes_, label);
+    return count_fragments(supports_.offsets(), supports_.indices(), nd_.data(), failed_.data(), n_points_,
+                           n_nodes_, label, nd_stride);
   }
   // omega_max^2 of the lumped-mass system linearised at the current state, from below, by power
   // iteration (stability.cpp); the central-difference step is stable for omega_max dt < 2.
@@ -252,11 +252,11 @@ class Simulation {
   std::vector<std::int8_t> failed_;
   // shape functions on the candidate lists (CSR from supports_)
   SupportLists supports_;
-  // Per candidate entry e (zero outside the support radius): N_ densely, for the loops that read
-  // only N, and N with grad N interleaved in nd_ (N at nd_stride e, grad N at nd_stride e + 1..3),
-  // so that the force sums touch one cache line per entry instead of two.
-  std::vector<double> N_;
+  // Per candidate entry e (zero outside the support radius): N and grad N interleaved (N at
+  // nd_stride e, grad N at nd_stride e + 1..3), so that the passes over the entries, all of which
+  // read N and most grad N, stream one array. (A dense copy of N cost a write per entry and step.)
   std::vector<double, CacheAligned<double>> nd_;
+  double shape_value(std::size_t e) const { return nd_[nd_stride * e]; }
   // node -> slots: entry and point of each (for the loops over a few nodes' points; ensure_transpose)
   std::vector<int> t_offsets_, t_entries_, t_points_;
   NodeRanges ranges_;
