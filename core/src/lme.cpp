@@ -39,34 +39,66 @@ struct State {
 // keeps 2^k a normal number in exp_nonpositive.
 constexpr double kExpFloor = -708.0;
 
-// exp(d) for kExpFloor <= d <= 0 (the shifted exponents), written so that the compiler
-// vectorises it inside the moment loop: glibc's exp is a scalar call, and Eigen's packet exp
-// is slower than that on SSE2 (it emulates floor). d = k ln2 + r, |r| <= ln2 / 2, with k
-// rounded by the 1.5 * 2^52 trick and ln2 split in two (k ln2_hi exact for |k| < 2^11); then the
-// degree-13 Taylor polynomial of exp(r) (truncation < 5e-18 relative) times 2^k built from the
-// exponent bits. Measured against std::exp on 2^20 arguments in [-708, 0]: at most 2 ulp
-// (4.4e-16 relative), far below every tolerance the shape functions are held to.
-inline double exp_nonpositive(double d) {
+// The moment sums run in kLanes interleaved partial sums (entry i adds to lane i % kLanes), combined
+// in one fixed order at the end. Written with explicit lanes rather than left to the vectoriser, the
+// bits do not depend on the vector width the compiler picks: two SSE2 registers per sum, one AVX2
+// register, or plain scalars give the same numbers. That is what lets evaluate_state be compiled
+// twice and chosen at run time (below) without results that depend on the machine's CPU.
+constexpr int kLanes = lme_sum_lanes;
+static_assert(kLanes == 4, "combine() adds four partial sums");
+
+#if defined(__GNUC__) || defined(__clang__)
+typedef double Lanes __attribute__((vector_size(8 * kLanes)));
+typedef long long LaneBits __attribute__((vector_size(8 * kLanes)));
+#define OTM_LME_VECTOR_LANES 1
+#endif
+
+// A second, AVX2 build of evaluate_state where the CPU has it (GCC/Clang function multi-versioning on
+// ELF targets, chosen once when the module loads). No FMA: a fused multiply-add would round once
+// where the baseline rounds twice, and the two builds must agree to the bit.
+#if defined(OTM_LME_VECTOR_LANES) && defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define OTM_LME_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef OTM_LME_CLONES
+#define OTM_LME_CLONES
+#endif
+
+// exp(d) for kExpFloor <= d <= 0 (the shifted exponents), elementwise on a double or on Lanes (the
+// same operations, so the same bits): glibc's exp is a scalar call, and Eigen's packet exp is slower
+// than that on SSE2 (it emulates floor). d = k ln2 + r, |r| <= ln2 / 2, with k rounded by the
+// 1.5 * 2^52 trick and ln2 split in two (k ln2_hi exact for |k| < 2^11); then the degree-13 Taylor
+// polynomial of exp(r) (truncation < 5e-18 relative) times 2^k built from the exponent bits. Measured
+// against std::exp on 2^20 arguments in [-708, 0]: at most 2 ulp (4.4e-16 relative), far below every
+// tolerance the shape functions are held to.
+template <class T>
+inline T exp_polynomial(T d, T& t) {
   constexpr double log2e = 1.4426950408889634;
   constexpr double ln2_hi = 0.693145751953125;          // 22 significant bits
   constexpr double ln2_lo = 1.4286068203094172321e-06;  // ln 2 - ln2_hi
   constexpr double round_magic = 6755399441055744.0;    // 1.5 * 2^52
-  const double t = d * log2e + round_magic;
-  const double k = t - round_magic;
-  const double r = (d - k * ln2_hi) - k * ln2_lo;
+  t = d * log2e + round_magic;
+  const T k = t - round_magic;
+  const T r = (d - k * ln2_hi) - k * ln2_lo;
   // Estrin's scheme: four levels of independent products instead of Horner's chain of 13, so the
   // SIMD units are not waiting on one another (measured 16% faster per state on SSE2).
-  const double r2 = r * r, r4 = r2 * r2, r8 = r4 * r4;
-  const double a0 = 1.0 + r;
-  const double a1 = 1.0 / 2.0 + r * (1.0 / 6.0);
-  const double a2 = 1.0 / 24.0 + r * (1.0 / 120.0);
-  const double a3 = 1.0 / 720.0 + r * (1.0 / 5040.0);
-  const double a4 = 1.0 / 40320.0 + r * (1.0 / 362880.0);
-  const double a5 = 1.0 / 3628800.0 + r * (1.0 / 39916800.0);
-  const double a6 = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0);
-  const double b0 = a0 + r2 * a1, b1 = a2 + r2 * a3, b2 = a4 + r2 * a5;
-  const double c0 = b0 + r4 * b1, c1 = b2 + r4 * a6;
-  const double p = c0 + r8 * c1;
+  const T r2 = r * r, r4 = r2 * r2, r8 = r4 * r4;
+  const T a0 = 1.0 + r;
+  const T a1 = 1.0 / 2.0 + r * (1.0 / 6.0);
+  const T a2 = 1.0 / 24.0 + r * (1.0 / 120.0);
+  const T a3 = 1.0 / 720.0 + r * (1.0 / 5040.0);
+  const T a4 = 1.0 / 40320.0 + r * (1.0 / 362880.0);
+  const T a5 = 1.0 / 3628800.0 + r * (1.0 / 39916800.0);
+  const T a6 = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0);
+  const T b0 = a0 + r2 * a1, b1 = a2 + r2 * a3, b2 = a4 + r2 * a5;
+  const T c0 = b0 + r4 * b1, c1 = b2 + r4 * a6;
+  return c0 + r8 * c1;
+}
+
+inline double exp_nonpositive(double d) {
+  double t;
+  const double p = exp_polynomial(d, t);
   // The low bits of t hold k (two's complement); k + 1023 >= 1 because d >= kExpFloor.
   std::int64_t bits;
   std::memcpy(&bits, &t, sizeof bits);
@@ -76,6 +108,89 @@ inline double exp_nonpositive(double d) {
   return p * scale;
 }
 
+#ifdef OTM_LME_VECTOR_LANES
+inline Lanes exp_nonpositive(Lanes d) {
+  Lanes t;
+  const Lanes p = exp_polynomial(d, t);
+  LaneBits bits = reinterpret_cast<LaneBits&>(t);
+  bits = (bits + 1023) << 52;
+  return p * reinterpret_cast<Lanes&>(bits);
+}
+#endif
+
+// The ten sums of evaluate_state, each as kLanes partial sums.
+struct MomentLanes {
+  double s0[kLanes] = {}, sx[kLanes] = {}, sy[kLanes] = {}, sz[kLanes] = {}, sxx[kLanes] = {},
+         sxy[kLanes] = {}, sxz[kLanes] = {}, syy[kLanes] = {}, syz[kLanes] = {}, szz[kLanes] = {};
+};
+
+inline double combine(const double (&s)[kLanes]) { return (s[0] + s[1]) + (s[2] + s[3]); }
+
+// w[0 .. n) holds the clamped shifted exponents on entry and the weights on return; the Support arrays
+// and w are padded to a multiple of kLanes (pads: y = 0, exponent kExpFloor, weight forced to 0).
+inline void weights_and_moments(const double* X, const double* Y, const double* Z, double* w, int n,
+                                MomentLanes& m) {
+  const int padded = (n + kLanes - 1) / kLanes * kLanes;
+#ifdef OTM_LME_VECTOR_LANES
+  Lanes s0 = {}, sx = {}, sy = {}, sz = {}, sxx = {}, sxy = {}, sxz = {}, syy = {}, syz = {}, szz = {};
+  for (int i = 0; i < padded; i += kLanes) {
+    Lanes d, x, y, z;
+    std::memcpy(&d, w + i, sizeof d);
+    std::memcpy(&x, X + i, sizeof x);
+    std::memcpy(&y, Y + i, sizeof y);
+    std::memcpy(&z, Z + i, sizeof z);
+    Lanes wi = exp_nonpositive(d);
+    if (i + kLanes > n) {
+      Lanes keep;
+      for (int l = 0; l < kLanes; ++l) keep[l] = i + l < n ? 1.0 : 0.0;
+      wi *= keep;
+    }
+    std::memcpy(w + i, &wi, sizeof wi);
+    const Lanes wx = wi * x, wy = wi * y, wz = wi * z;
+    s0 += wi;
+    sx += wx;
+    sy += wy;
+    sz += wz;
+    sxx += wx * x;
+    sxy += wx * y;
+    sxz += wx * z;
+    syy += wy * y;
+    syz += wy * z;
+    szz += wz * z;
+  }
+  for (int l = 0; l < kLanes; ++l) {
+    m.s0[l] = s0[l];
+    m.sx[l] = sx[l];
+    m.sy[l] = sy[l];
+    m.sz[l] = sz[l];
+    m.sxx[l] = sxx[l];
+    m.sxy[l] = sxy[l];
+    m.sxz[l] = sxz[l];
+    m.syy[l] = syy[l];
+    m.syz[l] = syz[l];
+    m.szz[l] = szz[l];
+  }
+#else
+  for (int i = 0; i < padded; ++i) {
+    const int l = i % kLanes;
+    const double wi = exp_nonpositive(w[i]) * (i < n ? 1.0 : 0.0);
+    w[i] = wi;
+    const double wx = wi * X[i], wy = wi * Y[i], wz = wi * Z[i];
+    m.s0[l] += wi;
+    m.sx[l] += wx;
+    m.sy[l] += wy;
+    m.sz[l] += wz;
+    m.sxx[l] += wx * X[i];
+    m.sxy[l] += wx * Y[i];
+    m.sxz[l] += wx * Z[i];
+    m.syy[l] += wy * Y[i];
+    m.syz[l] += wy * Z[i];
+    m.szz[l] += wz * Z[i];
+  }
+#endif
+}
+
+OTM_LME_CLONES
 void evaluate_state(const Support& sp, const double mu[3], double* w, State& st) {
   const int n = sp.n;
   const double* X = sp.yx;
@@ -99,24 +214,14 @@ void evaluate_state(const Support& sp, const double mu[3], double* w, State& st)
     const double d = w[i] - shift;
     w[i] = d > kExpFloor ? d : kExpFloor;
   }
+  for (int i = n; i < (n + kLanes - 1) / kLanes * kLanes; ++i) w[i] = kExpFloor;
   // The exp and the zeroth, first and second moments in one pass (they used to take twelve).
-  double s0 = 0, sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
-#pragma omp simd reduction(+ : s0, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz)
-  for (int i = 0; i < n; ++i) {
-    const double wi = exp_nonpositive(w[i]);
-    w[i] = wi;
-    const double wx = wi * X[i], wy = wi * Y[i], wz = wi * Z[i];
-    s0 += wi;
-    sx += wx;
-    sy += wy;
-    sz += wz;
-    sxx += wx * X[i];
-    sxy += wx * Y[i];
-    sxz += wx * Z[i];
-    syy += wy * Y[i];
-    syz += wy * Z[i];
-    szz += wz * Z[i];
-  }
+  MomentLanes lanes;
+  weights_and_moments(X, Y, Z, w, n, lanes);
+  const double s0 = combine(lanes.s0), sx = combine(lanes.sx), sy = combine(lanes.sy),
+               sz = combine(lanes.sz), sxx = combine(lanes.sxx), sxy = combine(lanes.sxy),
+               sxz = combine(lanes.sxz), syy = combine(lanes.syy), syz = combine(lanes.syz),
+               szz = combine(lanes.szz);
   const double inv = 1.0 / s0;
   st.mu[0] = m0;
   st.mu[1] = m1;
@@ -222,6 +327,8 @@ LmeResult fail(LmeStatus status, int K, double* N, double* dN, int support_count
 
 }  // namespace
 
+double lme_exp_nonpositive(double d) { return exp_nonpositive(d < kExpFloor ? kExpFloor : d); }
+
 double lme_support_radius(double beta, double support_tolerance) {
   if (!(beta > 0.0) || !std::isfinite(beta) || !(support_tolerance > 0.0) ||
       !(support_tolerance < 1.0)) {
@@ -279,6 +386,8 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
   if (inside == 0) return fail(LmeStatus::no_support, K, N, dN, 0, n_stride, dn_stride);
   if (inside > lme_max_support) return fail(LmeStatus::too_many_nodes, K, N, dN, inside, n_stride, dn_stride);
   sp.n = inside;
+  for (int i = inside; i < (inside + kLanes - 1) / kLanes * kLanes; ++i)  // the lanes' pads (evaluate_state)
+    sp.yx[i] = sp.yy[i] = sp.yz[i] = sp.base[i] = 0.0;
 
   alignas(64) double w_a[lme_max_support];
   alignas(64) double w_b[lme_max_support];

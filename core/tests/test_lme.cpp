@@ -395,6 +395,61 @@ TEST(LmeShape, InterleavedOutputHasTheSameBits) {
             otm::LmeStatus::bad_input);
 }
 
+TEST(LmeShape, SumsInFourLanesWhateverTheCpu) {
+  // The kernel picks an AVX2 or a baseline build of its inner loop at run time; both must sum the
+  // weights in the documented order (entry i into partial sum i % 4, combined (0 + 1) + (2 + 3)), or
+  // a run's bits would depend on the machine. Rebuilt here from that order with the kernel's own
+  // exponential, N at a fixed lambda (no Newton step) must match bit for bit; a plain sequential sum,
+  // or lanes combined in another order, differs in the last bits for most of these points. Supports
+  // of every size modulo 4 are covered, so the padding of the last partial block is checked too.
+  const std::vector<double> nodes = lattice(7, 0.3, 11);
+  otm::LmeSettings s;
+  s.gamma = 3.0;
+  s.support_tolerance = 1e-4;
+  s.max_iterations = 0;
+  const int K = static_cast<int>(nodes.size() / 3);
+  const double radius2 = -std::log(s.support_tolerance) / s.gamma;
+  bool size_class[4] = {false, false, false, false};
+  int order_matters = 0;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(1.5, 4.5);
+  for (int trial = 0; trial < 40; ++trial) {
+    const std::vector<double> x = at(u(rng), u(rng), u(rng));
+    const std::vector<double> dx = offsets_to(nodes, x);
+    double lambda[3] = {0.3 / kH, -0.2 / kH, 0.1 / kH};
+    const double mu[3] = {lambda[0] * kH, lambda[1] * kH, lambda[2] * kH};
+    std::vector<double> N(K), dN(3 * K);
+    otm::lme_evaluate(dx.data(), K, kH, s, lambda, N.data(), dN.data());
+    const double inv_h = 1.0 / kH;
+    std::vector<int> inside;
+    std::vector<double> e;
+    double shift = -1e300;
+    for (int a = 0; a < K; ++a) {
+      const double y[3] = {dx[3 * a] * inv_h, dx[3 * a + 1] * inv_h, dx[3 * a + 2] * inv_h};
+      const double r2 = y[0] * y[0] + y[1] * y[1] + y[2] * y[2];
+      if (r2 > radius2) continue;
+      inside.push_back(a);
+      e.push_back(-s.gamma * r2 + mu[0] * y[0] + mu[1] * y[1] + mu[2] * y[2]);
+      shift = std::max(shift, e.back());
+    }
+    const int n = static_cast<int>(inside.size());
+    ASSERT_GT(n, 4);
+    size_class[n % 4] = true;
+    double lanes[4] = {0.0, 0.0, 0.0, 0.0}, sequential = 0.0;
+    std::vector<double> w(n);
+    for (int i = 0; i < n; ++i) {
+      w[i] = otm::lme_exp_nonpositive(e[i] - shift);
+      lanes[i % 4] += w[i];
+      sequential += w[i];
+    }
+    const double inv = 1.0 / ((lanes[0] + lanes[1]) + (lanes[2] + lanes[3]));
+    for (int i = 0; i < n; ++i) EXPECT_EQ(N[inside[i]], w[i] * inv) << "trial " << trial << " entry " << i;
+    if (1.0 / sequential != inv) ++order_matters;
+  }
+  EXPECT_GT(order_matters, 10);  // the order is visible in the bits: the comparison can fail
+  for (int c = 0; c < 4; ++c) EXPECT_TRUE(size_class[c]) << "no support with " << c << " nodes modulo 4";
+}
+
 TEST(LmeShape, SupportRadius) {
   // exp(-beta R^2) = tol by definition; rounding in sqrt/log: 1e-12 relative.
   const double beta = 1.8 / (kH * kH);

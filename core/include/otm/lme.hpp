@@ -56,4 +56,12 @@ struct LmeResult {
 LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
                        double* lambda, double* N, double* dN, int stride = 0);
 
+// The sums over the support run in this many interleaved partial sums (entry i adds to partial sum
+// i % lme_sum_lanes; they are combined as (0 + 1) + (2 + 3)), so that the bits of the shape functions
+// do not depend on the vector instructions the CPU has (lme.cpp).
+constexpr int lme_sum_lanes = 4;
+// The exponential the weights use, exp(d) for -708 <= d <= 0, within 2 ulp of std::exp (for tests
+// that rebuild the weights bit for bit).
+double lme_exp_nonpositive(double d);
+
 }  // namespace otm
