@@ -497,13 +497,71 @@ void Simulation::build_transpose() {
   transpose_built_for_ = layout_;
 }
 
-// Node ranges for the nodal sums. A node's sums run over its points in ascending order (so the bits
+// Node parts for the nodal sums. A node's sums run over its points in ascending order (so the bits
 // do not depend on the thread count); a node-major gather does that but reads each entry's N, grad N
-// and point data at scattered addresses. Here each thread owns a range of nodes with about equal
-// entry counts and walks, in ascending order, the points that touch its range, adding only into its
+// and point data at scattered addresses. Here each thread owns a part of the nodes with about equal
+// entry counts and walks, in ascending order, the points that touch its part, adding only into its
 // own nodes: the entries are read in sequence, the node sums stay in cache, nothing races, and every
-// node sees its points in the same order as a sequential pass. Points near a range boundary are
-// walked by both threads (each adds its own nodes' terms); the first entry's range updates them.
+// node sees its points in the same order as a sequential pass. Points beside a part boundary are
+// walked by both threads (each adds its own nodes' terms; the part of the first entry updates the
+// point), so the parts are cut by planes where the fewest points straddle them: recursive
+// bisection at the load's median, along the axis that cuts the fewest points (cutting the node order
+// in half instead had 29 % of the paper beam's points on both sides, a plane across its depth 7 %).
+namespace {
+
+// Points with support nodes (among those in `in_set`) on both sides of `side`.
+long straddling_points(const int* off, const int* idx, int n_points, const std::vector<std::uint8_t>& in_set,
+                       const std::vector<std::uint8_t>& side) {
+  long count = 0;
+  for (int p = 0; p < n_points; ++p) {
+    bool left = false, right = false;
+    for (int e = off[p]; e < off[p + 1]; ++e) {
+      const int a = idx[e];
+      if (!in_set[a]) continue;
+      (side[a] ? right : left) = true;
+    }
+    count += left && right;
+  }
+  return count;
+}
+
+// Labels nodes[] with parts first .. first + parts - 1 (recursive coordinate bisection by load).
+void bisect(std::vector<int> nodes, int parts, int first, const double* x, const std::vector<long>& load,
+            const int* off, const int* idx, int n_points, int n_nodes, std::vector<int>& part) {
+  if (parts == 1 || nodes.size() < 2) {
+    for (int a : nodes) part[a] = first;
+    return;
+  }
+  const int left_parts = parts / 2;
+  long total = 0;
+  for (int a : nodes) total += load[a];
+  const long target = total * left_parts / parts;
+  std::vector<std::uint8_t> in_set(n_nodes, 0), side(n_nodes, 0);
+  for (int a : nodes) in_set[a] = 1;
+  std::vector<int> best_left, best_right;
+  long best = -1;
+  for (int d = 0; d < 3; ++d) {
+    std::vector<int> order = nodes;
+    std::stable_sort(order.begin(), order.end(), [&](int i, int j) { return x[3 * i + d] < x[3 * j + d]; });
+    std::size_t cut = 0;
+    for (long seen = 0; cut < order.size() && seen < target; ++cut) seen += load[order[cut]];
+    cut = std::max<std::size_t>(1, std::min(cut, order.size() - 1));
+    for (std::size_t i = 0; i < order.size(); ++i) side[order[i]] = i >= cut;
+    const long straddle = straddling_points(off, idx, n_points, in_set, side);
+    if (best < 0 || straddle < best) {
+      best = straddle;
+      best_left.assign(order.begin(), order.begin() + cut);
+      best_right.assign(order.begin() + cut, order.end());
+    }
+  }
+  std::sort(best_left.begin(), best_left.end());
+  std::sort(best_right.begin(), best_right.end());
+  bisect(std::move(best_left), left_parts, first, x, load, off, idx, n_points, n_nodes, part);
+  bisect(std::move(best_right), parts - left_parts, first + left_parts, x, load, off, idx, n_points, n_nodes, part);
+}
+
+}  // namespace
+
 const Simulation::NodeRanges& Simulation::node_ranges() {
   int count = 1;
 #ifdef OTM_HAVE_OPENMP
@@ -513,31 +571,35 @@ const Simulation::NodeRanges& Simulation::node_ranges() {
   if (ranges_.layout == layout_ && ranges_.count == count) return ranges_;
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
-  std::vector<long> load(n_nodes_, 0);
-  for (int e = 0; e < off[n_points_]; ++e) ++load[idx[e]];  // tracers carry nothing to the nodes
-  const long total = std::accumulate(load.begin(), load.end(), 0L);
-  ranges_.count = count;
-  ranges_.node_begin.assign(count + 1, n_nodes_);
-  ranges_.node_begin[0] = 0;
-  std::vector<int> node_range(n_nodes_);
-  long seen = 0;
-  int k = 0;
-  for (int a = 0; a < n_nodes_; ++a) {
-    while (k + 1 < count && seen >= total * (k + 1) / count) ranges_.node_begin[++k] = a;
-    node_range[a] = k;
-    seen += load[a];
+  if (ranges_.count != count || ranges_.node_part.size() != static_cast<std::size_t>(n_nodes_)) {
+    // The parts are cut once (for this thread count) from the supports of the moment: the body
+    // deforms little between support rebuilds, and the sums are right whatever the parts.
+    std::vector<long> load(n_nodes_, 0);
+    for (int e = 0; e < off[n_points_]; ++e) ++load[idx[e]];  // tracers carry nothing to the nodes
+    std::vector<int> all(n_nodes_);
+    std::iota(all.begin(), all.end(), 0);
+    ranges_.node_part.assign(n_nodes_, 0);
+    bisect(std::move(all), count, 0, nx_.data(), load, off, idx, n_points_, n_nodes_, ranges_.node_part);
+    ranges_.part_begin.assign(count + 1, 0);
+    for (int a = 0; a < n_nodes_; ++a) ++ranges_.part_begin[ranges_.node_part[a] + 1];
+    for (int k = 0; k < count; ++k) ranges_.part_begin[k + 1] += ranges_.part_begin[k];
+    ranges_.part_nodes.resize(n_nodes_);
+    std::vector<int> fill(ranges_.part_begin.begin(), ranges_.part_begin.end() - 1);
+    for (int a = 0; a < n_nodes_; ++a) ranges_.part_nodes[fill[ranges_.node_part[a]]++] = a;
+    ranges_.count = count;
   }
+  const std::vector<int>& node_part = ranges_.node_part;
   std::vector<std::vector<int>> lists(count);
   std::vector<std::vector<std::uint8_t>> owns(count);
   std::vector<int> stamp(count, -1);
   for (int p = 0; p < n_all_; ++p) {
-    const int owner = off[p + 1] > off[p] ? node_range[idx[off[p]]] : 0;
+    const int owner = off[p + 1] > off[p] ? node_part[idx[off[p]]] : 0;
     lists[owner].push_back(p);
     owns[owner].push_back(1);
     stamp[owner] = p;
     if (p >= n_points_) continue;
     for (int e = off[p]; e < off[p + 1]; ++e) {
-      const int r = node_range[idx[e]];
+      const int r = node_part[idx[e]];
       if (stamp[r] == p) continue;
       stamp[r] = p;
       lists[r].push_back(p);
@@ -567,8 +629,9 @@ void Simulation::update_points(double dt) {
 #pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
 #endif
   for (int k = 0; k < R.count; ++k) {
-    const int lo = R.node_begin[k], hi = R.node_begin[k + 1];
-    std::fill(q_old_.begin() + 3 * lo, q_old_.begin() + 3 * hi, 0.0);
+    const int* part = R.node_part.data();
+    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j)
+      for (int d = 0; d < 3; ++d) q_old_[3 * R.part_nodes[j] + d] = 0.0;
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
       const bool owns = R.slot_owns[s] != 0;
@@ -607,7 +670,7 @@ void Simulation::update_points(double dt) {
       const double m = carry_[carry_stride * static_cast<std::size_t>(p)];
       for (int e = off[p]; e < off[p + 1]; ++e) {
         const int a = idx[e];
-        if (a < lo || a >= hi) continue;
+        if (part[a] != k) continue;
         const double n = nd_[nd_stride * static_cast<std::size_t>(e)];
         if (n == 0.0) continue;
         const double w = m * n;
@@ -617,9 +680,11 @@ void Simulation::update_points(double dt) {
         q[2] += w * vz;
       }
     }
-    for (int a = lo; a < hi; ++a)
+    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
+      const int a = R.part_nodes[j];
       for (int d = 0; d < 3; ++d)
         if (fixed_[a] & (1u << d)) q_old_[3 * a + d] = 0.0;
+    }
   }
 }
 
@@ -648,9 +713,11 @@ void Simulation::assemble_nodal() {
 #pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
 #endif
   for (int k = 0; k < R.count; ++k) {
-    const int lo = R.node_begin[k], hi = R.node_begin[k + 1];
-    double* acc = &node_acc_[node_acc_stride * static_cast<std::size_t>(lo)];
-    std::fill(acc, acc + node_acc_stride * static_cast<std::size_t>(hi - lo), 0.0);
+    const int* part = R.node_part.data();
+    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
+      double* acc = &node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j])];
+      std::fill(acc, acc + node_acc_stride, 0.0);
+    }
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
       if (p >= n_points_) continue;  // tracers carry no mass and no stress
@@ -660,7 +727,7 @@ void Simulation::assemble_nodal() {
       for (int e = off[p]; e < off[p + 1]; ++e) {
         prefetch(&nd_[nd_stride * static_cast<std::size_t>(e + nd_prefetch_entries)]);
         const int a = idx[e];
-        if (a < lo || a >= hi) continue;
+        if (part[a] != k) continue;
         const double* ne = &nd_[nd_stride * static_cast<std::size_t>(e)];
         const double n = ne[0];
         if (n == 0.0) continue;  // outside the support radius: adds exact zeros
@@ -676,7 +743,8 @@ void Simulation::assemble_nodal() {
         sum[6] -= v * (sg[6] * dn[0] + sg[7] * dn[1] + sg[8] * dn[2]);
       }
     }
-    for (int a = lo; a < hi; ++a) {
+    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
+      const int a = R.part_nodes[j];
       const double* sum = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
       nm_[a] = sum[0];
       for (int d = 0; d < 3; ++d) {
@@ -882,8 +950,8 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
 #pragma omp parallel for schedule(static, 1) num_threads(R.count) reduction(max : omega2) if (R.count > 1)
 #endif
   for (int k = 0; k < R.count; ++k) {
-    const int lo = R.node_begin[k], hi = R.node_begin[k + 1];
-    std::fill(row_acc_.begin() + lo, row_acc_.begin() + hi, 0.0);
+    const int* part = R.node_part.data();
+    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) row_acc_[R.part_nodes[j]] = 0.0;
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
       if (p >= n_points_) continue;
@@ -891,11 +959,12 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
       if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
       for (int e = off[p]; e < off[p + 1]; ++e) {
         const int a = idx[e];
-        if (a < lo || a >= hi) continue;
+        if (part[a] != k) continue;
         row_acc_[a] += gradient_norm(e, cached) * point_sum;
       }
     }
-    for (int a = lo; a < hi; ++a) {
+    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
+      const int a = R.part_nodes[j];
       const double row = node_moves(a) ? row_acc_[a] / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]) : 0.0;
       omega2 = std::max(omega2, row);
       if (rows) rows[a] = row;

@@ -222,7 +222,9 @@ class Simulation {
   struct NodeRanges {
     long layout = -1;
     int count = 0;
-    std::vector<int> node_begin;          // count + 1: range k holds nodes node_begin[k] .. node_begin[k+1] - 1
+    std::vector<int> node_part;           // per node: the part (thread) that sums it
+    std::vector<int> part_begin;          // count + 1: part k's nodes are part_nodes[part_begin[k] ..]
+    std::vector<int> part_nodes;          // ascending within each part
     std::vector<int> slot_begin;          // count + 1: range k's points are slots slot_begin[k] .. slot_begin[k+1] - 1
     std::vector<int> slot_point;          // ascending within each range
     std::vector<std::uint8_t> slot_owns;  // 1 in the one range that updates the point
