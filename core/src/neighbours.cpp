@@ -438,11 +438,76 @@ bool SupportLists::update(const double* node_x, const double* point_x, const dou
     // Non-finite positions: fall through to the rebuild, whose grid names the culprit.
     last_motion_ = std::sqrt(dn2) + std::sqrt(dp2) + growth;
     need = bad != 0 || !(last_motion_ <= skin_build_);
+    // The bound charges the fastest node to every pair. Next to a crack a few nodes left with a
+    // sliver of mass outrun all the others (3-4x the fastest point at 0.5 ms in the paper beam)
+    // and would force a rebuild every few steps: their pairs are tested one by one instead.
+    if (need && bad == 0) {
+      const double point_motion = std::sqrt(dp2) + growth;
+      need = !fast_nodes_keep_lists(node_x, point_x, radius, skin_build_ - point_motion, point_motion);
+      if (!need) ++fast_node_checks_;
+    }
   } else {
     last_motion_ = 0.0;
   }
   if (!need) return false;
   rebuild(node_x, point_x, radius, skin);
+  return true;
+}
+
+bool SupportLists::pair_blocked(int p, int a) const {
+  const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
+  const double* Xa = &node_X0_[3 * static_cast<size_t>(a)];
+  for (const Rect& rect : rects_)
+    if (segment_crosses_rect(Xa, Xp, rect)) return true;
+  if (sphere_radius_.empty()) return false;
+  const double d[3] = {Xa[0] - Xp[0], Xa[1] - Xp[1], Xa[2] - Xp[2]};
+  bool cut = false;
+  sphere_grid_.for_each_within(Xp, std::sqrt(dot3(d, d)) + sphere_radius_max_, [&](int s, double) {
+    if (!cut) cut = sphere_cuts(Xa, Xp, &sphere_centre_[3 * static_cast<size_t>(s)], sphere_radius_[s]);
+  });
+  return cut;
+}
+
+bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* point_x, const double* radius,
+                                         double allowance, double point_motion) {
+  // A node that moved at most `allowance` (the skin less the points' motion) cannot have reached a
+  // point it is not listed for; the others ("fast") are tested against every point that can now be
+  // within its support radius. Many fast nodes: the rebuild is cheaper.
+  if (!(allowance > 0.0)) return false;
+  const int limit = std::max(16, n_nodes_ / 256);
+  fast_nodes_.clear();
+  const double* xb = node_x_build_.data();
+  for (int a = 0; a < n_nodes_; ++a) {
+    const double d0 = node_x[3 * a] - xb[3 * a], d1 = node_x[3 * a + 1] - xb[3 * a + 1],
+                 d2 = node_x[3 * a + 2] - xb[3 * a + 2];
+    if (d0 * d0 + d1 * d1 + d2 * d2 > allowance * allowance) {
+      fast_nodes_.push_back(a);
+      if (static_cast<int>(fast_nodes_.size()) > limit) return false;
+    }
+  }
+  if (point_grid_build_stale_) {
+    radius_build_max_ = 0.0;
+    for (double r : radius_build_) radius_build_max_ = std::max(radius_build_max_, r);
+    point_grid_build_.build(point_x_build_.data(), n_points_, std::max(radius_build_max_, 1e-12));
+    point_grid_build_stale_ = false;
+  }
+  // A point within radius[p] <= radius_build_max_ + growth of a node now was within that plus its own
+  // motion of it at the build (point_motion holds both).
+  const double reach = radius_build_max_ + point_motion;
+  const bool have_groups = !node_group_.empty();
+  for (int a : fast_nodes_) {
+    const double* xa = node_x + 3 * static_cast<size_t>(a);
+    bool keep = true;
+    point_grid_build_.for_each_within(xa, reach, [&](int p, double) {
+      if (!keep || (have_groups && node_group_[a] != point_group_[p])) return;
+      const double* xp = point_x + 3 * static_cast<size_t>(p);
+      const double d[3] = {xp[0] - xa[0], xp[1] - xa[1], xp[2] - xa[2]};
+      if (dot3(d, d) > radius[p] * radius[p]) return;
+      if (std::binary_search(indices_.begin() + offsets_[p], indices_.begin() + offsets_[p + 1], a)) return;
+      if (!pair_blocked(p, a)) keep = false;  // a pair the lists lack
+    });
+    if (!keep) return false;
+  }
   return true;
 }
 
@@ -605,6 +670,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
   point_x_build_.assign(point_x, point_x + 3 * static_cast<size_t>(n_points_));
   radius_build_.assign(radius, radius + n_points_);
   skin_build_ = skin;
+  point_grid_build_stale_ = true;
   dirty_ = false;
   ++rebuilds_;
 }

@@ -248,6 +248,78 @@ TEST(SupportLists, GroupsKeepBodiesApartThroughTheSkinLogic) {
   EXPECT_THROW(sl.set_groups(std::vector<int>(nn - 1, 0), pg), std::invalid_argument);
 }
 
+TEST(SupportLists, FastNodesAreTestedInsteadOfRebuilding) {
+  // A few nodes moving far more than the skin (light nodes at a crack face) break the motion bound;
+  // update() then tests their pairs: (1) nodes moved to where no point they lack lies within a
+  // support radius keep the lists (no rebuild), and the lists still hold every node within the
+  // radius; (2) a node moved onto a point across a notch (the pair is blocked) keeps them too;
+  // (3) one moved onto a point it is not listed for forces the rebuild, after which the lists are
+  // exact again.
+  std::mt19937 rng(9);
+  const int nn = 4000, np = 1500;
+  Scene sc = make_scene(rng, nn, np);
+  sc.rects.push_back({{0.5, 0.5, 0.5}, {0.0, 0.5, 0.0}, {0.0, 0.0, 0.5}});  // the plane x = 0.5
+  const double skin = 0.02;
+  otm::SupportLists sl;
+  sl.set_reference(sc.X0_nodes.data(), nn, sc.X0_points.data(), np);
+  sl.set_blockers(sc.rects);
+  std::vector<double> xn = sc.X0_nodes, xp = sc.X0_points;
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  auto covers = [&]() {
+    for (int p = 0; p < np; ++p) {
+      const std::vector<int> have = list_of(sl, p);
+      for (int j : brute_list(sc, xn, xp, p, sc.radius[p]))
+        if (!std::binary_search(have.begin(), have.end(), j)) return false;
+    }
+    return true;
+  };
+  // (1) Three nodes pushed 3 skins along +z from above the box top, where no point is near.
+  int moved = 0;
+  for (int a = 0; a < nn && moved < 3; ++a)
+    if (xn[3 * a + 2] > 0.97) {
+      xn[3 * a + 2] += 3.0 * skin + 1.0;
+      ++moved;
+    }
+  ASSERT_EQ(moved, 3);
+  EXPECT_FALSE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  EXPECT_EQ(sl.rebuilds(), 1);
+  EXPECT_EQ(sl.fast_node_checks(), 1);
+  EXPECT_TRUE(covers());
+  // (2) A node from x < 0.48 put on a point at x > 0.6, every point within reach of which lies across
+  // the plane: all its new pairs are blocked, the lists stay valid.
+  int across = -1, node = -1;
+  for (int p = 0; p < np && across < 0; ++p)
+    if (sc.X0_points[3 * p] > 0.6 && sc.X0_points[3 * p] < 0.65 && std::abs(sc.X0_points[3 * p + 1] - 0.5) < 0.3 &&
+        std::abs(sc.X0_points[3 * p + 2] - 0.5) < 0.3)
+      across = p;
+  ASSERT_GE(across, 0);
+  for (int a = 0; a < nn && node < 0; ++a)
+    if (sc.X0_nodes[3 * a] < 0.48 && std::abs(sc.X0_nodes[3 * a + 1] - sc.X0_points[3 * across + 1]) < 0.05 &&
+        std::abs(sc.X0_nodes[3 * a + 2] - sc.X0_points[3 * across + 2]) < 0.05 &&
+        std::abs(sc.X0_nodes[3 * a] - sc.X0_points[3 * across]) > sc.radius[across] + skin)
+      node = a;
+  ASSERT_GE(node, 0);
+  for (int k = 0; k < 3; ++k) xn[3 * node + k] = xp[3 * across + k];
+  EXPECT_FALSE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  EXPECT_EQ(sl.rebuilds(), 1);
+  EXPECT_TRUE(covers());
+  // (3) A node from the same side put on a point that does not list it: rebuild.
+  int target = -1, stranger = -1;
+  for (int p = 0; p < np && target < 0; ++p)
+    if (sc.X0_points[3 * p] < 0.4 && sc.X0_points[3 * p + 2] < 0.9) target = p;
+  ASSERT_GE(target, 0);
+  const std::vector<int> listed = list_of(sl, target);
+  for (int a = 0; a < nn && stranger < 0; ++a)
+    if (sc.X0_nodes[3 * a] < 0.45 && xn[3 * a + 2] < 1.0 && !std::binary_search(listed.begin(), listed.end(), a))
+      stranger = a;
+  ASSERT_GE(stranger, 0);
+  for (int k = 0; k < 3; ++k) xn[3 * stranger + k] = xp[3 * target + k];
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  EXPECT_EQ(sl.rebuilds(), 2);
+  for (int p = 0; p < np; ++p)
+    ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
+}
+
 TEST(SupportLists, RectBlockersUseReferencePositions) {
   std::mt19937 rng(3);
   const int nn = 4000, np = 1500;

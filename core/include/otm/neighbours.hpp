@@ -101,7 +101,8 @@ class CellGrid {
 // radius[p] + skin of the point in the current configuration at the last rebuild. The lists
 // stay valid (contain every node within radius[p]) until the motion since that rebuild could
 // have brought an outside node inside: update() rebuilds when
-//   max|dx_node| + max|dx_point| + max(radius[p] - radius_at_build[p]) > skin.
+//   max|dx_node| + max|dx_point| + max(radius[p] - radius_at_build[p]) > skin,
+// unless only a few nodes break the bound and a direct test of their pairs finds none missing.
 // Visibility: a node never supports a point when the segment between their REFERENCE
 // positions crosses a Rect blocker, or passes strictly within a sphere blocker's radius of its
 // centre. Lists are CSR, each point's indices sorted ascending (independent of thread count).
@@ -136,6 +137,9 @@ class SupportLists {
   int count(int p) const { return offsets_[p + 1] - offsets_[p]; }  // masked pairs included
   int max_count() const { return max_count_; }
   long rebuilds() const { return rebuilds_; }
+  // Updates where the motion bound called for a rebuild but testing the few fast nodes' pairs
+  // showed the lists still complete.
+  long fast_node_checks() const { return fast_node_checks_; }
   int n_nodes() const { return n_nodes_; }
   int n_points() const { return n_points_; }
   int n_spheres() const { return static_cast<int>(sphere_radius_.size()); }
@@ -148,6 +152,11 @@ class SupportLists {
   bool blocked_by_rects(const double* node_X0, const double* point_X0, const int* rect_ids,
                         int n_rects) const;
   void prune_spheres(int first_sphere);
+  // update(): whether the lists still hold every pair within the support radius when only the nodes
+  // that moved more than `allowance` since the build are tested (false: rebuild).
+  bool fast_nodes_keep_lists(const double* node_x, const double* point_x, const double* radius,
+                             double allowance, double point_motion);
+  bool pair_blocked(int p, int a) const;  // a blocker cuts the reference segment (as at a rebuild)
   double longest_reference_pair(const double* Xp, const int* nodes, int n) const;
 
   int n_nodes_ = 0;
@@ -178,6 +187,11 @@ class SupportLists {
   int max_count_ = 0;
   long rebuilds_ = 0;
   double last_motion_ = 0.0;
+  CellGrid point_grid_build_;  // the points' positions at the last rebuild (fast_nodes_keep_lists)
+  bool point_grid_build_stale_ = true;
+  double radius_build_max_ = 0.0;
+  std::vector<int> fast_nodes_;
+  long fast_node_checks_ = 0;
   double skin_build_ = 0.0;
   std::vector<std::vector<int>> thread_indices_;  // per-thread scratch, reused across rebuilds
   std::vector<std::vector<int>> thread_counts_;
