@@ -433,19 +433,11 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
           }
       const bool failed_point = p < n_points_ && failed_[p];
       double* nd = &nd_[nd_stride * static_cast<std::size_t>(begin)];
+      const bool point = p < n_points_;
       const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
-                                       nd, nd + 1, nd_stride);
+                                       nd, nd + 1, nd_stride, point && keep_norms ? &gnorm_[begin] : nullptr);
       newton += r.iterations;
-      if (p < n_points_) {
-        double g2 = 0.0;
-        for (int j = 0; j < k; ++j) {
-          const double* g = &nd[nd_stride * j + 1];
-          const double gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
-          g2 = std::max(g2, gg);
-          if (keep_norms) gnorm_[begin + j] = std::sqrt(gg);
-        }
-        grad2_[p] = g2;
-      }
+      if (point) grad2_[p] = r.grad2_max;
       // Tracers (gauges on a face) may sit on the hull, where lambda is only approached: not fatal.
       if (!r.converged && p < n_points_ && !failed_[p]) bad_local.push_back(p);
     }

@@ -43,6 +43,7 @@ struct LmeResult {
   double residual = 0.0;    // |r| / h at the returned lambda (finite; +inf only for bad_input/no_support)
   int support_count = 0;    // candidates inside the support radius (those with N_a computed)
   LmeStatus status = LmeStatus::bad_input;
+  double grad2_max = 0.0;   // max_a |grad N_a|^2 over the candidates written
 };
 
 // dx: K rows (x - x_a) row-major for K candidate nodes; h: the nodal spacing at x (beta = gamma/h^2);
@@ -52,9 +53,11 @@ struct LmeResult {
 // with finite N, dN and lambda (the last iterate; dN then uses the regularised J).
 // stride: doubles from one candidate's N (and grad N) to the next's; 0 means the packed rows above
 // (N[a], dN[3a..3a+2]). With stride 4 and dN = N + 1 the output is interleaved (N, grad N) per node.
+// grad_norm (K, may be null): |grad N_a| per candidate, written in the same pass.
 // Thread-safe, no heap allocation, no exceptions.
 LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
-                       double* lambda, double* N, double* dN, int stride = 0);
+                       double* lambda, double* N, double* dN, int stride = 0,
+                       double* grad_norm = nullptr);
 
 // The sums over the support run in this many interleaved partial sums (entry i adds to partial sum
 // i % lme_sum_lanes; they are combined as (0 + 1) + (2 + 3)), so that the bits of the shape functions
