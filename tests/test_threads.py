@@ -1,8 +1,8 @@
 """Results do not depend on the number of OpenMP threads (issue 6).
 
 Every parallel loop of the kernel writes per point or per node; sums over a node's points run in
-ascending point order (each thread walks the points that touch its own range of nodes, so with two
-threads the points near the range boundary are walked twice and must add each term exactly once), the
+ascending point order (each thread walks the points that touch its own part of the nodes, so with two
+threads the points beside the parts' boundary are walked twice and must add each term exactly once), the
 contact totals are summed in node order after the
 parallel pass, and the remaining reductions are min / max (exact in any order). So one and two threads
 must give bitwise the same run, and the test compares with array_equal, not a tolerance.

@@ -554,33 +554,33 @@ void bisect(std::vector<int> nodes, int parts, int first, const double* x, const
 
 }  // namespace
 
-const Simulation::NodeRanges& Simulation::node_ranges() {
+const Simulation::NodeParts& Simulation::node_parts() {
   int count = 1;
 #ifdef OTM_HAVE_OPENMP
   if (n_all_ >= parallel_thresholds.heavy) count = std::max(1, omp_get_max_threads());
 #endif
   count = std::min(count, std::max(1, n_nodes_));
-  if (ranges_.layout == layout_ && ranges_.count == count) return ranges_;
+  if (parts_.layout == layout_ && parts_.count == count) return parts_;
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
-  if (ranges_.count != count || ranges_.node_part.size() != static_cast<std::size_t>(n_nodes_)) {
+  if (parts_.count != count || parts_.node_part.size() != static_cast<std::size_t>(n_nodes_)) {
     // The parts are cut once (for this thread count) from the supports of the moment: the body
     // deforms little between support rebuilds, and the sums are right whatever the parts.
     std::vector<long> load(n_nodes_, 0);
     for (int e = 0; e < off[n_points_]; ++e) ++load[idx[e]];  // tracers carry nothing to the nodes
     std::vector<int> all(n_nodes_);
     std::iota(all.begin(), all.end(), 0);
-    ranges_.node_part.assign(n_nodes_, 0);
-    bisect(std::move(all), count, 0, nx_.data(), load, off, idx, n_points_, n_nodes_, ranges_.node_part);
-    ranges_.part_begin.assign(count + 1, 0);
-    for (int a = 0; a < n_nodes_; ++a) ++ranges_.part_begin[ranges_.node_part[a] + 1];
-    for (int k = 0; k < count; ++k) ranges_.part_begin[k + 1] += ranges_.part_begin[k];
-    ranges_.part_nodes.resize(n_nodes_);
-    std::vector<int> fill(ranges_.part_begin.begin(), ranges_.part_begin.end() - 1);
-    for (int a = 0; a < n_nodes_; ++a) ranges_.part_nodes[fill[ranges_.node_part[a]]++] = a;
-    ranges_.count = count;
+    parts_.node_part.assign(n_nodes_, 0);
+    bisect(std::move(all), count, 0, nx_.data(), load, off, idx, n_points_, n_nodes_, parts_.node_part);
+    parts_.part_begin.assign(count + 1, 0);
+    for (int a = 0; a < n_nodes_; ++a) ++parts_.part_begin[parts_.node_part[a] + 1];
+    for (int k = 0; k < count; ++k) parts_.part_begin[k + 1] += parts_.part_begin[k];
+    parts_.part_nodes.resize(n_nodes_);
+    std::vector<int> fill(parts_.part_begin.begin(), parts_.part_begin.end() - 1);
+    for (int a = 0; a < n_nodes_; ++a) parts_.part_nodes[fill[parts_.node_part[a]]++] = a;
+    parts_.count = count;
   }
-  const std::vector<int>& node_part = ranges_.node_part;
+  const std::vector<int>& node_part = parts_.node_part;
   std::vector<std::vector<int>> lists(count);
   std::vector<std::vector<std::uint8_t>> owns(count);
   std::vector<int> stamp(count, -1);
@@ -598,21 +598,21 @@ const Simulation::NodeRanges& Simulation::node_ranges() {
       owns[r].push_back(0);
     }
   }
-  ranges_.slot_begin.assign(count + 1, 0);
-  ranges_.slot_point.clear();
-  ranges_.slot_owns.clear();
+  parts_.slot_begin.assign(count + 1, 0);
+  parts_.slot_point.clear();
+  parts_.slot_owns.clear();
   for (int r = 0; r < count; ++r) {  // each list got its points in ascending order
-    ranges_.slot_point.insert(ranges_.slot_point.end(), lists[r].begin(), lists[r].end());
-    ranges_.slot_owns.insert(ranges_.slot_owns.end(), owns[r].begin(), owns[r].end());
-    ranges_.slot_begin[r + 1] = static_cast<int>(ranges_.slot_point.size());
+    parts_.slot_point.insert(parts_.slot_point.end(), lists[r].begin(), lists[r].end());
+    parts_.slot_owns.insert(parts_.slot_owns.end(), owns[r].begin(), owns[r].end());
+    parts_.slot_begin[r + 1] = static_cast<int>(parts_.slot_point.size());
   }
-  ranges_.layout = layout_;
-  return ranges_;
+  parts_.layout = layout_;
+  return parts_;
 }
 
 void Simulation::update_points(double dt) {
   PhaseTimer t{timers_, phase_gather};
-  const NodeRanges& R = node_ranges();
+  const NodeParts& R = node_parts();
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   const double inv_dt = 1.0 / dt;
@@ -695,7 +695,7 @@ void Simulation::assemble_nodal() {
     c[4] = failed_[p] ? 0.0 : pV_[p];
     for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
   }
-  const NodeRanges& R = node_ranges();
+  const NodeParts& R = node_parts();
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
@@ -930,9 +930,9 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
   gershgorin_point_sums(mass_scaled);
-  // The rows point-major over the node ranges (as assemble_nodal): each node adds its points' terms in
+  // The rows point-major over the node parts (as assemble_nodal): each node adds its points' terms in
   // ascending order, the order of gershgorin_row, so the bits are the same.
-  const NodeRanges& R = node_ranges();
+  const NodeParts& R = node_parts();
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   const bool cached = gnorm_step_ == step_;

@@ -218,18 +218,18 @@ class Simulation {
   // the momentum they carry to each node under the old shape functions, q_old_ = sum_p m_p N_ap v_p.
   void update_points(double dt);
   void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
-  // Point-major nodal sums without races: node ranges, one per thread, and the points that touch each.
-  struct NodeRanges {
+  // Point-major nodal sums without races: node parts, one per thread, and the points that touch each.
+  struct NodeParts {
     long layout = -1;
     int count = 0;
     std::vector<int> node_part;           // per node: the part (thread) that sums it
     std::vector<int> part_begin;          // count + 1: part k's nodes are part_nodes[part_begin[k] ..]
     std::vector<int> part_nodes;          // ascending within each part
-    std::vector<int> slot_begin;          // count + 1: range k's points are slots slot_begin[k] .. slot_begin[k+1] - 1
-    std::vector<int> slot_point;          // ascending within each range
-    std::vector<std::uint8_t> slot_owns;  // 1 in the one range that updates the point
+    std::vector<int> slot_begin;          // count + 1: part k's points are slots slot_begin[k] .. slot_begin[k+1] - 1
+    std::vector<int> slot_point;          // ascending within each part
+    std::vector<std::uint8_t> slot_owns;  // 1 in the one part that updates the point
   };
-  const NodeRanges& node_ranges();
+  const NodeParts& node_parts();
   void ensure_transpose() { if (transpose_built_for_ != layout_) build_transpose(); }
 
   int n_nodes_, n_points_, n_all_ = 0;
@@ -261,7 +261,7 @@ class Simulation {
   double shape_value(std::size_t e) const { return nd_[nd_stride * e]; }
   // node -> slots: entry and point of each (for the loops over a few nodes' points; ensure_transpose)
   std::vector<int> t_offsets_, t_entries_, t_points_;
-  NodeRanges ranges_;
+  NodeParts parts_;
   // assemble_nodal's sums of a node side by side (m, q, f): one cache line per entry's update.
   static constexpr int node_acc_stride = 8;
   std::vector<double, CacheAligned<double>> node_acc_;
