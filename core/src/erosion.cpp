@@ -72,6 +72,34 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     }
     cell_max_[c] = m;
   }
+  // A neighbourhood of the smallest eps spans the 3 x 3 x 3 cells about its point's cell: the maximum
+  // over each such block, by three passes of a 3-wide running max, replaces 27 reads per point by one.
+  // Where the block a point's ball touches is not that one (a larger eps, a ball flush with a cell
+  // face) the cells are read one by one as before; either way the bound is the same number.
+  const int dims[3] = {bound_grid_.dim(0), bound_grid_.dim(1), bound_grid_.dim(2)};
+  block_max_ = cell_max_;
+  std::vector<double> line;
+  for (int axis = 0; axis < 3; ++axis) {
+    const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
+    line.resize(dims[axis]);
+    for (int u = 0; u < dims[a1]; ++u)
+      for (int v = 0; v < dims[a2]; ++v) {
+        int c[3];
+        c[a1] = u;
+        c[a2] = v;
+        for (int w = 0; w < dims[axis]; ++w) {
+          c[axis] = w;
+          line[w] = block_max_[bound_grid_.cell_index(c[0], c[1], c[2])];
+        }
+        for (int w = 0; w < dims[axis]; ++w) {
+          double m = line[w];
+          if (w > 0) m = std::max(m, line[w - 1]);
+          if (w + 1 < dims[axis]) m = std::max(m, line[w + 1]);
+          c[axis] = w;
+          block_max_[bound_grid_.cell_index(c[0], c[1], c[2])] = m;
+        }
+      }
+  }
   double max_ratio = 0.0;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(dynamic, 128) reduction(max : max_ratio) if (n >= parallel_thresholds.heavy)
@@ -82,7 +110,20 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     if (failed[p] || (exempt && exempt[p])) continue;
     const double eps = epsilon_[i];
     double w_near = 0.0;
-    bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { w_near = std::max(w_near, cell_max_[c]); });
+    int lo[3], hi[3], centre[3];
+    bool one_block = bound_grid_.cell_block(&xc_[3 * i], eps, lo, hi);
+    for (int k = 0; k < 3 && one_block; ++k) {
+      // The block is the 3-neighbourhood of one cell, clipped to the grid.
+      if (hi[k] - lo[k] == 2) centre[k] = lo[k] + 1;
+      else if (hi[k] - lo[k] == 1 && lo[k] == 0) centre[k] = 0;
+      else if (hi[k] - lo[k] == 1 && hi[k] == dims[k] - 1) centre[k] = hi[k];
+      else if (hi[k] == lo[k] && dims[k] == 1) centre[k] = 0;
+      else one_block = false;
+    }
+    if (one_block)
+      w_near = block_max_[bound_grid_.cell_index(centre[0], centre[1], centre[2])];
+    else
+      bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { w_near = std::max(w_near, cell_max_[c]); });
     const double bound = constant_[i] * eps * w_near / critical_[i];
     // The mass-weighted mean can round a few ulp above the largest w it averages: the margin keeps
     // every point that the exact sum could put at 1 (the decisions are those of the full sum).

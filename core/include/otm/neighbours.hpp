@@ -63,6 +63,10 @@ class CellGrid {
         for (int k = lo[2]; k <= hi[2]; ++k) f(static_cast<int>(row + k));
       }
   }
+  // The block of cells [lo, hi] that for_each_cell_within(q, r, ...) visits; false when none.
+  bool cell_block(const double* q, double r, int lo[3], int hi[3]) const { return cell_range(q, r, lo, hi); }
+  int dim(int k) const { return dims_[k]; }
+  int cell_index(int i, int j, int k) const { return (i * dims_[1] + j) * dims_[2] + k; }
   // Cells and their points (the original indices given to build).
   int cell_count() const { return static_cast<int>(start_.size()) - 1; }
   int cell_begin(int c) const { return start_[c]; }
