@@ -54,13 +54,17 @@ def _run(threads: int):
 def test_one_and_two_threads_give_bitwise_the_same_run():
     # Thresholds 1, 1: every loop of the kernel runs in parallel at two threads, however few its
     # items (by default loops below 8,192 or 65,536 items run on one thread, see otm/parallel.hpp).
+    # Three threads as well (more than this machine's cores, which only costs time): the nodes are then
+    # cut into three parts by an uneven bisection (one part, then two), a case two threads never reach.
     before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
     core.set_parallel_thresholds(1, 1)
     try:
-        one, two = _run(1), _run(2)
+        one, two, three = _run(1), _run(2), _run(3)
     finally:
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)
+    for key in ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x"):
+        assert np.array_equal(one[key], three[key], equal_nan=True), key
     # The run must exercise what it claims to: points eroded (not all) and the plate in contact.
     assert 0 < one["n_failed"] < one["failed"].size // 2
     assert np.abs(one["impulses"][1]).max() > 0  # the plate (rigid body 1) took an impulse
