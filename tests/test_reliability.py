@@ -161,10 +161,13 @@ def test_signal_stops_a_running_subprocess(signum, status, tmp_path):
     # h = 5 mm, 1 ms: some 3,400 steps, about 45 s on one thread, so the signal lands mid-run; the
     # restart file (checkpoints every 2 us) tells that the step loop has started
     out = tmp_path / "long.nc"
+    # SIGINT at its default in the child: a test runner started in the background of a shell without
+    # job control inherits SIGINT ignored, and Python then never turns it into KeyboardInterrupt.
     proc = subprocess.Popen([sys.executable, "-m", "otmfrac", "run", BAR, "-o", str(out), "--threads", "1",
                              "--quiet", "--set", "end_time=1e-3", "--set", "output.interval=2e-6",
                              "--set", "output.snapshots=0", "--set", "output.fields=[]", "--checkpoint-every", "2e-6"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline = time.monotonic() + 120
         while not ck.restart_path(out).exists():

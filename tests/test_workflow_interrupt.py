@@ -30,9 +30,11 @@ def test_interrupted_study_leaves_no_result_and_reruns_cleanly(tmp_path):
                      "threads: 1\nbanthia: false\n")
     cmd = [sys.executable, "-m", "snakemake", "--directory", str(work), "--snakefile", str(work / "Snakefile"),
            "-j1", "--configfile", str(study), "--config", f"results_dir={results}"]
-    # its own process group, which receives the signal as a terminal's Ctrl-C would send it
+    # its own process group, which receives the signal as a terminal's Ctrl-C would send it; SIGINT at
+    # its default there (a test runner started in the background of a shell without job control
+    # inherits it ignored, and then nothing in the group would see the Ctrl-C)
     proc = subprocess.Popen(cmd, cwd=work, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     logs = results / "tiny" / "logs" / "simulate"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not (logs.exists() and list(logs.rglob("*.log"))):
