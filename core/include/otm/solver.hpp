@@ -68,6 +68,12 @@ struct Energies {
   double largest() const;
 };
 
+// Timed phases of a step (Simulation::timers, result attributes timer_*): search = support-list
+// check and rebuilds; shape = LME shape functions (and their re-evaluation after a crack cut);
+// gather = Eq. (8), nodal displacements to the points, with the momentum projection of the old
+// shape functions; stress = constitutive update; scatter = nodal mass, momentum and force, and the
+// momentum re-lumping; update = nodal kick and drift (and the rigid bodies); contact; erosion =
+// eigen-erosion; time_step = the post-failure step cap and the crack-stripped nodes' inertia.
 enum Phase { phase_search, phase_shape, phase_gather, phase_stress, phase_scatter, phase_update,
              phase_contact, phase_erosion, phase_time_step, n_phases };
 extern const char* const phase_names[n_phases];
