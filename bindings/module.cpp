@@ -367,6 +367,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("remap_energy", &Simulation::remap_energy)
       .def_property_readonly("newton_mean", &Simulation::newton_mean)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)
+      .def_property_readonly("support_fast_node_checks", &Simulation::support_fast_node_checks)
       .def("mean_support_size", &Simulation::mean_support_size)
       .def("energy_residual", &Simulation::energy_residual)
       .def("energies",

@@ -10,7 +10,8 @@ first run meshes). Contact, gravity and eigen-erosion are on, as in a real run. 
 (the warm start of lambda settles, the hammer is in contact) it times `--steps` steps and prints:
 ms per step (wall and process CPU), us per point and step, the phases of Simulation.timers(), the
 Newton iterations per point and step (over the timed steps, and over all steps since t = 0), the mean number of
-nonzero shape functions per point, support-list rebuilds, peak RSS, the ratio of the step's wall time
+nonzero shape functions per point, support-list rebuilds (and the updates at which the fast-node test
+kept the lists past the skin bound), peak RSS, the ratio of the step's wall time
 to the fixed numpy reference kernel of step_benchmark.py timed in the same run, and a state hash
 (BLAKE2 over node positions, velocities and F): two builds or thread counts that print the same hash
 computed bitwise the same run.
@@ -181,7 +182,7 @@ def main() -> None:
               f"(after {args.warmup}): {ms:.1f} ms/step wall, {cpu_ms:.1f} ms/step CPU, "
               f"{1e3 * ms / sim.n_points:.2f} us/point/step, ratio to reference {r['wall'] / r['ref']:.2f}, "
               f"dt {sim.dt:.4g} s, Newton {r['newton']:.2f}/point/step ({sim.newton_mean:.2f} since t = 0), "
-              f"nonzero N {sim.mean_support_size():.1f}/point, rebuilds {sim.support_rebuilds}, failed {int(np.count_nonzero(sim.point_failed))}, "
+              f"nonzero N {sim.mean_support_size():.1f}/point, rebuilds {sim.support_rebuilds} (lists kept past the skin bound by fast-node checks at {getattr(sim, 'support_fast_node_checks', 'n/a')} updates), failed {int(np.count_nonzero(sim.point_failed))}, "
               f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB, "
               f"hash {state_hash(sim)}", flush=True)
         print("  phases (ms/step): " + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in r["phases"].items()), flush=True)

@@ -173,6 +173,8 @@ class Simulation {
   std::array<double, n_phases> timers() const { return timers_; }
   double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
   long support_rebuilds() const { return supports_.rebuilds(); }
+  // updates at which the skin bound failed but the fast-node test kept the lists
+  long support_fast_node_checks() const { return supports_.fast_node_checks(); }
   double mean_support_size() const;
 
   // Flat row-major state arrays (sizes: nodes 3N, points 3M or 9M; tracers follow the points in the
