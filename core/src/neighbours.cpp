@@ -2,6 +2,7 @@
 #include "otm/neighbours.hpp"
 
 #include <algorithm>
+#include <numeric>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -294,11 +295,12 @@ void SupportLists::set_groups(std::vector<int> node_group, std::vector<int> poin
   lists_valid_ = false;
 }
 
-bool SupportLists::blocked_by_rects(const double* node_X0, const double* point_X0,
-                                    const int* rect_ids, int n_rects) const {
-  for (int k = 0; k < n_rects; ++k) {
-    if (segment_crosses_rect(node_X0, point_X0, rects_[rect_ids[k]])) return true;
-  }
+bool SupportLists::blocked_by(const double* node_X0, const double* point_X0, const std::vector<int>& rect_ids,
+                              const std::vector<int>& sphere_ids) const {
+  for (int k : rect_ids)
+    if (segment_crosses_rect(node_X0, point_X0, rects_[k])) return true;
+  for (int s : sphere_ids)
+    if (sphere_cuts(node_X0, point_X0, &sphere_centre_[3 * static_cast<size_t>(s)], sphere_radius_[s])) return true;
   return false;
 }
 
@@ -455,17 +457,15 @@ bool SupportLists::update(const double* node_x, const double* point_x, const dou
 }
 
 bool SupportLists::pair_blocked(int p, int a) const {
+  // As a rebuild tests a pair, with every rect and the spheres that can reach the segment.
   const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
   const double* Xa = &node_X0_[3 * static_cast<size_t>(a)];
-  for (const Rect& rect : rects_)
-    if (segment_crosses_rect(Xa, Xp, rect)) return true;
-  if (sphere_radius_.empty()) return false;
-  const double d[3] = {Xa[0] - Xp[0], Xa[1] - Xp[1], Xa[2] - Xp[2]};
-  bool cut = false;
-  sphere_grid_.for_each_within(Xp, std::sqrt(dot3(d, d)) + sphere_radius_max_, [&](int s, double) {
-    if (!cut) cut = sphere_cuts(Xa, Xp, &sphere_centre_[3 * static_cast<size_t>(s)], sphere_radius_[s]);
-  });
-  return cut;
+  std::vector<int> rect_ids(rects_.size()), sphere_ids;
+  std::iota(rect_ids.begin(), rect_ids.end(), 0);
+  if (!sphere_radius_.empty())
+    sphere_grid_.for_each_within(Xp, longest_reference_pair(Xp, &a, 1) + sphere_radius_max_,
+                                 [&](int s, double) { sphere_ids.push_back(s); });
+  return blocked_by(Xa, Xp, rect_ids, sphere_ids);
 }
 
 bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* point_x, const double* radius,
@@ -616,12 +616,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
           for (size_t c = 0; c < cand.size(); ++c) {
             if (status[c] != unknown) continue;
             const double* Xj = &node_X0_[3 * static_cast<size_t>(cand[c])];
-            bool cut = blocked_by_rects(Xj, Xp, near_rects.data(), static_cast<int>(near_rects.size()));
-            for (size_t k = 0; !cut && k < near_spheres.size(); ++k) {
-              const int s = near_spheres[k];
-              cut = sphere_cuts(Xj, Xp, &sphere_centre_[3 * static_cast<size_t>(s)], sphere_radius_[s]);
-            }
-            status[c] = cut ? blocked : kept;
+            status[c] = blocked_by(Xj, Xp, near_rects, near_spheres) ? blocked : kept;
           }
         }
         size_t keep = 0;

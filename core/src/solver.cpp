@@ -957,7 +957,7 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
     }
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
       const int a = R.part_nodes[j];
-      const double row = node_moves(a) ? row_acc_[a] / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]) : 0.0;
+      const double row = gershgorin_row_from_sum(a, row_acc_[a], mass_scaled);
       omega2 = std::max(omega2, row);
       if (rows) rows[a] = row;
     }
@@ -1020,7 +1020,11 @@ double Simulation::gershgorin_row(int a, bool mass_scaled) const {
     if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
     row += gradient_norm(t_entries_[j], cached) * point_sum;
   }
-  return row / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]);
+  return gershgorin_row_from_sum(a, row, mass_scaled);
+}
+
+double Simulation::gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const {
+  return node_moves(a) ? sum / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]) : 0.0;
 }
 
 void Simulation::node_support_counts(int* intact, int* failed) const {

@@ -153,8 +153,9 @@ class SupportLists {
 
  private:
   void rebuild(const double* node_x, const double* point_x, const double* radius, double skin);
-  bool blocked_by_rects(const double* node_X0, const double* point_X0, const int* rect_ids,
-                        int n_rects) const;
+  // A listed rect or sphere cuts the reference segment from node_X0 to point_X0.
+  bool blocked_by(const double* node_X0, const double* point_X0, const std::vector<int>& rect_ids,
+                  const std::vector<int>& sphere_ids) const;
   void prune_spheres(int first_sphere);
   // update(): whether the lists still hold every pair within the support radius when only the nodes
   // that moved more than `allowance` since the build are tested (false: rebuild).

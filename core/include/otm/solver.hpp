@@ -214,6 +214,8 @@ class Simulation {
   double gershgorin_point_sum(int p, bool mass_scaled) const;
   void gershgorin_point_sums(bool mass_scaled);  // gsum_ for gershgorin_row
   double gershgorin_row(int a, bool mass_scaled) const;
+  // Node a's row from sum_p |grad N_ap| gsum_p (0 for a node that does not move).
+  double gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const;
   void build_transpose();
   bool check_finite(Instability& error);
   bool check_time_step(Instability& error);  // at initialise: dt against 2 / omega_max
