@@ -20,7 +20,7 @@ int find_root(std::vector<int>& parent, int p) {
 
 }  // namespace
 
-int count_fragments(const int* offsets, const int* indices, const double* N, const std::int8_t* failed,
+int count_fragments(const int* begin, const int* end, const int* node, const double* N, const std::int8_t* failed,
                     int n_points, int n_nodes, int* label, int n_stride) {
   std::vector<int> parent(n_points), size(n_points, 1), first_point(n_nodes, -1);
   std::iota(parent.begin(), parent.end(), 0);
@@ -28,9 +28,9 @@ int count_fragments(const int* offsets, const int* indices, const double* N, con
   for (int p = 0; p < n_points; ++p) {
     if (failed[p]) continue;
     ++pieces;
-    for (int e = offsets[p]; e < offsets[p + 1]; ++e) {
+    for (int e = begin[p]; e < end[p]; ++e) {
       if (!(N[static_cast<std::size_t>(n_stride) * e] > 0.0)) continue;
-      const int a = indices[e];
+      const int a = node[e];
       if (first_point[a] < 0) {
         first_point[a] = p;
         continue;

@@ -309,15 +309,7 @@ double regularised_cholesky(const double J[6], double L[6]) {
   return std::numeric_limits<double>::infinity();
 }
 
-LmeResult fail(LmeStatus status, int K, double* N, double* dN, int support_count, int n_stride = 1,
-               int dn_stride = 3, double* grad_norm = nullptr) {
-  if (K > 0 && N != nullptr && dN != nullptr) {
-    for (int a = 0; a < K; ++a) {
-      N[n_stride * a] = 0.0;
-      dN[dn_stride * a] = dN[dn_stride * a + 1] = dN[dn_stride * a + 2] = 0.0;
-      if (grad_norm) grad_norm[a] = 0.0;
-    }
-  }
+LmeResult fail(LmeStatus status, int support_count) {
   LmeResult res;
   res.iterations = 0;
   res.converged = false;
@@ -353,16 +345,40 @@ const char* lme_status_name(LmeStatus status) {
 
 LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
                        double* lambda, double* N, double* dN, int stride, double* grad_norm) {
-  if (stride < 0 || (stride > 0 && stride < 3)) return fail(LmeStatus::bad_input, 0, N, dN, 0);
+  if (stride < 0 || (stride > 0 && stride < 3)) return fail(LmeStatus::bad_input, 0);
   const int n_stride = stride > 0 ? stride : 1, dn_stride = stride > 0 ? stride : 3;
-  if (K < 0 || lambda == nullptr || (K > 0 && (dx == nullptr || N == nullptr || dN == nullptr)) ||
+  if (K < 0 || (K > 0 && (dx == nullptr || N == nullptr || dN == nullptr))) return fail(LmeStatus::bad_input, 0);
+  for (int a = 0; a < K; ++a) {  // zeros outside the support radius (and everywhere if nothing is computed)
+    N[n_stride * a] = 0.0;
+    dN[dn_stride * a] = dN[dn_stride * a + 1] = dN[dn_stride * a + 2] = 0.0;
+    if (grad_norm) grad_norm[a] = 0.0;
+  }
+  constexpr int packed_stride = 4;
+  alignas(64) double packed[packed_stride * lme_max_support];
+  int support[lme_max_support];
+  double norms[lme_max_support];
+  const LmeResult r = lme_evaluate_support(dx, K, h, s, lambda, packed, packed_stride, support,
+                                           grad_norm ? norms : nullptr);
+  for (int i = 0; i < r.written; ++i) {
+    const int a = support[i];
+    N[n_stride * a] = packed[packed_stride * i];
+    for (int d = 0; d < 3; ++d) dN[dn_stride * a + d] = packed[packed_stride * i + 1 + d];
+    if (grad_norm) grad_norm[a] = norms[i];
+  }
+  return r;
+}
+
+LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSettings& s, double* lambda,
+                               double* out, int stride, int* support, double* grad_norm) {
+  if (stride < 4 || K < 0 || lambda == nullptr || (K > 0 && (dx == nullptr || out == nullptr || support == nullptr)) ||
       !(h > 0.0) || !std::isfinite(h) || !(s.gamma > 0.0) || !std::isfinite(s.gamma) ||
       !(s.support_tolerance > 0.0) || !(s.support_tolerance < 1.0) ||
       !(s.newton_tolerance > 0.0) || s.max_iterations < 0) {
-    return fail(LmeStatus::bad_input, K, N, dN, 0, n_stride, dn_stride, grad_norm);
+    return fail(LmeStatus::bad_input, 0);
   }
 
-  // Gather the candidates inside the support radius (in units of h).
+  // Gather the candidates inside the support radius (in units of h). (A branch-free version, every
+  // candidate written and the slot kept only when inside, was 7 % slower in the paper's scene.)
   Support sp;
   const double inv_h = 1.0 / h;
   const double radius2 = -std::log(s.support_tolerance) / s.gamma;
@@ -373,7 +389,7 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
     const double yy = dx[3 * a + 1] * inv_h;
     const double yz = dx[3 * a + 2] * inv_h;
     const double r2 = yx * yx + yy * yy + yz * yz;
-    if (!std::isfinite(r2)) return fail(LmeStatus::bad_input, K, N, dN, 0, n_stride, dn_stride, grad_norm);
+    if (!std::isfinite(r2)) return fail(LmeStatus::bad_input, 0);
     if (r2 > radius2) continue;
     if (inside < lme_max_support) {
       sp.yx[inside] = yx;
@@ -385,8 +401,8 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
     }
     ++inside;
   }
-  if (inside == 0) return fail(LmeStatus::no_support, K, N, dN, 0, n_stride, dn_stride, grad_norm);
-  if (inside > lme_max_support) return fail(LmeStatus::too_many_nodes, K, N, dN, inside, n_stride, dn_stride, grad_norm);
+  if (inside == 0) return fail(LmeStatus::no_support, 0);
+  if (inside > lme_max_support) return fail(LmeStatus::too_many_nodes, inside);
   sp.n = inside;
   for (int i = inside; i < (inside + kLanes - 1) / kLanes * kLanes; ++i)  // the lanes' pads (evaluate_state)
     sp.yx[i] = sp.yy[i] = sp.yz[i] = sp.base[i] = 0.0;
@@ -477,28 +493,20 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
     G[4] = 0.5 * (c1[2] + c2[1]);
     G[5] = c2[2];
   }
-  // One pass over the candidates in order (the supporting ones are in the same order in sp): each
-  // output written once, zeros outside the support radius.
   double grad2_max = 0.0;
-  for (int a = 0, i = 0; a < K; ++a) {
-    double* g = &dN[dn_stride * a];
-    if (i < sp.n && sp.index[i] == a) {
-      const double yx = sp.yx[i], yy = sp.yy[i], yz = sp.yz[i];
-      const double Na = w[i] * cur.inv_sum;
-      const double c = -Na * inv_h;
-      N[n_stride * a] = Na;
-      g[0] = c * (G[0] * yx + G[1] * yy + G[2] * yz);
-      g[1] = c * (G[1] * yx + G[3] * yy + G[4] * yz);
-      g[2] = c * (G[2] * yx + G[4] * yy + G[5] * yz);
-      const double gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
-      grad2_max = std::max(grad2_max, gg);
-      if (grad_norm) grad_norm[a] = std::sqrt(gg);
-      ++i;
-    } else {
-      N[n_stride * a] = 0.0;
-      g[0] = g[1] = g[2] = 0.0;
-      if (grad_norm) grad_norm[a] = 0.0;
-    }
+  for (int i = 0; i < sp.n; ++i) {
+    const double yx = sp.yx[i], yy = sp.yy[i], yz = sp.yz[i];
+    const double Na = w[i] * cur.inv_sum;
+    const double c = -Na * inv_h;
+    double* o = &out[static_cast<std::size_t>(stride) * i];
+    o[0] = Na;
+    o[1] = c * (G[0] * yx + G[1] * yy + G[2] * yz);
+    o[2] = c * (G[1] * yx + G[3] * yy + G[4] * yz);
+    o[3] = c * (G[2] * yx + G[4] * yy + G[5] * yz);
+    const double gg = o[1] * o[1] + o[2] * o[2] + o[3] * o[3];
+    grad2_max = std::max(grad2_max, gg);
+    if (grad_norm) grad_norm[i] = std::sqrt(gg);
+    support[i] = sp.index[i];
   }
   lambda[0] = cur.mu[0] * inv_h;
   lambda[1] = cur.mu[1] * inv_h;
@@ -511,6 +519,7 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
   res.support_count = sp.n;
   res.status = status;
   res.grad2_max = grad2_max;
+  res.written = sp.n;
   return res;
 }
 

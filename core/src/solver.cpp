@@ -388,6 +388,8 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   const std::uint8_t* blocked = supports_.blocked();
   const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
   if (nd_.size() < nd_stride * nnz) nd_.resize(nd_stride * nnz);
+  if (shape_node_.size() < nnz) shape_node_.resize(nnz);
+  shape_end_.resize(n_all_);
   long newton = 0;
   std::vector<int> bad;
   const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
@@ -401,6 +403,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
 #endif
   {
     std::vector<double> dx(3 * std::max(1, supports_.max_count()));
+    std::vector<int> node_of_row(std::max(1, supports_.max_count()));
     std::vector<int> bad_local;
     // A failed point only carries its mass and momentum: its N must sum to one (true at any lambda),
     // exact linear reproduction does not matter. Next to a crack its support is often degenerate and
@@ -416,26 +419,27 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
       const int begin = off[p], k = off[p + 1] - begin;
       // The solve below takes long enough to bring in the lines this point's results go to.
       for (int j = 0; j < k; j += 2) prefetch_for_write(&nd_[nd_stride * static_cast<std::size_t>(begin + j)]);
+      // The pairs a crack blocked are left out (every candidate is written, only the unblocked ones
+      // are kept: no branch).
       const double* x = &px_[3 * p];
+      int rows = 0;
       for (int j = 0; j < k; ++j) {
-        const double* xa = &nx_[3 * idx[begin + j]];
-        dx[3 * j] = x[0] - xa[0];
-        dx[3 * j + 1] = x[1] - xa[1];
-        dx[3 * j + 2] = x[2] - xa[2];
+        const int a = idx[begin + j];
+        const double* xa = &nx_[3 * a];
+        dx[3 * rows] = x[0] - xa[0];
+        dx[3 * rows + 1] = x[1] - xa[1];
+        dx[3 * rows + 2] = x[2] - xa[2];
+        node_of_row[rows] = a;
+        rows += blocked ? !blocked[begin + j] : 1;
       }
-      // A pair that a crack blocked is put far outside the support radius: the solve leaves it out
-      // (N = grad N = 0) exactly as if it were not in the list.
-      if (blocked)
-        for (int j = 0; j < k; ++j)
-          if (blocked[begin + j]) {
-            dx[3 * j] = blocked_pair_offset * ph_[p];
-            dx[3 * j + 1] = dx[3 * j + 2] = 0.0;
-          }
       const bool failed_point = p < n_points_ && failed_[p];
-      double* nd = &nd_[nd_stride * static_cast<std::size_t>(begin)];
       const bool point = p < n_points_;
-      const LmeResult r = lme_evaluate(dx.data(), k, ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
-                                       nd, nd + 1, nd_stride, point && keep_norms ? &gnorm_[begin] : nullptr);
+      int* node = &shape_node_[begin];
+      const LmeResult r = lme_evaluate_support(dx.data(), rows, ph_[p], failed_point ? failed_lme : settings_.lme,
+                                               &lambda_[3 * p], &nd_[nd_stride * static_cast<std::size_t>(begin)],
+                                               nd_stride, node, point && keep_norms ? &gnorm_[begin] : nullptr);
+      for (int j = 0; j < r.written; ++j) node[j] = node_of_row[node[j]];
+      shape_end_[p] = begin + r.written;
       newton += r.iterations;
       if (point) grad2_[p] = r.grad2_max;
       // Tracers (gauges on a face) may sit on the hull, where lambda is only approached: not fatal.
@@ -453,40 +457,26 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
 }
 
 void Simulation::build_transpose() {
-  // Node -> entries of the point-major CSR, in ascending point order: assembling by gathering over
-  // this list has no write races and sums in the same order whatever the thread count.
+  // Node -> the points whose candidate lists hold it, in ascending point order (tracers left out: they
+  // carry no mass and no stress). The entry of a pair among the point's shape functions, which change
+  // every step, is looked up there (shape_entry).
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
-  const int nnz = off[n_all_];
   t_offsets_.assign(n_nodes_ + 1, 0);
-  std::vector<int> entry_point(nnz);
-  for (int p = 0; p < n_all_; ++p)
-    for (int e = off[p]; e < off[p + 1]; ++e) {
-      entry_point[e] = p;
-      ++t_offsets_[idx[e] + 1];
-    }
+  for (int e = 0; e < off[n_points_]; ++e) ++t_offsets_[idx[e] + 1];
   for (int a = 0; a < n_nodes_; ++a) t_offsets_[a + 1] += t_offsets_[a];
-  t_entries_.resize(nnz);
+  t_points_.resize(t_offsets_[n_nodes_]);
   std::vector<int> fill(t_offsets_.begin(), t_offsets_.end() - 1);
-  for (int e = 0; e < nnz; ++e) {
-    if (entry_point[e] >= n_points_) continue;  // tracers carry no mass and no stress
-    t_entries_[fill[idx[e]]++] = e;
-  }
-  // Close the gaps left by tracer entries.
-  std::vector<int> compact;
-  compact.reserve(nnz);
-  std::vector<int> new_off(n_nodes_ + 1, 0);
-  for (int a = 0; a < n_nodes_; ++a) {
-    for (int j = t_offsets_[a]; j < fill[a]; ++j) compact.push_back(t_entries_[j]);
-    new_off[a + 1] = static_cast<int>(compact.size());
-  }
-  t_entries_.swap(compact);
-  t_offsets_.swap(new_off);
-  // The point of each slot, beside its entry: the node loops read it in sequence instead of looking
-  // it up at a scattered entry (one random cache line fewer per entry).
-  t_points_.resize(t_entries_.size());
-  for (std::size_t j = 0; j < t_entries_.size(); ++j) t_points_[j] = entry_point[t_entries_[j]];
+  for (int p = 0; p < n_points_; ++p)
+    for (int e = off[p]; e < off[p + 1]; ++e) t_points_[fill[idx[e]]++] = p;
   transpose_built_for_ = layout_;
+}
+
+int Simulation::shape_entry(int p, int a) const {
+  const int* first = &shape_node_[supports_.offsets()[p]];
+  const int* last = &shape_node_[0] + shape_end_[p];
+  const int* it = std::lower_bound(first, last, a);
+  return it != last && *it == a ? static_cast<int>(it - &shape_node_[0]) : -1;
 }
 
 // Node parts for the nodal sums. A node's sums run over its points in ascending order (so the bits
@@ -614,26 +604,27 @@ void Simulation::update_points(double dt) {
   PhaseTimer t{timers_, phase_gather};
   const NodeParts& R = node_parts();
   const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
+  const int* end = shape_end_.data();
+  const int* node = shape_node_.data();
   const double inv_dt = 1.0 / dt;
   q_old_.resize(3 * n_nodes_);
+  node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
 #endif
   for (int k = 0; k < R.count; ++k) {
     const int* part = R.node_part.data();
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j)
-      for (int d = 0; d < 3; ++d) q_old_[3 * R.part_nodes[j] + d] = 0.0;
+      for (int d = 0; d < 3; ++d) node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j]) + d] = 0.0;
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
       const bool owns = R.slot_owns[s] != 0;
       double ux = 0, uy = 0, uz = 0;
       Eigen::Matrix3d dF = Eigen::Matrix3d::Identity();
-      for (int e = off[p]; e < off[p + 1]; ++e) {
+      for (int e = off[p]; e < end[p]; ++e) {
         prefetch(&nd_[nd_stride * static_cast<std::size_t>(e + nd_prefetch_entries)]);
         const double n = nd_[nd_stride * static_cast<std::size_t>(e)];
-        if (n == 0.0) continue;  // outside the support radius: N = grad N = 0, adds exact zeros
-        const double* u = &ndx_[3 * idx[e]];
+        const double* u = &ndx_[3 * node[e]];
         ux += n * u[0];
         uy += n * u[1];
         uz += n * u[2];
@@ -660,13 +651,11 @@ void Simulation::update_points(double dt) {
       }
       if (p >= n_points_) continue;  // tracers carry no mass
       const double m = carry_[carry_stride * static_cast<std::size_t>(p)];
-      for (int e = off[p]; e < off[p + 1]; ++e) {
-        const int a = idx[e];
+      for (int e = off[p]; e < end[p]; ++e) {
+        const int a = node[e];
         if (part[a] != k) continue;
-        const double n = nd_[nd_stride * static_cast<std::size_t>(e)];
-        if (n == 0.0) continue;
-        const double w = m * n;
-        double* q = &q_old_[3 * a];
+        const double w = m * nd_[nd_stride * static_cast<std::size_t>(e)];
+        double* q = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
         q[0] += w * vx;
         q[1] += w * vy;
         q[2] += w * vz;
@@ -674,8 +663,8 @@ void Simulation::update_points(double dt) {
     }
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
       const int a = R.part_nodes[j];
-      for (int d = 0; d < 3; ++d)
-        if (fixed_[a] & (1u << d)) q_old_[3 * a + d] = 0.0;
+      const double* q = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
+      for (int d = 0; d < 3; ++d) q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
     }
   }
 }
@@ -697,7 +686,8 @@ void Simulation::assemble_nodal() {
   }
   const NodeParts& R = node_parts();
   const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
+  const int* end = shape_end_.data();
+  const int* node = shape_node_.data();
   node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
   const Eigen::Vector3d g = gravity_;
   const bool grav = has_gravity_;
@@ -716,14 +706,12 @@ void Simulation::assemble_nodal() {
       const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
       const double* sg = c + 5;
       const double v = c[4];
-      for (int e = off[p]; e < off[p + 1]; ++e) {
+      for (int e = off[p]; e < end[p]; ++e) {
         prefetch(&nd_[nd_stride * static_cast<std::size_t>(e + nd_prefetch_entries)]);
-        const int a = idx[e];
+        const int a = node[e];
         if (part[a] != k) continue;
         const double* ne = &nd_[nd_stride * static_cast<std::size_t>(e)];
-        const double n = ne[0];
-        if (n == 0.0) continue;  // outside the support radius: adds exact zeros
-        const double w = c[0] * n;
+        const double w = c[0] * ne[0];
         double* sum = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
         sum[0] += w;
         sum[1] += w * c[1];
@@ -817,8 +805,9 @@ bool Simulation::erode() {
   for (int a = 0; a < n_nodes_ && !in_contact_.empty(); ++a) {
     if (!in_contact_[a]) continue;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int e = t_entries_[j];
-      if (shape_value(e) > body_contact_exempt_weight) exempt_[t_points_[j]] = 1;
+      const int p = t_points_[j];
+      const int e = shape_entry(p, a);
+      if (e >= 0 && shape_value(e) > body_contact_exempt_weight) exempt_[p] = 1;
     }
   }
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
@@ -930,39 +919,53 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
   gershgorin_point_sums(mass_scaled);
-  // The rows point-major over the node parts (as assemble_nodal): each node adds its points' terms in
-  // ascending order, the order of gershgorin_row, so the bits are the same.
-  const NodeParts& R = node_parts();
-  const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
-  const bool cached = gnorm_step_ == step_;
-  row_acc_.resize(n_nodes_);
+  gershgorin_row_sums(nullptr, nullptr);
   double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static, 1) num_threads(R.count) reduction(max : omega2) if (R.count > 1)
+#pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.cheap)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    const double row = gershgorin_row_from_sum(a, row_acc_[a], mass_scaled);
+    omega2 = std::max(omega2, row);
+    if (rows) rows[a] = row;
+  }
+  return omega2;
+}
+
+void Simulation::gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node) {
+  // Point-major over the node parts (as assemble_nodal): each node adds its points' terms in
+  // ascending point order whatever the thread count.
+  const NodeParts& R = node_parts();
+  const int* off = supports_.offsets();
+  const int* end = shape_end_.data();
+  const int* node = shape_node_.data();
+  const bool cached = gnorm_step_ == step_;
+  row_acc_.resize(n_nodes_);
+  node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
+  double* sum = node_acc_.data();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
 #endif
   for (int k = 0; k < R.count; ++k) {
     const int* part = R.node_part.data();
-    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) row_acc_[R.part_nodes[j]] = 0.0;
+    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j)
+      sum[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j])] = 0.0;
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
-      if (p >= n_points_) continue;
+      if (p >= n_points_ || (want_point && !want_point[p])) continue;
       const double point_sum = gsum_[p];
       if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
-      for (int e = off[p]; e < off[p + 1]; ++e) {
-        const int a = idx[e];
-        if (part[a] != k) continue;
-        row_acc_[a] += gradient_norm(e, cached) * point_sum;
+      for (int e = off[p]; e < end[p]; ++e) {
+        const int a = node[e];
+        if (part[a] != k || (want_node && !want_node[a])) continue;
+        sum[node_acc_stride * static_cast<std::size_t>(a)] += gradient_norm(e, cached) * point_sum;
       }
     }
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
       const int a = R.part_nodes[j];
-      const double row = gershgorin_row_from_sum(a, row_acc_[a], mass_scaled);
-      omega2 = std::max(omega2, row);
-      if (rows) rows[a] = row;
+      row_acc_[a] = sum[node_acc_stride * static_cast<std::size_t>(a)];
     }
   }
-  return omega2;
 }
 
 bool Simulation::node_moves(int a) const { return nm_[a] > mass_floor_ && fixed_[a] != 7; }
@@ -977,16 +980,14 @@ double Simulation::gradient_norm(int e, bool cached) const {
 double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
   // gsum_p = V_p M_p sum_b |grad N_bp| (mass_scaled: each term over sqrt(m_b)); 0 for failed points.
   if (failed_[p]) return 0.0;
-  const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
   double sum = 0.0;
   const bool cached = gnorm_step_ == step_;
-  for (int e = off[p]; e < off[p + 1]; ++e) {
+  for (int e = supports_.offsets()[p]; e < shape_end_[p]; ++e) {
     const double gn = gradient_norm(e, cached);
     if (!mass_scaled) {
       sum += gn;
     } else {
-      const double root_m = root_mass_[idx[e]];  // 0: the node does not move
+      const double root_m = root_mass_[shape_node_[e]];  // 0: the node does not move
       if (gn > 0.0 && root_m > 0.0) sum += gn / root_m;
     }
   }
@@ -1009,20 +1010,6 @@ void Simulation::gershgorin_point_sums(bool mass_scaled) {
   for (int p = 0; p < n_points_; ++p) gsum_[p] = gershgorin_point_sum(p, mass_scaled);
 }
 
-double Simulation::gershgorin_row(int a, bool mass_scaled) const {
-  // Node a's row from gsum_ (gershgorin_point_sums with the same mass_scaled); 0 for a node that
-  // does not move.
-  if (!node_moves(a)) return 0.0;
-  double row = 0.0;
-  const bool cached = gnorm_step_ == step_;
-  for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-    const double point_sum = gsum_[t_points_[j]];
-    if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
-    row += gradient_norm(t_entries_[j], cached) * point_sum;
-  }
-  return gershgorin_row_from_sum(a, row, mass_scaled);
-}
-
 double Simulation::gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const {
   return node_moves(a) ? sum / (mass_scaled ? std::sqrt(nm_[a]) : nm_[a]) : 0.0;
 }
@@ -1031,10 +1018,9 @@ void Simulation::node_support_counts(int* intact, int* failed) const {
   std::fill(intact, intact + n_nodes_, 0);
   std::fill(failed, failed + n_nodes_, 0);
   const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
   for (int p = 0; p < n_points_; ++p)
-    for (int e = off[p]; e < off[p + 1]; ++e)
-      if (shape_value(e) != 0.0) (failed_[p] ? failed : intact)[idx[e]] += 1;
+    for (int e = off[p]; e < shape_end_[p]; ++e)
+      if (shape_value(e) != 0.0) (failed_[p] ? failed : intact)[shape_node_[e]] += 1;
 }
 
 void Simulation::body_contact_forces() {
@@ -1202,33 +1188,34 @@ void Simulation::add_crack_mass(double spacing) {
   std::fill(crack_added_.begin(), crack_added_.end(), 0.0);
   node_flag_.assign(n_nodes_, 0);
   const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
   for (int p = 0; p < n_points_; ++p) {
     if (!failed_[p]) continue;
-    for (int e = off[p]; e < off[p + 1]; ++e)
-      if (shape_value(e) != 0.0) node_flag_[idx[e]] = 1;
+    for (int e = off[p]; e < shape_end_[p]; ++e)
+      if (shape_value(e) != 0.0) node_flag_[shape_node_[e]] = 1;
   }
   stripped_.clear();
-  for (int a = 0; a < n_nodes_; ++a)
-    if (node_flag_[a] && nm_[a] < m0_[a]) stripped_.push_back(a);
+  for (int a = 0; a < n_nodes_; ++a) {
+    node_flag_[a] = node_flag_[a] && nm_[a] < m0_[a];
+    if (node_flag_[a]) stripped_.push_back(a);
+  }
   if (stripped_.empty()) return;
-  ensure_transpose();
+  // A point's sum is needed when one of its shape functions is a stripped node's (a point that only
+  // lists such a node as a candidate adds an exact zero to its row): a parallel pass over the entries
+  // (late in the paper's run about 1,700 nodes are stripped and half the points needed).
   gsum_.resize(n_points_);
-  point_needed_.assign(n_points_, 0);
-  needed_points_.clear();
-  for (int a : stripped_)
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int p = t_points_[j];
-      if (!point_needed_[p]) {
-        point_needed_[p] = 1;
-        needed_points_.push_back(p);
-      }
-    }
-  const int n_needed = static_cast<int>(needed_points_.size());
+  point_needed_.resize(n_points_);
+  const int* end = shape_end_.data();
+  const int* node = shape_node_.data();
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_needed >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
 #endif
-  for (int i = 0; i < n_needed; ++i) gsum_[needed_points_[i]] = gershgorin_point_sum(needed_points_[i], false);
+  for (int p = 0; p < n_points_; ++p) {
+    std::uint8_t needed = 0;
+    for (int e = off[p]; e < end[p]; ++e) needed |= node_flag_[node[e]];
+    point_needed_[p] = needed;
+    if (needed) gsum_[p] = gershgorin_point_sum(p, false);
+  }
+  gershgorin_row_sums(point_needed_.data(), node_flag_.data());
   const int n_stripped = static_cast<int>(stripped_.size());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_stripped >= parallel_thresholds.cheap)
@@ -1236,7 +1223,7 @@ void Simulation::add_crack_mass(double spacing) {
   for (int i = 0; i < n_stripped; ++i) {
     const int a = stripped_[i];
     const double m = nm_[a];
-    const double row = gershgorin_row(a, false);  // R_a / m_a
+    const double row = gershgorin_row_from_sum(a, row_acc_[a], false);  // R_a / m_a
     if (!(row > target2)) continue;               // slow enough already
     const double need = std::min(row * m / target2, m0_[a]);
     if (need > m) crack_added_[a] = need - m;
@@ -1674,18 +1661,18 @@ std::vector<double> Simulation::take_impulses() { return drain(rigid_impulse_); 
 double Simulation::mean_support_size() const {
   const int* off = supports_.offsets();
   long nonzero = 0;
-  for (int e = 0; e < off[n_all_]; ++e)
-    if (shape_value(e) > 0.0) ++nonzero;
+  for (int p = 0; p < n_all_; ++p)
+    for (int e = off[p]; e < shape_end_[p]; ++e)
+      if (shape_value(e) > 0.0) ++nonzero;
   return n_all_ ? double(nonzero) / n_all_ : 0.0;
 }
 
 void Simulation::point_velocity(double* out) const {
   const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
   for (int p = 0; p < n_all_; ++p) {
     double v[3] = {0, 0, 0};
-    for (int e = off[p]; e < off[p + 1]; ++e)
-      for (int d = 0; d < 3; ++d) v[d] += shape_value(e) * nv_[3 * idx[e] + d];
+    for (int e = off[p]; e < shape_end_[p]; ++e)
+      for (int d = 0; d < 3; ++d) v[d] += shape_value(e) * nv_[3 * shape_node_[e] + d];
     for (int d = 0; d < 3; ++d) out[3 * p + d] = v[d];
   }
 }

@@ -15,7 +15,8 @@ namespace otm {
 
 double Simulation::highest_frequency2(int iterations) const {
   const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
+  const int* end = shape_end_.data();
+  const int* node = shape_node_.data();
   const int N = n_nodes_;
   auto free_dof = [&](int a, int d) { return nm_[a] > mass_floor_ && !(fixed_[a] & (1u << d)); };
   // A fixed pseudo-random start (reproducible) with a component along every mode.
@@ -38,10 +39,10 @@ double Simulation::highest_frequency2(int iterations) const {
     for (int p = 0; p < n_points_; ++p) {
       if (failed_[p]) continue;
       Eigen::Matrix3d grad = Eigen::Matrix3d::Zero();
-      for (int e = off[p]; e < off[p + 1]; ++e) {
+      for (int e = off[p]; e < end[p]; ++e) {
         if (shape_value(e) == 0.0) continue;
         const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-        const double* v = &u[3 * idx[e]];
+        const double* v = &u[3 * node[e]];
         for (int i = 0; i < 3; ++i)
           for (int j = 0; j < 3; ++j) grad(i, j) += v[i] * g[j];
       }
@@ -49,10 +50,10 @@ double Simulation::highest_frequency2(int iterations) const {
       const Eigen::Matrix3d eps = 0.5 * (grad + grad.transpose());
       const Eigen::Matrix3d sigma =
           m.lame_lambda() * eps.trace() * Eigen::Matrix3d::Identity() + 2.0 * m.shear_modulus() * eps;
-      for (int e = off[p]; e < off[p + 1]; ++e) {
+      for (int e = off[p]; e < end[p]; ++e) {
         if (shape_value(e) == 0.0) continue;
         const Eigen::Vector3d f = pV_[p] * (sigma * Eigen::Map<const Eigen::Vector3d>(&nd_[nd_stride * static_cast<std::size_t>(e) + 1]));
-        for (int i = 0; i < 3; ++i) ku[3 * idx[e] + i] += f[i];
+        for (int i = 0; i < 3; ++i) ku[3 * node[e] + i] += f[i];
       }
     }
     double rayleigh = 0.0;  // u^T K u with u^T M u = 1

@@ -15,7 +15,7 @@ struct Chain {
   std::vector<double> N = std::vector<double>(12, 0.5);
   std::vector<std::int8_t> failed = std::vector<std::int8_t>(6, 0);
   int count(int* label = nullptr) {
-    return otm::count_fragments(offsets.data(), indices.data(), N.data(), failed.data(), 6, 7, label);
+    return otm::count_fragments(offsets.data(), offsets.data() + 1, indices.data(), N.data(), failed.data(), 6, 7, label);
   }
 };
 
@@ -40,4 +40,17 @@ TEST(Fragments, ZeroShapeFunctionDoesNotLink) {
   Chain c;
   c.N[6] = 0.0;  // point 3, node 3
   EXPECT_EQ(c.count(), 2);
+}
+
+TEST(Fragments, EntriesPastTheEndDoNotLink) {
+  // The solver keeps each point's shape functions at the front of its candidate range and passes the
+  // ends: point 3's first entry (node 3) lies past its end here, so points 2 and 3 share no node.
+  Chain c;
+  std::vector<int> end(c.offsets.begin() + 1, c.offsets.end());
+  int* label = nullptr;
+  EXPECT_EQ(otm::count_fragments(c.offsets.data(), end.data(), c.indices.data(), c.N.data(), c.failed.data(), 6, 7, label), 1);
+  c.indices[6] = 4;  // point 3 lists node 4 first, node 3 ...
+  c.indices[7] = 3;
+  end[3] = c.offsets[3] + 1;  // ... beyond its end
+  EXPECT_EQ(otm::count_fragments(c.offsets.data(), end.data(), c.indices.data(), c.N.data(), c.failed.data(), 6, 7, label), 2);
 }

@@ -395,6 +395,56 @@ TEST(LmeShape, InterleavedOutputHasTheSameBits) {
             otm::LmeStatus::bad_input);
 }
 
+TEST(LmeShape, SupportOutputListsExactlyTheCandidatesInsideTheRadius) {
+  // lme_evaluate_support (what the solver keeps) writes only the candidates inside the support
+  // radius, in candidate order. Compared with a radius test done here from the definition
+  // (exp(-beta r^2) >= tolerance, beta = gamma / h^2) and with the zero-filled output, bit for bit:
+  // where the values are stored changes, not how they are computed.
+  const std::vector<double> nodes = lattice(7, 0.2);
+  const std::vector<double> x = at(0.05, 3.1, 2.9);
+  otm::LmeSettings s;
+  s.gamma = 3.0;
+  s.support_tolerance = 1e-4;
+  const Eval full = evaluate(nodes, x, s);
+  ASSERT_TRUE(full.res.converged);
+  const std::vector<double> dx = offsets_to(nodes, x);
+  const int K = static_cast<int>(nodes.size() / 3);
+  std::vector<int> inside;
+  const double beta = s.gamma / (kH * kH);
+  for (int a = 0; a < K; ++a) {
+    const double r2 = dx[3 * a] * dx[3 * a] + dx[3 * a + 1] * dx[3 * a + 1] + dx[3 * a + 2] * dx[3 * a + 2];
+    if (std::exp(-beta * r2) >= s.support_tolerance) inside.push_back(a);
+  }
+  ASSERT_GT(inside.size(), 10u);
+  ASSERT_LT(inside.size(), static_cast<std::size_t>(K));  // some candidates are left out
+  std::vector<double> out(5 * K, -1.0), norm(K, -1.0);
+  std::vector<int> support(K, -1);
+  double lam[3] = {0.0, 0.0, 0.0};
+  const otm::LmeResult r = otm::lme_evaluate_support(dx.data(), K, kH, s, lam, out.data(), 5, support.data(), norm.data());
+  ASSERT_TRUE(r.converged);
+  ASSERT_EQ(r.written, static_cast<int>(inside.size()));
+  EXPECT_EQ(r.support_count, r.written);
+  for (int i = 0; i < r.written; ++i) {
+    const int a = support[i];
+    ASSERT_EQ(a, inside[i]) << i;
+    EXPECT_EQ(out[5 * i], full.N[a]) << a;
+    for (int d = 0; d < 3; ++d) EXPECT_EQ(out[5 * i + 1 + d], full.dN[3 * a + d]) << a;
+    EXPECT_EQ(out[5 * i + 4], -1.0) << "stride 5 leaves the fifth double alone";
+    EXPECT_EQ(norm[i], std::sqrt(full.dN[3 * a] * full.dN[3 * a] + full.dN[3 * a + 1] * full.dN[3 * a + 1] +
+                                 full.dN[3 * a + 2] * full.dN[3 * a + 2])) << a;
+  }
+  EXPECT_EQ(support[r.written], -1);  // nothing beyond the support
+  for (int d = 0; d < 3; ++d) EXPECT_EQ(lam[d], full.lambda[d]);
+  // Nothing computed, nothing written: too few doubles per entry, and no node inside the radius.
+  double lam2[3] = {0.0, 0.0, 0.0};
+  EXPECT_EQ(otm::lme_evaluate_support(dx.data(), K, kH, s, lam2, out.data(), 3, support.data()).written, 0);
+  std::vector<double> far(dx);
+  for (double& v : far) v += 1.0;  // 100 h away
+  const otm::LmeResult none = otm::lme_evaluate_support(far.data(), K, kH, s, lam2, out.data(), 4, support.data());
+  EXPECT_EQ(none.status, otm::LmeStatus::no_support);
+  EXPECT_EQ(none.written, 0);
+}
+
 TEST(LmeShape, SumsInFourLanesWhateverTheCpu) {
   // The kernel picks an AVX2 or a baseline build of its inner loop at run time; both must sum the
   // weights in the documented order (entry i into partial sum i % 4, combined (0 + 1) + (2 + 3)), or
@@ -483,7 +533,9 @@ TEST(LmeBenchmark, DISABLED_TimePerEvaluation) {
         if (d2 <= R * R) dxs[p].insert(dxs[p].end(), d, d + 3);
       }
     }
-    std::vector<double> N(otm::lme_max_support), dN(3 * otm::lme_max_support);
+    // The solver's call: the support only, N and grad N interleaved.
+    std::vector<double> out(4 * otm::lme_max_support);
+    std::vector<int> support(otm::lme_max_support);
     for (int warm = 0; warm < 2; ++warm) {
       // The machine is shared: each of 15 sweeps is timed alone and the fastest (least disturbed)
       // and the median are reported.
@@ -495,7 +547,7 @@ TEST(LmeBenchmark, DISABLED_TimePerEvaluation) {
         for (int p = 0; p < n_points; ++p) {
           if (!warm) lam[0] = lam[1] = lam[2] = 0.0;
           const int K = static_cast<int>(dxs[p].size() / 3);
-          const otm::LmeResult r = otm::lme_evaluate(dxs[p].data(), K, kH, s, lam, N.data(), dN.data());
+          const otm::LmeResult r = otm::lme_evaluate_support(dxs[p].data(), K, kH, s, lam, out.data(), 4, support.data());
           iters += r.iterations;
           cands += K;
         }

@@ -6,12 +6,11 @@
 
 namespace otm {
 
-// offsets (n_points + 1) and indices: each point's support nodes; N: the shape function of each
-// support entry (0 outside the support radius); failed: nonzero for a failed point. Returns the
-// number of pieces; when label is not null, also each point's piece, 0 .. pieces - 1 numbered in
-// the order of their first point (-1 for a failed point).
-// N of entry e is N[n_stride * e] (the solver keeps N interleaved with grad N).
-int count_fragments(const int* offsets, const int* indices, const double* N, const std::int8_t* failed,
+// Point p's support nodes are node[begin[p] .. end[p] - 1], N[n_stride e] the shape function of entry
+// e (entries with N = 0 link nothing); failed: nonzero for a failed point. Returns the number of
+// pieces; when label is not null, also each point's piece, 0 .. pieces - 1 numbered in the order of
+// their first point (-1 for a failed point). A CSR list is begin = offsets, end = offsets + 1.
+int count_fragments(const int* begin, const int* end, const int* node, const double* N, const std::int8_t* failed,
                     int n_points, int n_nodes, int* label = nullptr, int n_stride = 1);
 
 }  // namespace otm

@@ -44,6 +44,7 @@ struct LmeResult {
   int support_count = 0;    // candidates inside the support radius (those with N_a computed)
   LmeStatus status = LmeStatus::bad_input;
   double grad2_max = 0.0;   // max_a |grad N_a|^2 over the candidates written
+  int written = 0;          // support entries lme_evaluate_support wrote (0 when nothing was computed)
 };
 
 // dx: K rows (x - x_a) row-major for K candidate nodes; h: the nodal spacing at x (beta = gamma/h^2);
@@ -58,6 +59,15 @@ struct LmeResult {
 LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
                        double* lambda, double* N, double* dN, int stride = 0,
                        double* grad_norm = nullptr);
+
+// The same solve, writing only the support (the candidates inside the support radius), in candidate
+// order: for i < result.written, support[i] is the candidate's position in dx (ascending), out[stride i]
+// its N, out[stride i + 1 .. + 3] its grad N and grad_norm[i] (may be null) |grad N|. stride >= 4;
+// out, support and grad_norm hold room for min(K, lme_max_support) entries. What the solver keeps:
+// the passes over a point's nodes then run over the nodes that carry something, without a test per
+// candidate (a third of the candidates of the paper's scene lie outside the radius).
+LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSettings& s, double* lambda,
+                               double* out, int stride, int* support, double* grad_norm = nullptr);
 
 // The sums over the support run in this many interleaved partial sums (entry i adds to partial sum
 // i % lme_sum_lanes; they are combined as (0 + 1) + (2 + 3)), so that the bits of the shape functions

@@ -144,8 +144,8 @@ class Simulation {
   // (-1 failed).
   int n_fragments(int* label = nullptr) const {
     if (!initialised_) return -1;
-    return count_fragments(supports_.offsets(), supports_.indices(), nd_.data(), failed_.data(), n_points_,
-                           n_nodes_, label, nd_stride);
+    return count_fragments(supports_.offsets(), shape_end_.data(), shape_node_.data(), nd_.data(), failed_.data(),
+                           n_points_, n_nodes_, label, nd_stride);
   }
   // omega_max^2 of the lumped-mass system linearised at the current state, from below, by power
   // iteration (stability.cpp); the central-difference step is stable for omega_max dt < 2.
@@ -212,8 +212,10 @@ class Simulation {
   bool node_moves(int a) const;                // has mass and is not held in all three directions
   double gradient_norm(int e, bool cached) const;  // |grad N| of entry e (cached: from gnorm_)
   double gershgorin_point_sum(int p, bool mass_scaled) const;
-  void gershgorin_point_sums(bool mass_scaled);  // gsum_ for gershgorin_row
-  double gershgorin_row(int a, bool mass_scaled) const;
+  void gershgorin_point_sums(bool mass_scaled);  // gsum_ for gershgorin_row_sums
+  // row_acc_[a] = sum_p |grad N_ap| gsum_p over the points (only those with want_point[p], if given)
+  // for the nodes (only those with want_node[a], if given; the others' row_acc_ is 0).
+  void gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node);
   // Node a's row from sum_p |grad N_ap| gsum_p (0 for a node that does not move).
   double gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const;
   void build_transpose();
@@ -252,7 +254,7 @@ class Simulation {
   // material points (then tracers)
   std::vector<double> grad2_, grad2_0_, gsum_, root_mass_, gnorm_, row_acc_;
   long gnorm_step_ = -1;  // the step whose shape functions gnorm_ holds (|grad N| per entry)
-  std::vector<int> stripped_, needed_points_;  // add_crack_mass: its candidate nodes and their points
+  std::vector<int> stripped_;  // add_crack_mass: the nodes that may take mass
   std::vector<std::uint8_t> point_needed_, node_flag_;
   // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.
   std::vector<double, CacheAligned<double>> carry_;
@@ -264,15 +266,22 @@ class Simulation {
   std::vector<std::int8_t> failed_;
   // shape functions on the candidate lists (CSR from supports_)
   SupportLists supports_;
-  // Per candidate entry e (zero outside the support radius): N and grad N interleaved (N at
-  // nd_stride e, grad N at nd_stride e + 1..3), so that the passes over the entries, all of which
-  // read N and most grad N, stream one array. (A dense copy of N cost a write per entry and step.)
+  // Point p's shape functions are the entries e = offsets[p] .. shape_end_[p] - 1 (inside its range of
+  // candidates): the candidates inside the support radius and not blocked by a crack, in the
+  // candidates' ascending node order, node shape_node_[e], N and grad N interleaved in nd_ (N at
+  // nd_stride e, grad N at nd_stride e + 1..3), |grad N| in gnorm_[e]. The passes over a point's nodes
+  // stream these and skip nothing: the third of the candidates outside the radius cost no test and
+  // no memory traffic there. (A dense copy of N cost a write per entry and step.)
   std::vector<double, CacheAligned<double>> nd_;
+  std::vector<int> shape_end_, shape_node_;
   double shape_value(std::size_t e) const { return nd_[nd_stride * e]; }
-  // node -> slots: entry and point of each (for the loops over a few nodes' points; ensure_transpose)
-  std::vector<int> t_offsets_, t_entries_, t_points_;
+  int shape_entry(int p, int a) const;  // the entry of node a among p's shape functions, -1 if none
+  // node -> points whose candidates hold it (for the loops over a few nodes' points; ensure_transpose)
+  std::vector<int> t_offsets_, t_points_;
   NodeParts parts_;
-  // assemble_nodal's sums of a node side by side (m, q, f): one cache line per entry's update.
+  // The point-major passes' sums of a node side by side (assemble_nodal: m, q, f), one cache line per
+  // node: two threads adding into nodes of different parts never write the same line (q_old_ and the
+  // Gershgorin rows summed in place, 3 and 1 doubles per node, had lines shared across parts).
   static constexpr int node_acc_stride = 8;
   std::vector<double, CacheAligned<double>> node_acc_;
   long transpose_built_for_ = -1;
