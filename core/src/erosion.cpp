@@ -52,6 +52,18 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   for (int i = 0; i < n; ++i)
     for (int d = 0; d < 3; ++d) xc_[3 * i + d] = point_x[3 * candidates_[i] + d];
   grid_.build(xc_.data(), n, max_epsilon_);
+  // Each candidate's mass and m w (0 when failed) in the grid's slot order: the sums below read them
+  // in sequence beside the positions instead of through two indirections per neighbour.
+  slot_mass_.resize(n);
+  slot_weighted_.resize(n);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n >= parallel_thresholds.cheap)
+#endif
+  for (int s = 0; s < n; ++s) {
+    const int q = candidates_[grid_.item(s)];
+    slot_mass_[s] = point_mass[q];
+    slot_weighted_[s] = failed[q] ? 0.0 : point_mass[q] * tensile_energy[q];
+  }
   // The same bound per point: G_p <= C eps max w over the cells its neighbourhood touches. Once a
   // crack runs, the energy is high only about its tip, and most points are cleared by a few cell
   // maxima instead of a sum over the few hundred neighbours that decides nothing. The cells are as
@@ -133,11 +145,10 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     }
     double mass = 0.0, weighted = 0.0;
     const bool by_body = !body_.empty();
-    grid_.for_each_within(&xc_[3 * i], eps, [&](int j, double) {
-      if (by_body && body_[j] != body_[i]) return;
-      const int q = candidates_[j];
-      mass += point_mass[q];
-      if (!failed[q]) weighted += point_mass[q] * tensile_energy[q];
+    grid_.for_each_slot_within(&xc_[3 * i], eps, [&](int s, double) {
+      if (by_body && body_[grid_.item(s)] != body_[i]) return;
+      mass += slot_mass_[s];
+      weighted += slot_weighted_[s];  // + 0 for a failed neighbour: the sum of the intact ones exactly
     });
     const double release_rate = constant_[i] * eps * weighted / mass;
     const double ratio = release_rate / critical_[i];

@@ -33,6 +33,12 @@ class CellGrid {
   // Calls f(j, d2) for every point j with d2 = |x_j - q|^2 <= r^2, in cell order.
   template <class F>
   void for_each_within(const double* q, double r, F&& f) const {
+    for_each_slot_within(q, r, [&](int s, double dd) { f(item_[s], dd); });
+  }
+  // The same, with the slot s of each point (item(s) is its index): data copied into slot order is
+  // then read in sequence.
+  template <class F>
+  void for_each_slot_within(const double* q, double r, F&& f) const {
     int lo[3], hi[3];
     if (!cell_range(q, r, lo, hi)) return;
     const double r2 = r * r;
@@ -45,7 +51,7 @@ class CellGrid {
           const double* p = &pos_[3 * static_cast<long>(s)];
           const double d0 = p[0] - q[0], d1 = p[1] - q[1], d2 = p[2] - q[2];
           const double dd = d0 * d0 + d1 * d1 + d2 * d2;
-          if (dd <= r2) f(item_[s], dd);
+          if (dd <= r2) f(s, dd);
         }
       }
     }
