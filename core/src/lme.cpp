@@ -493,7 +493,7 @@ LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSetti
     G[4] = 0.5 * (c1[2] + c2[1]);
     G[5] = c2[2];
   }
-  double grad2_max = 0.0;
+  double grad2_max = 0.0, grad_norm_sum = 0.0;
   for (int i = 0; i < sp.n; ++i) {
     const double yx = sp.yx[i], yy = sp.yy[i], yz = sp.yz[i];
     const double Na = w[i] * cur.inv_sum;
@@ -505,7 +505,10 @@ LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSetti
     o[3] = c * (G[2] * yx + G[4] * yy + G[5] * yz);
     const double gg = o[1] * o[1] + o[2] * o[2] + o[3] * o[3];
     grad2_max = std::max(grad2_max, gg);
-    if (grad_norm) grad_norm[i] = std::sqrt(gg);
+    if (grad_norm) {
+      grad_norm[i] = std::sqrt(gg);
+      grad_norm_sum += grad_norm[i];
+    }
     support[i] = sp.index[i];
   }
   lambda[0] = cur.mu[0] * inv_h;
@@ -520,6 +523,7 @@ LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSetti
   res.status = status;
   res.grad2_max = grad2_max;
   res.written = sp.n;
+  res.grad_norm_sum = grad_norm_sum;
   return res;
 }
 

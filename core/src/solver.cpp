@@ -398,6 +398,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
   if (!subset) gnorm_step_ = -1;
   const bool keep_norms = n_failed_ > 0 && erosion_.active() && (!subset || gnorm_step_ == step_);
   if (keep_norms && gnorm_.size() < nnz) gnorm_.resize(nnz);
+  if (keep_norms) gnorm_sum_.resize(n_points_);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel reduction(+ : newton) if (n_eval >= parallel_thresholds.heavy)
 #endif
@@ -442,6 +443,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
       shape_end_[p] = begin + r.written;
       newton += r.iterations;
       if (point) grad2_[p] = r.grad2_max;
+      if (point && keep_norms) gnorm_sum_[p] = r.grad_norm_sum;
       // Tracers (gauges on a face) may sit on the hull, where lambda is only approached: not fatal.
       if (!r.converged && p < n_points_ && !failed_[p]) bad_local.push_back(p);
     }
@@ -675,7 +677,11 @@ void Simulation::assemble_nodal() {
   PhaseTimer t{timers_, phase_scatter};
   q_new_.resize(3 * n_nodes_);
   // Volume (0 for a failed point, whose stress is zero anyway) and stress beside mass and velocity,
-  // so that a point's data for the sums are two cache lines.
+  // so that a point's data for the sums are two cache lines. Once a crack runs, add_crack_mass needs
+  // each node's plain Gershgorin row sum_p |grad N_ap| gsum_p with gsum_p = V_p M_p sum_b |grad N_bp|
+  // (0 for a failed point): summed here too, from the norms the shape functions cached, in the order
+  // gershgorin_point_sum and gershgorin_row_sums use (the same bits), instead of two more passes.
+  const bool crack_rows = gnorm_step_ == step_ && m0_.size() == static_cast<std::size_t>(n_nodes_);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.cheap)
 #endif
@@ -683,7 +689,9 @@ void Simulation::assemble_nodal() {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
     c[4] = failed_[p] ? 0.0 : pV_[p];
     for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
+    c[14] = crack_rows && !failed_[p] ? gnorm_sum_[p] * pV_[p] * materials_[pmat_[p]].p_wave_modulus() : 0.0;
   }
+  if (crack_rows) crack_row_.resize(n_nodes_);
   const NodeParts& R = node_parts();
   const int* off = supports_.offsets();
   const int* end = shape_end_.data();
@@ -721,6 +729,7 @@ void Simulation::assemble_nodal() {
         sum[4] -= v * (sg[0] * dn[0] + sg[1] * dn[1] + sg[2] * dn[2]);
         sum[5] -= v * (sg[3] * dn[0] + sg[4] * dn[1] + sg[5] * dn[2]);
         sum[6] -= v * (sg[6] * dn[0] + sg[7] * dn[1] + sg[8] * dn[2]);
+        if (crack_rows) sum[7] += gnorm_[e] * c[14];
       }
     }
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
@@ -731,8 +740,10 @@ void Simulation::assemble_nodal() {
         q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : sum[1 + d];
         nf_[3 * a + d] = grav ? sum[4 + d] + sum[0] * g[d] : sum[4 + d];
       }
+      if (crack_rows) crack_row_[a] = sum[7];
     }
   }
+  if (crack_rows) crack_rows_step_ = step_;
 }
 
 bool Simulation::update_stress(Instability& error) {
@@ -1166,6 +1177,28 @@ double Simulation::contact_omega2() const {
   return (!rigid_.empty() || n_bodies_ > 1) ? settings_.contact_penalty / (contact_dt_ * contact_dt_) : 0.0;
 }
 
+// row_acc_ for the flagged nodes (add_crack_mass when assemble_nodal could not sum its rows: the step
+// of the first failure, before the shape functions cache their gradient norms).
+void Simulation::gershgorin_rows_for(const std::vector<std::uint8_t>& nodes) {
+  // A point's sum is needed when one of its shape functions is a flagged node's (a point that only
+  // lists such a node as a candidate adds an exact zero to its row).
+  const int* off = supports_.offsets();
+  const int* end = shape_end_.data();
+  const int* node = shape_node_.data();
+  gsum_.resize(n_points_);
+  point_needed_.resize(n_points_);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
+#endif
+  for (int p = 0; p < n_points_; ++p) {
+    std::uint8_t needed = 0;
+    for (int e = off[p]; e < end[p]; ++e) needed |= nodes[node[e]];
+    point_needed_[p] = needed;
+    if (needed) gsum_[p] = gershgorin_point_sum(p, false);
+  }
+  gershgorin_row_sums(point_needed_.data(), nodes.data());
+}
+
 void Simulation::add_crack_mass(double spacing) {
   added_mass_ = 0.0;
   if (!(n_failed_ > 0 && erosion_.active()) || m0_.size() != static_cast<std::size_t>(n_nodes_)) return;
@@ -1199,23 +1232,8 @@ void Simulation::add_crack_mass(double spacing) {
     if (node_flag_[a]) stripped_.push_back(a);
   }
   if (stripped_.empty()) return;
-  // A point's sum is needed when one of its shape functions is a stripped node's (a point that only
-  // lists such a node as a candidate adds an exact zero to its row): a parallel pass over the entries
-  // (late in the paper's run about 1,700 nodes are stripped and half the points needed).
-  gsum_.resize(n_points_);
-  point_needed_.resize(n_points_);
-  const int* end = shape_end_.data();
-  const int* node = shape_node_.data();
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
-#endif
-  for (int p = 0; p < n_points_; ++p) {
-    std::uint8_t needed = 0;
-    for (int e = off[p]; e < end[p]; ++e) needed |= node_flag_[node[e]];
-    point_needed_[p] = needed;
-    if (needed) gsum_[p] = gershgorin_point_sum(p, false);
-  }
-  gershgorin_row_sums(point_needed_.data(), node_flag_.data());
+  if (crack_rows_step_ != step_) gershgorin_rows_for(node_flag_);
+  const double* rows = crack_rows_step_ == step_ ? crack_row_.data() : row_acc_.data();  // by assemble_nodal
   const int n_stripped = static_cast<int>(stripped_.size());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_stripped >= parallel_thresholds.cheap)
@@ -1223,7 +1241,7 @@ void Simulation::add_crack_mass(double spacing) {
   for (int i = 0; i < n_stripped; ++i) {
     const int a = stripped_[i];
     const double m = nm_[a];
-    const double row = gershgorin_row_from_sum(a, row_acc_[a], false);  // R_a / m_a
+    const double row = gershgorin_row_from_sum(a, rows[a], false);  // R_a / m_a
     if (!(row > target2)) continue;               // slow enough already
     const double need = std::min(row * m / target2, m0_[a]);
     if (need > m) crack_added_[a] = need - m;

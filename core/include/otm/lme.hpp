@@ -45,6 +45,7 @@ struct LmeResult {
   LmeStatus status = LmeStatus::bad_input;
   double grad2_max = 0.0;   // max_a |grad N_a|^2 over the candidates written
   int written = 0;          // support entries lme_evaluate_support wrote (0 when nothing was computed)
+  double grad_norm_sum = 0.0;  // sum of |grad N_a| over the written entries in order (when grad_norm is asked for)
 };
 
 // dx: K rows (x - x_a) row-major for K candidate nodes; h: the nodal spacing at x (beta = gamma/h^2);

@@ -80,7 +80,7 @@ extern const char* const phase_names[n_phases];
 
 class Simulation {
  public:
-  // Doubles per point in the carry array of the nodal sums (14 used; 16 keeps rows on cache lines).
+  // Doubles per point in the carry array of the nodal sums (15 used; 16 keeps rows on cache lines).
   static constexpr int carry_stride = 16;
   // Doubles per candidate entry in the shape-function array nd_: N, then grad N.
   static constexpr int nd_stride = 4;
@@ -216,6 +216,7 @@ class Simulation {
   // row_acc_[a] = sum_p |grad N_ap| gsum_p over the points (only those with want_point[p], if given)
   // for the nodes (only those with want_node[a], if given; the others' row_acc_ is 0).
   void gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node);
+  void gershgorin_rows_for(const std::vector<std::uint8_t>& nodes);  // row_acc_ of the flagged nodes
   // Node a's row from sum_p |grad N_ap| gsum_p (0 for a node that does not move).
   double gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const;
   void build_transpose();
@@ -254,6 +255,11 @@ class Simulation {
   // material points (then tracers)
   std::vector<double> grad2_, grad2_0_, gsum_, root_mass_, gnorm_, row_acc_;
   long gnorm_step_ = -1;  // the step whose shape functions gnorm_ holds (|grad N| per entry)
+  std::vector<double> gnorm_sum_;  // per point: sum_b |grad N_bp| (with gnorm_)
+  // add_crack_mass's rows sum_p |grad N_ap| gsum_p (plain), summed by assemble_nodal at step
+  // crack_rows_step_ (when the gradient norms are cached)
+  std::vector<double> crack_row_;
+  long crack_rows_step_ = -1;
   std::vector<int> stripped_;  // add_crack_mass: the nodes that may take mass
   std::vector<std::uint8_t> point_needed_, node_flag_;
   // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.
