@@ -929,8 +929,15 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // coupling to heavy neighbours only weighs 1 / sqrt(m_a m_b) in the symmetric form. Nodes that do
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
-  gershgorin_point_sums(mass_scaled);
-  gershgorin_row_sums(nullptr, nullptr);
+  if (mass_scaled) {
+    // Each node's sqrt(m) once, not once per support entry (the same quotients bit for bit).
+    root_mass_.resize(n_nodes_);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
+#endif
+    for (int a = 0; a < n_nodes_; ++a) root_mass_[a] = node_moves(a) ? std::sqrt(nm_[a]) : 0.0;
+  }
+  gershgorin_row_sums(nullptr, nullptr, mass_scaled);
   double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.cheap)
@@ -943,9 +950,12 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   return omega2;
 }
 
-void Simulation::gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node) {
+void Simulation::gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node,
+                                     bool mass_scaled) {
   // Point-major over the node parts (as assemble_nodal): each node adds its points' terms in
-  // ascending point order whatever the thread count.
+  // ascending point order whatever the thread count. Each part takes the sums of the points it walks
+  // as it walks them (a point beside a part boundary is summed by both; that costs less than a pass
+  // of its own over all the entries).
   const NodeParts& R = node_parts();
   const int* off = supports_.offsets();
   const int* end = shape_end_.data();
@@ -964,7 +974,7 @@ void Simulation::gershgorin_row_sums(const std::uint8_t* want_point, const std::
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
       if (p >= n_points_ || (want_point && !want_point[p])) continue;
-      const double point_sum = gsum_[p];
+      const double point_sum = gershgorin_point_sum(p, mass_scaled);
       if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
       for (int e = off[p]; e < end[p]; ++e) {
         const int a = node[e];
@@ -1003,22 +1013,6 @@ double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
     }
   }
   return sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
-}
-
-void Simulation::gershgorin_point_sums(bool mass_scaled) {
-  gsum_.resize(n_points_);
-  if (mass_scaled) {
-    // Each node's sqrt(m) once, not once per support entry (the same quotients bit for bit).
-    root_mass_.resize(n_nodes_);
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
-#endif
-    for (int a = 0; a < n_nodes_; ++a) root_mass_[a] = node_moves(a) ? std::sqrt(nm_[a]) : 0.0;
-  }
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
-#endif
-  for (int p = 0; p < n_points_; ++p) gsum_[p] = gershgorin_point_sum(p, mass_scaled);
 }
 
 double Simulation::gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const {
@@ -1185,18 +1179,16 @@ void Simulation::gershgorin_rows_for(const std::vector<std::uint8_t>& nodes) {
   const int* off = supports_.offsets();
   const int* end = shape_end_.data();
   const int* node = shape_node_.data();
-  gsum_.resize(n_points_);
   point_needed_.resize(n_points_);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     std::uint8_t needed = 0;
     for (int e = off[p]; e < end[p]; ++e) needed |= nodes[node[e]];
     point_needed_[p] = needed;
-    if (needed) gsum_[p] = gershgorin_point_sum(p, false);
   }
-  gershgorin_row_sums(point_needed_.data(), nodes.data());
+  gershgorin_row_sums(point_needed_.data(), nodes.data(), false);
 }
 
 void Simulation::add_crack_mass(double spacing) {

@@ -212,10 +212,10 @@ class Simulation {
   bool node_moves(int a) const;                // has mass and is not held in all three directions
   double gradient_norm(int e, bool cached) const;  // |grad N| of entry e (cached: from gnorm_)
   double gershgorin_point_sum(int p, bool mass_scaled) const;
-  void gershgorin_point_sums(bool mass_scaled);  // gsum_ for gershgorin_row_sums
-  // row_acc_[a] = sum_p |grad N_ap| gsum_p over the points (only those with want_point[p], if given)
-  // for the nodes (only those with want_node[a], if given; the others' row_acc_ is 0).
-  void gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node);
+  // row_acc_[a] = sum_p |grad N_ap| gsum_p (gershgorin_point_sum(p, mass_scaled); root_mass_ ready when
+  // mass_scaled) over the points (only those with want_point[p], if given) for the nodes (only those
+  // with want_node[a], if given; the others' row_acc_ is 0).
+  void gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node, bool mass_scaled);
   void gershgorin_rows_for(const std::vector<std::uint8_t>& nodes);  // row_acc_ of the flagged nodes
   // Node a's row from sum_p |grad N_ap| gsum_p (0 for a node that does not move).
   double gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const;
@@ -253,7 +253,7 @@ class Simulation {
   std::vector<std::uint8_t> fixed_;
   int mirror_axis_ = -1;
   // material points (then tracers)
-  std::vector<double> grad2_, grad2_0_, gsum_, root_mass_, gnorm_, row_acc_;
+  std::vector<double> grad2_, grad2_0_, root_mass_, gnorm_, row_acc_;
   long gnorm_step_ = -1;  // the step whose shape functions gnorm_ holds (|grad N| per entry)
   std::vector<double> gnorm_sum_;  // per point: sum_b |grad N_bp| (with gnorm_)
   // add_crack_mass's rows sum_p |grad N_ap| gsum_p (plain), summed by assemble_nodal at step
