@@ -68,9 +68,6 @@ constexpr double body_contact_exempt_weight = 1e-9;
 constexpr int stability_iterations = 100;
 // Newton iterations per step for the shape functions of a failed point (see evaluate_shape_functions).
 constexpr int failed_point_max_iterations = 4;
-// Where a blocked pair's node is put for the shape-function solve, in units of the point's h_p: far
-// beyond the support radius (sqrt(-ln(support_tolerance) / gamma) h_p, 2.8 h_p at the defaults).
-constexpr double blocked_pair_offset = 1e3;
 
 struct PhaseTimer {
   std::array<double, n_phases>& acc;
@@ -420,8 +417,8 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
       const int begin = off[p], k = off[p + 1] - begin;
       // The solve below takes long enough to bring in the lines this point's results go to.
       for (int j = 0; j < k; j += 2) prefetch_for_write(&nd_[nd_stride * static_cast<std::size_t>(begin + j)]);
-      // The pairs a crack blocked are left out (every candidate is written, only the unblocked ones
-      // are kept: no branch).
+      // The pairs a crack blocked are left out of the solve (each candidate is written to the next
+      // row, which only an unblocked one keeps).
       const double* x = &px_[3 * p];
       int rows = 0;
       for (int j = 0; j < k; ++j) {

@@ -66,7 +66,8 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
 // its N, out[stride i + 1 .. + 3] its grad N and grad_norm[i] (may be null) |grad N|. stride >= 4;
 // out, support and grad_norm hold room for min(K, lme_max_support) entries. What the solver keeps:
 // the passes over a point's nodes then run over the nodes that carry something, without a test per
-// candidate (a third of the candidates of the paper's scene lie outside the radius).
+// candidate (in the paper's scene about 7 % of the candidates lie in the skin, outside the radius,
+// and a few are blocked by the crack).
 LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSettings& s, double* lambda,
                                double* out, int stride, int* support, double* grad_norm = nullptr);
 
