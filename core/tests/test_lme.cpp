@@ -364,34 +364,43 @@ TEST(LmeShape, FailureModesAreReported) {
   EXPECT_TRUE(all_finite(flat));
 }
 
+// A point next to a face of a jittered 7^3 lattice, gamma 3, tolerance 1e-4 (its candidates include
+// nodes outside the support radius), its offsets and its zero-filled shape functions.
+struct NearFace {
+  std::vector<double> nodes = lattice(7, 0.2);
+  std::vector<double> x = at(0.05, 3.1, 2.9);
+  otm::LmeSettings s = [] {
+    otm::LmeSettings t;
+    t.gamma = 3.0;
+    t.support_tolerance = 1e-4;
+    return t;
+  }();
+  Eval full = evaluate(nodes, x, s);
+  std::vector<double> dx = offsets_to(nodes, x);
+  int K = static_cast<int>(nodes.size() / 3);
+};
+
 TEST(LmeShape, InterleavedOutputHasTheSameBits) {
   // The solver asks for N and grad N interleaved (stride 4, dN = N + 1). Only where the values are
   // stored changes, not how they are computed, so they must equal the packed output bit for bit,
   // far candidates included (zeros), and lambda too. A bad stride is rejected as bad input.
-  const std::vector<double> nodes = lattice(7, 0.2);
-  const std::vector<double> x = at(0.05, 3.1, 2.9);  // near a face: the truncated support has zeros
-  otm::LmeSettings s;
-  s.gamma = 3.0;
-  s.support_tolerance = 1e-4;
-  const Eval packed = evaluate(nodes, x, s);
-  ASSERT_TRUE(packed.res.converged);
-  const std::vector<double> dx = offsets_to(nodes, x);
-  const int K = static_cast<int>(nodes.size() / 3);
-  std::vector<double> nd(4 * K, -1.0);
+  const NearFace c;
+  ASSERT_TRUE(c.full.res.converged);
+  std::vector<double> nd(4 * c.K, -1.0);
   double lam[3] = {0.0, 0.0, 0.0};
-  const otm::LmeResult r = otm::lme_evaluate(dx.data(), K, kH, s, lam, nd.data(), nd.data() + 1, 4);
+  const otm::LmeResult r = otm::lme_evaluate(c.dx.data(), c.K, kH, c.s, lam, nd.data(), nd.data() + 1, 4);
   ASSERT_TRUE(r.converged);
-  EXPECT_EQ(r.iterations, packed.res.iterations);
+  EXPECT_EQ(r.iterations, c.full.res.iterations);
   int zeros = 0;
-  for (int a = 0; a < K; ++a) {
-    EXPECT_EQ(nd[4 * a], packed.N[a]) << a;
-    for (int d = 0; d < 3; ++d) EXPECT_EQ(nd[4 * a + 1 + d], packed.dN[3 * a + d]) << a;
-    zeros += packed.N[a] == 0.0;
+  for (int a = 0; a < c.K; ++a) {
+    EXPECT_EQ(nd[4 * a], c.full.N[a]) << a;
+    for (int d = 0; d < 3; ++d) EXPECT_EQ(nd[4 * a + 1 + d], c.full.dN[3 * a + d]) << a;
+    zeros += c.full.N[a] == 0.0;
   }
   EXPECT_GT(zeros, 0);  // the comparison covered far candidates too
-  for (int d = 0; d < 3; ++d) EXPECT_EQ(lam[d], packed.lambda[d]);
+  for (int d = 0; d < 3; ++d) EXPECT_EQ(lam[d], c.full.lambda[d]);
   double lam2[3] = {0.0, 0.0, 0.0};
-  EXPECT_EQ(otm::lme_evaluate(dx.data(), K, kH, s, lam2, nd.data(), nd.data() + 1, 2).status,
+  EXPECT_EQ(otm::lme_evaluate(c.dx.data(), c.K, kH, c.s, lam2, nd.data(), nd.data() + 1, 2).status,
             otm::LmeStatus::bad_input);
 }
 
@@ -400,47 +409,40 @@ TEST(LmeShape, SupportOutputListsExactlyTheCandidatesInsideTheRadius) {
   // radius, in candidate order. Compared with a radius test done here from the definition
   // (exp(-beta r^2) >= tolerance, beta = gamma / h^2) and with the zero-filled output, bit for bit:
   // where the values are stored changes, not how they are computed.
-  const std::vector<double> nodes = lattice(7, 0.2);
-  const std::vector<double> x = at(0.05, 3.1, 2.9);
-  otm::LmeSettings s;
-  s.gamma = 3.0;
-  s.support_tolerance = 1e-4;
-  const Eval full = evaluate(nodes, x, s);
-  ASSERT_TRUE(full.res.converged);
-  const std::vector<double> dx = offsets_to(nodes, x);
-  const int K = static_cast<int>(nodes.size() / 3);
+  const NearFace c;
+  ASSERT_TRUE(c.full.res.converged);
   std::vector<int> inside;
-  const double beta = s.gamma / (kH * kH);
-  for (int a = 0; a < K; ++a) {
-    const double r2 = dx[3 * a] * dx[3 * a] + dx[3 * a + 1] * dx[3 * a + 1] + dx[3 * a + 2] * dx[3 * a + 2];
-    if (std::exp(-beta * r2) >= s.support_tolerance) inside.push_back(a);
+  const double beta = c.s.gamma / (kH * kH);
+  for (int a = 0; a < c.K; ++a) {
+    const double r2 = c.dx[3 * a] * c.dx[3 * a] + c.dx[3 * a + 1] * c.dx[3 * a + 1] + c.dx[3 * a + 2] * c.dx[3 * a + 2];
+    if (std::exp(-beta * r2) >= c.s.support_tolerance) inside.push_back(a);
   }
   ASSERT_GT(inside.size(), 10u);
-  ASSERT_LT(inside.size(), static_cast<std::size_t>(K));  // some candidates are left out
-  std::vector<double> out(5 * K, -1.0), norm(K, -1.0);
-  std::vector<int> support(K, -1);
+  ASSERT_LT(inside.size(), static_cast<std::size_t>(c.K));  // some candidates are left out
+  std::vector<double> out(5 * c.K, -1.0), norm(c.K, -1.0);
+  std::vector<int> support(c.K, -1);
   double lam[3] = {0.0, 0.0, 0.0};
-  const otm::LmeResult r = otm::lme_evaluate_support(dx.data(), K, kH, s, lam, out.data(), 5, support.data(), norm.data());
+  const otm::LmeResult r = otm::lme_evaluate_support(c.dx.data(), c.K, kH, c.s, lam, out.data(), 5, support.data(), norm.data());
   ASSERT_TRUE(r.converged);
   ASSERT_EQ(r.written, static_cast<int>(inside.size()));
   EXPECT_EQ(r.support_count, r.written);
   for (int i = 0; i < r.written; ++i) {
     const int a = support[i];
     ASSERT_EQ(a, inside[i]) << i;
-    EXPECT_EQ(out[5 * i], full.N[a]) << a;
-    for (int d = 0; d < 3; ++d) EXPECT_EQ(out[5 * i + 1 + d], full.dN[3 * a + d]) << a;
+    EXPECT_EQ(out[5 * i], c.full.N[a]) << a;
+    for (int d = 0; d < 3; ++d) EXPECT_EQ(out[5 * i + 1 + d], c.full.dN[3 * a + d]) << a;
     EXPECT_EQ(out[5 * i + 4], -1.0) << "stride 5 leaves the fifth double alone";
-    EXPECT_EQ(norm[i], std::sqrt(full.dN[3 * a] * full.dN[3 * a] + full.dN[3 * a + 1] * full.dN[3 * a + 1] +
-                                 full.dN[3 * a + 2] * full.dN[3 * a + 2])) << a;
+    EXPECT_EQ(norm[i], std::sqrt(c.full.dN[3 * a] * c.full.dN[3 * a] + c.full.dN[3 * a + 1] * c.full.dN[3 * a + 1] +
+                                 c.full.dN[3 * a + 2] * c.full.dN[3 * a + 2])) << a;
   }
   EXPECT_EQ(support[r.written], -1);  // nothing beyond the support
-  for (int d = 0; d < 3; ++d) EXPECT_EQ(lam[d], full.lambda[d]);
+  for (int d = 0; d < 3; ++d) EXPECT_EQ(lam[d], c.full.lambda[d]);
   // Nothing computed, nothing written: too few doubles per entry, and no node inside the radius.
   double lam2[3] = {0.0, 0.0, 0.0};
-  EXPECT_EQ(otm::lme_evaluate_support(dx.data(), K, kH, s, lam2, out.data(), 3, support.data()).written, 0);
-  std::vector<double> far(dx);
+  EXPECT_EQ(otm::lme_evaluate_support(c.dx.data(), c.K, kH, c.s, lam2, out.data(), 3, support.data()).written, 0);
+  std::vector<double> far(c.dx);
   for (double& v : far) v += 1.0;  // 100 h away
-  const otm::LmeResult none = otm::lme_evaluate_support(far.data(), K, kH, s, lam2, out.data(), 4, support.data());
+  const otm::LmeResult none = otm::lme_evaluate_support(far.data(), c.K, kH, c.s, lam2, out.data(), 4, support.data());
   EXPECT_EQ(none.status, otm::LmeStatus::no_support);
   EXPECT_EQ(none.written, 0);
 }
