@@ -6,11 +6,12 @@
 Runs paper_scene_bench.py once per (repeat, start time, build), in that nesting, so that the builds
 alternate and slow phases of a shared machine fall on both; prints each run (ms per step, Newton
 iterations per point over the timed steps, the state hash, the phases) and then the median and range
-per start time and build. The states at each start time are kept in DIR (default: the system's
-temporary directory) as paper_state_<T>.npz and reused; the first build to run makes them. The half
-model (`symmetry: [y]`) with the fracture band raised to 98 mm (the paper-resolution setting of the
-scene file) unless --full. Builds are extension modules made from `git archive` snapshots
-(docs/performance.md "Reproduce the comparisons"). A benchmark: it asserts nothing.
+per start time and build, with each phase's median. The states at each start time are kept in DIR
+(default: the system's temporary directory) as paper_state_<T>.npz and reused; the first build to
+run makes them. The half model (`symmetry: [y]`) with the fracture band raised to 98 mm (the
+paper-resolution setting of the scene file) unless --full. Builds are extension modules made from `git
+archive` snapshots (docs/performance.md "Reproduce the comparisons"). A benchmark: it asserts
+nothing.
 """
 from __future__ import annotations
 
@@ -69,7 +70,8 @@ def main() -> None:
                 if proc.returncode != 0 or m is None:
                     sys.exit(f"{name} at {start:g} s failed (rc {proc.returncode}):\n{proc.stdout}{proc.stderr}")
                 phases = re.search(r"phases \(ms/step\): (.*)", proc.stdout).group(1)
-                runs.setdefault((start, name), []).append((float(m.group(1)), m.group(3)))
+                by_phase = {k: float(v) for k, v in re.findall(r"(\w+) ([\d.]+)", phases)}
+                runs.setdefault((start, name), []).append((float(m.group(1)), m.group(3), by_phase))
                 print(f"repeat {rep} start {start:g} s {name}: {m.group(1)} ms/step, Newton {m.group(2)}, "
                       f"hash {m.group(3)}\n    {phases}", flush=True)
     print("median (range) ms/step:")
@@ -77,6 +79,10 @@ def main() -> None:
         ms = [x[0] for x in v]
         print(f"  start {start:g} s {name}: {statistics.median(ms):.1f} ({min(ms):.1f}-{max(ms):.1f}), "
               f"hashes {sorted({x[1] for x in v})}")
+        # Each phase's median over the runs (not the phases of the median run): a change to one
+        # phase shows even when the others drift.
+        print("    phase medians: " + ", ".join(f"{k} {statistics.median(x[2][k] for x in v):.1f}"
+                                              for k in v[0][2]))
 
 
 if __name__ == "__main__":
