@@ -20,6 +20,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <sstream>
@@ -93,6 +94,51 @@ inline void prefetch_for_write(const void* p) {
   __builtin_prefetch(p, 1);
 #else
   (void)p;
+#endif
+}
+
+// A point's displacement u_p = sum_a N_a u_a and its increment dF = I + sum_a u_a (x) grad N_a in one
+// pass over its entries (N, grad N): row i of the result is (u_p,i, dF_i0, dF_i1, dF_i2), each row the
+// sum of u_a,i times the entry, starting from (0, delta_i0, delta_i1, delta_i2). Every element adds
+// the same products in the same order as one scalar sum per element would (the same bits); in four
+// lanes one load and three multiply-adds of a row serve an entry. Compiled for AVX2 too and chosen when
+// the module loads, without FMA, so both builds give the same bits (as the LME's evaluate_state).
+#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
+#if __has_attribute(target_clones)
+#define OTM_SOLVER_CLONES __attribute__((target_clones("avx2", "default")))
+#endif
+#endif
+#ifndef OTM_SOLVER_CLONES
+#define OTM_SOLVER_CLONES
+#endif
+static_assert(Simulation::nd_stride == 4, "displacement_rows reads an entry (N, grad N) as four doubles");
+
+OTM_SOLVER_CLONES
+void displacement_rows(const double* nd, const int* node, int begin, int end, const double* ndx, double rows[12]) {
+#if defined(__GNUC__) || defined(__clang__)
+  typedef double Row __attribute__((vector_size(32)));
+  Row r0 = {0.0, 1.0, 0.0, 0.0}, r1 = {0.0, 0.0, 1.0, 0.0}, r2 = {0.0, 0.0, 0.0, 1.0};
+  for (int e = begin; e < end; ++e) {
+    prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
+    Row w;
+    std::memcpy(&w, &nd[4 * static_cast<std::size_t>(e)], sizeof w);
+    const double* u = &ndx[3 * node[e]];
+    r0 += u[0] * w;
+    r1 += u[1] * w;
+    r2 += u[2] * w;
+  }
+  std::memcpy(rows, &r0, sizeof r0);
+  std::memcpy(rows + 4, &r1, sizeof r1);
+  std::memcpy(rows + 8, &r2, sizeof r2);
+#else
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 4; ++j) rows[4 * i + j] = j == i + 1 ? 1.0 : 0.0;
+  for (int e = begin; e < end; ++e) {
+    const double* w = &nd[4 * static_cast<std::size_t>(e)];
+    const double* u = &ndx[3 * node[e]];
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 4; ++j) rows[4 * i + j] += u[i] * w[j];
+  }
 #endif
 }
 
@@ -618,20 +664,12 @@ void Simulation::update_points(double dt) {
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
       const bool owns = R.slot_owns[s] != 0;
-      double ux = 0, uy = 0, uz = 0;
-      Eigen::Matrix3d dF = Eigen::Matrix3d::Identity();
-      for (int e = off[p]; e < end[p]; ++e) {
-        prefetch(&nd_[nd_stride * static_cast<std::size_t>(e + nd_prefetch_entries)]);
-        const double n = nd_[nd_stride * static_cast<std::size_t>(e)];
-        const double* u = &ndx_[3 * node[e]];
-        ux += n * u[0];
-        uy += n * u[1];
-        uz += n * u[2];
-        if (!owns) continue;  // a visitor needs only the point's velocity
-        const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-        for (int i = 0; i < 3; ++i)
-          for (int j = 0; j < 3; ++j) dF(i, j) += u[i] * g[j];
-      }
+      double rows[12];  // a visitor needs only the point's velocity, but the rows come at one price
+      displacement_rows(nd_.data(), node, off[p], end[p], ndx_.data(), rows);
+      const double ux = rows[0], uy = rows[4], uz = rows[8];
+      Eigen::Matrix3d dF;
+      for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) dF(i, j) = rows[4 * i + 1 + j];
       const double vx = ux * inv_dt, vy = uy * inv_dt, vz = uz * inv_dt;
       if (owns) {
         px_[3 * p] += ux;
