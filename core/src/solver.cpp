@@ -142,6 +142,53 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 #endif
 }
 
+// One point's terms of assemble_nodal, into the sums of the nodes of part k (acc: node_acc_stride
+// doubles per node: m, q, f, then the crack's Gershgorin row): m_p N, m_p N v_p, -V_p sigma_p grad N
+// and, when crack_rows, |grad N| gsum_p. c: the point's carry row. In lanes, the mass and momentum as
+// m_p N (1, v_p) and the force as V_p times the columns of sigma combined with grad N: each element is
+// the scalar expression of before, in its order (the same bits; lane 3 of the force adds an exact
+// zero to the crack row, which is never -0).
+static_assert(Simulation::node_acc_stride == 8, "scatter_point adds a node's sums as two rows of four");
+
+OTM_SOLVER_CLONES
+void scatter_point(const double* nd, const int* node, const int* part, int k, int begin, int end, const double* c,
+                   const double* gnorm, bool crack_rows, double* acc) {
+  const double* sg = c + 5;
+  const double v = c[4];
+#if defined(__GNUC__) || defined(__clang__)
+  typedef double Row __attribute__((vector_size(32)));
+  const Row mv = {1.0, c[1], c[2], c[3]};
+  const Row s0 = {sg[0], sg[3], sg[6], 0.0}, s1 = {sg[1], sg[4], sg[7], 0.0}, s2 = {sg[2], sg[5], sg[8], 0.0};
+#endif
+  for (int e = begin; e < end; ++e) {
+    prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
+    const int a = node[e];
+    if (part[a] != k) continue;
+    const double* ne = &nd[4 * static_cast<std::size_t>(e)];
+    const double w = c[0] * ne[0];
+    double* sum = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
+#if defined(__GNUC__) || defined(__clang__)
+    Row m, f;
+    std::memcpy(&m, sum, sizeof m);
+    std::memcpy(&f, sum + 4, sizeof f);
+    m += w * mv;
+    f -= v * (s0 * ne[1] + s1 * ne[2] + s2 * ne[3]);
+    std::memcpy(sum, &m, sizeof m);
+    std::memcpy(sum + 4, &f, sizeof f);
+#else
+    sum[0] += w;
+    sum[1] += w * c[1];
+    sum[2] += w * c[2];
+    sum[3] += w * c[3];
+    const double* dn = ne + 1;
+    sum[4] -= v * (sg[0] * dn[0] + sg[1] * dn[1] + sg[2] * dn[2]);
+    sum[5] -= v * (sg[3] * dn[0] + sg[4] * dn[1] + sg[5] * dn[2]);
+    sum[6] -= v * (sg[6] * dn[0] + sg[7] * dn[1] + sg[8] * dn[2]);
+#endif
+    if (crack_rows) sum[7] += gnorm[e] * c[14];
+  }
+}
+
 inline Eigen::Map<const Eigen::Vector3d> vec3(const double* p) { return Eigen::Map<const Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Vector3d> vec3(double* p) { return Eigen::Map<Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(double* p) {
@@ -746,26 +793,8 @@ void Simulation::assemble_nodal() {
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
       if (p >= n_points_) continue;  // tracers carry no mass and no stress
-      const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
-      const double* sg = c + 5;
-      const double v = c[4];
-      for (int e = off[p]; e < end[p]; ++e) {
-        prefetch(&nd_[nd_stride * static_cast<std::size_t>(e + nd_prefetch_entries)]);
-        const int a = node[e];
-        if (part[a] != k) continue;
-        const double* ne = &nd_[nd_stride * static_cast<std::size_t>(e)];
-        const double w = c[0] * ne[0];
-        double* sum = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
-        sum[0] += w;
-        sum[1] += w * c[1];
-        sum[2] += w * c[2];
-        sum[3] += w * c[3];
-        const double* dn = ne + 1;
-        sum[4] -= v * (sg[0] * dn[0] + sg[1] * dn[1] + sg[2] * dn[2]);
-        sum[5] -= v * (sg[3] * dn[0] + sg[4] * dn[1] + sg[5] * dn[2]);
-        sum[6] -= v * (sg[6] * dn[0] + sg[7] * dn[1] + sg[8] * dn[2]);
-        if (crack_rows) sum[7] += gnorm_[e] * c[14];
-      }
+      scatter_point(nd_.data(), node, part, k, off[p], end[p], &carry_[carry_stride * static_cast<std::size_t>(p)],
+                    gnorm_.data(), crack_rows, node_acc_.data());
     }
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
       const int a = R.part_nodes[j];

@@ -84,6 +84,10 @@ class Simulation {
   static constexpr int carry_stride = 16;
   // Doubles per candidate entry in the shape-function array nd_: N, then grad N.
   static constexpr int nd_stride = 4;
+  // The point-major passes' sums of a node side by side (assemble_nodal: m, q, f), one cache line per
+  // node: two threads adding into nodes of different parts never write the same line (q_old_ and the
+  // Gershgorin rows summed in place, 3 and 1 doubles per node, had lines shared across parts).
+  static constexpr int node_acc_stride = 8;
   Simulation(const double* node_x, const double* node_h, int n_nodes, const double* point_x,
              const double* point_volume, const double* point_h, const int* point_material, int n_points,
              std::vector<Material> materials, SolverSettings settings);
@@ -285,10 +289,6 @@ class Simulation {
   // node -> points whose candidates hold it (for the loops over a few nodes' points; ensure_transpose)
   std::vector<int> t_offsets_, t_points_;
   NodeParts parts_;
-  // The point-major passes' sums of a node side by side (assemble_nodal: m, q, f), one cache line per
-  // node: two threads adding into nodes of different parts never write the same line (q_old_ and the
-  // Gershgorin rows summed in place, 3 and 1 doubles per node, had lines shared across parts).
-  static constexpr int node_acc_stride = 8;
   std::vector<double, CacheAligned<double>> node_acc_;
   long transpose_built_for_ = -1;
   long layout_ = 0;  // bumped whenever the candidate lists change
