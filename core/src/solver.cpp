@@ -144,7 +144,8 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 
 // One point's terms of assemble_nodal, into the sums of the nodes of part k (acc: node_acc_stride
 // doubles per node: m, q, f, then the crack's Gershgorin row): m_p N, m_p N v_p, -V_p sigma_p grad N
-// and, when crack_rows, |grad N| gsum_p. c: the point's carry row. In lanes, the mass and momentum as
+// and, when crack_rows, |grad N| gsum_p (|grad N| from gnorm when the shape functions cached it,
+// else from the entry, by gradient_norm's expression). c: the point's carry row. In lanes, the mass and momentum as
 // m_p N (1, v_p) and the force as V_p times the columns of sigma combined with grad N: each element is
 // the scalar expression of before, in its order (the same bits; lane 3 of the force adds an exact
 // zero to the crack row, which is never -0).
@@ -185,7 +186,7 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
     sum[5] -= v * (sg[3] * dn[0] + sg[4] * dn[1] + sg[5] * dn[2]);
     sum[6] -= v * (sg[6] * dn[0] + sg[7] * dn[1] + sg[8] * dn[2]);
 #endif
-    if (crack_rows) sum[7] += gnorm[e] * c[14];
+    if (crack_rows) sum[7] += (gnorm ? gnorm[e] : std::sqrt(ne[1] * ne[1] + ne[2] * ne[2] + ne[3] * ne[3])) * c[14];
   }
 }
 
@@ -762,8 +763,10 @@ void Simulation::assemble_nodal() {
   // so that a point's data for the sums are two cache lines. Once a crack runs, add_crack_mass needs
   // each node's plain Gershgorin row sum_p |grad N_ap| gsum_p with gsum_p = V_p M_p sum_b |grad N_bp|
   // (0 for a failed point): summed here too, from the norms the shape functions cached, in the order
-  // gershgorin_point_sum and gershgorin_row_sums use (the same bits), instead of two more passes.
-  const bool crack_rows = gnorm_step_ == step_ && m0_.size() == static_cast<std::size_t>(n_nodes_);
+  // gershgorin_point_sum and gershgorin_row_sums use (the same bits), instead of two more passes; on
+  // the step of the first failure the norms are not cached yet and come from the entries.
+  const bool crack_rows = crack_mass_active();
+  const bool cached = gnorm_step_ == step_;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.cheap)
 #endif
@@ -771,7 +774,10 @@ void Simulation::assemble_nodal() {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
     c[4] = failed_[p] ? 0.0 : pV_[p];
     for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
-    c[14] = crack_rows && !failed_[p] ? gnorm_sum_[p] * pV_[p] * materials_[pmat_[p]].p_wave_modulus() : 0.0;
+    c[14] = !crack_rows ? 0.0
+            : !cached   ? gershgorin_point_sum(p, false)
+            : failed_[p] ? 0.0
+                         : gnorm_sum_[p] * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
   }
   if (crack_rows) crack_row_.resize(n_nodes_);
   const NodeParts& R = node_parts();
@@ -794,7 +800,7 @@ void Simulation::assemble_nodal() {
       const int p = R.slot_point[s];
       if (p >= n_points_) continue;  // tracers carry no mass and no stress
       scatter_point(nd_.data(), node, part, k, off[p], end[p], &carry_[carry_stride * static_cast<std::size_t>(p)],
-                    gnorm_.data(), crack_rows, node_acc_.data());
+                    cached ? gnorm_.data() : nullptr, crack_rows, node_acc_.data());
     }
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
       const int a = R.part_nodes[j];
@@ -807,7 +813,6 @@ void Simulation::assemble_nodal() {
       if (crack_rows) crack_row_[a] = sum[7];
     }
   }
-  if (crack_rows) crack_rows_step_ = step_;
 }
 
 bool Simulation::update_stress(Instability& error) {
@@ -1001,7 +1006,7 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
 #endif
     for (int a = 0; a < n_nodes_; ++a) root_mass_[a] = node_moves(a) ? std::sqrt(nm_[a]) : 0.0;
   }
-  gershgorin_row_sums(nullptr, nullptr, mass_scaled);
+  gershgorin_row_sums(mass_scaled);
   double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) reduction(max : omega2) if (n_nodes_ >= parallel_thresholds.cheap)
@@ -1014,8 +1019,7 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   return omega2;
 }
 
-void Simulation::gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node,
-                                     bool mass_scaled) {
+void Simulation::gershgorin_row_sums(bool mass_scaled) {
   // Point-major over the node parts (as assemble_nodal): each node adds its points' terms in
   // ascending point order whatever the thread count. Each part takes the sums of the points it walks
   // as it walks them (a point beside a part boundary is summed by both; that costs less than a pass
@@ -1037,12 +1041,12 @@ void Simulation::gershgorin_row_sums(const std::uint8_t* want_point, const std::
       sum[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j])] = 0.0;
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
-      if (p >= n_points_ || (want_point && !want_point[p])) continue;
+      if (p >= n_points_) continue;
       const double point_sum = gershgorin_point_sum(p, mass_scaled);
       if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
       for (int e = off[p]; e < end[p]; ++e) {
         const int a = node[e];
-        if (part[a] != k || (want_node && !want_node[a])) continue;
+        if (part[a] != k) continue;
         sum[node_acc_stride * static_cast<std::size_t>(a)] += gradient_norm(e, cached) * point_sum;
       }
     }
@@ -1235,29 +1239,9 @@ double Simulation::contact_omega2() const {
   return (!rigid_.empty() || n_bodies_ > 1) ? settings_.contact_penalty / (contact_dt_ * contact_dt_) : 0.0;
 }
 
-// row_acc_ for the flagged nodes (add_crack_mass when assemble_nodal could not sum its rows: the step
-// of the first failure, before the shape functions cache their gradient norms).
-void Simulation::gershgorin_rows_for(const std::vector<std::uint8_t>& nodes) {
-  // A point's sum is needed when one of its shape functions is a flagged node's (a point that only
-  // lists such a node as a candidate adds an exact zero to its row).
-  const int* off = supports_.offsets();
-  const int* end = shape_end_.data();
-  const int* node = shape_node_.data();
-  point_needed_.resize(n_points_);
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
-#endif
-  for (int p = 0; p < n_points_; ++p) {
-    std::uint8_t needed = 0;
-    for (int e = off[p]; e < end[p]; ++e) needed |= nodes[node[e]];
-    point_needed_[p] = needed;
-  }
-  gershgorin_row_sums(point_needed_.data(), nodes.data(), false);
-}
-
 void Simulation::add_crack_mass(double spacing) {
   added_mass_ = 0.0;
-  if (!(n_failed_ > 0 && erosion_.active()) || m0_.size() != static_cast<std::size_t>(n_nodes_)) return;
+  if (!crack_mass_active()) return;
   PhaseTimer t{timers_, phase_time_step};
   // A node that the crack has stripped of most of its mass but that still supports an intact point
   // oscillates on its own at omega_a^2 ~ R_a / m_a, which can be tens of times the intact omega_max^2
@@ -1288,8 +1272,7 @@ void Simulation::add_crack_mass(double spacing) {
     if (node_flag_[a]) stripped_.push_back(a);
   }
   if (stripped_.empty()) return;
-  if (crack_rows_step_ != step_) gershgorin_rows_for(node_flag_);
-  const double* rows = crack_rows_step_ == step_ ? crack_row_.data() : row_acc_.data();  // by assemble_nodal
+  const double* rows = crack_row_.data();  // R_a, summed by assemble_nodal just before
   const int n_stripped = static_cast<int>(stripped_.size());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_stripped >= parallel_thresholds.cheap)

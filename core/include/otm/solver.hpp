@@ -217,10 +217,8 @@ class Simulation {
   double gradient_norm(int e, bool cached) const;  // |grad N| of entry e (cached: from gnorm_)
   double gershgorin_point_sum(int p, bool mass_scaled) const;
   // row_acc_[a] = sum_p |grad N_ap| gsum_p (gershgorin_point_sum(p, mass_scaled); root_mass_ ready when
-  // mass_scaled) over the points (only those with want_point[p], if given) for the nodes (only those
-  // with want_node[a], if given; the others' row_acc_ is 0).
-  void gershgorin_row_sums(const std::uint8_t* want_point, const std::uint8_t* want_node, bool mass_scaled);
-  void gershgorin_rows_for(const std::vector<std::uint8_t>& nodes);  // row_acc_ of the flagged nodes
+  // mass_scaled).
+  void gershgorin_row_sums(bool mass_scaled);
   // Node a's row from sum_p |grad N_ap| gsum_p (0 for a node that does not move).
   double gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const;
   void build_transpose();
@@ -260,12 +258,14 @@ class Simulation {
   std::vector<double> grad2_, grad2_0_, root_mass_, gnorm_, row_acc_;
   long gnorm_step_ = -1;  // the step whose shape functions gnorm_ holds (|grad N| per entry)
   std::vector<double> gnorm_sum_;  // per point: sum_b |grad N_bp| (with gnorm_)
-  // add_crack_mass's rows sum_p |grad N_ap| gsum_p (plain), summed by assemble_nodal at step
-  // crack_rows_step_ (when the gradient norms are cached)
+  // add_crack_mass's rows sum_p |grad N_ap| gsum_p (plain), summed by assemble_nodal when
+  // crack_mass_active() (add_crack_mass always follows it, with the same answer)
   std::vector<double> crack_row_;
-  long crack_rows_step_ = -1;
+  bool crack_mass_active() const {
+    return n_failed_ > 0 && erosion_.active() && m0_.size() == static_cast<std::size_t>(n_nodes_);
+  }
   std::vector<int> stripped_;  // add_crack_mass: the nodes that may take mass
-  std::vector<std::uint8_t> point_needed_, node_flag_;
+  std::vector<std::uint8_t> node_flag_;
   // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.
   std::vector<double, CacheAligned<double>> carry_;
   std::vector<double> q_old_, q_new_, m_old_;  // momentum projections
