@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 
 #include "otm/parallel.hpp"
 
@@ -39,6 +40,10 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   if (n == 0) return;
   // Cheap exit: no neighbourhood average can exceed the largest energy present.
   double w_max = 0.0, ratio_bound = 0.0;
+  // A maximum is exact in any order: the bits do not depend on the thread count.
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : w_max) if (n >= parallel_thresholds.heavy)
+#endif
   for (int i = 0; i < n; ++i) {
     const int p = candidates_[i];
     if (!failed[p]) w_max = std::max(w_max, tensile_energy[p]);
@@ -49,9 +54,35 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     max_ratio_ = ratio_bound;  // an upper bound only
     return;
   }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n >= parallel_thresholds.heavy)
+#endif
   for (int i = 0; i < n; ++i)
     for (int d = 0; d < 3; ++d) xc_[3 * i + d] = point_x[3 * candidates_[i] + d];
-  grid_.build(xc_.data(), n, max_epsilon_);
+  // The two grids (cells of the largest eps for the sums, of the smallest for the bound) are
+  // independent counting sorts, each serial: built side by side they cost one instead of two.
+  {
+    std::exception_ptr failure[2];
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel sections num_threads(2) if (n >= parallel_thresholds.heavy)
+#endif
+    {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp section
+#endif
+      {
+        try { grid_.build(xc_.data(), n, max_epsilon_); } catch (...) { failure[0] = std::current_exception(); }
+      }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp section
+#endif
+      {
+        try { bound_grid_.build(xc_.data(), n, min_epsilon_); } catch (...) { failure[1] = std::current_exception(); }
+      }
+    }
+    for (const std::exception_ptr& f : failure)
+      if (f) std::rethrow_exception(f);
+  }
   // Each candidate's mass and m w (0 when failed) in the grid's slot order: the sums below read them
   // in sequence beside the positions instead of through two indirections per neighbour.
   slot_mass_.resize(n);
@@ -70,7 +101,6 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   // small as the smallest neighbourhood (the finest mesh, where the crack runs), so that the box of
   // cells about a point is not much larger than its ball; the sums keep grid_ (their order, and so
   // their bits, stay those of the plain sums).
-  bound_grid_.build(xc_.data(), n, min_epsilon_);
   const int cells = bound_grid_.cell_count();
   cell_max_.assign(cells, 0.0);
 #ifdef OTM_HAVE_OPENMP

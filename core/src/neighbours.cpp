@@ -495,7 +495,15 @@ bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* poi
   // motion of it at the build (point_motion holds both).
   const double reach = radius_build_max_ + point_motion;
   const bool have_groups = !node_group_.empty();
-  for (int a : fast_nodes_) {
+  const int n_fast = static_cast<int>(fast_nodes_.size());
+  // The answer is one flag, the same whatever order the nodes are tested in: threads share them
+  // (next to a crack each costs a ball search and segment tests against the crack's spheres).
+  int lists_kept = 1;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(dynamic, 1) reduction(& : lists_kept) if (n_fast >= 4)
+#endif
+  for (int i = 0; i < n_fast; ++i) {
+    const int a = fast_nodes_[i];
     const double* xa = node_x + 3 * static_cast<size_t>(a);
     bool keep = true;
     point_grid_build_.for_each_within(xa, reach, [&](int p, double) {
@@ -506,9 +514,9 @@ bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* poi
       if (std::binary_search(indices_.begin() + offsets_[p], indices_.begin() + offsets_[p + 1], a)) return;
       if (!pair_blocked(p, a)) keep = false;  // a pair the lists lack
     });
-    if (!keep) return false;
+    if (!keep) lists_kept = 0;
   }
-  return true;
+  return lists_kept != 0;
 }
 
 void SupportLists::rebuild(const double* node_x, const double* point_x, const double* radius,

@@ -768,7 +768,7 @@ void Simulation::assemble_nodal() {
   const bool crack_rows = crack_mass_active();
   const bool cached = gnorm_step_ == step_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.cheap)
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
@@ -819,9 +819,9 @@ bool Simulation::update_stress(Instability& error) {
   PhaseTimer t{timers_, phase_stress};
   int bad = -1;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
 #endif
-  for (int p = 0; p < n_points_; ++p) {
+  for (int p = 0; p < n_points_; ++p) {  // in chunks: the failed points, which cost nothing, lie together
     if (failed_[p]) continue;
     StressState s;
     const Eigen::Matrix3d F = mat3(&pF_[9 * p]);
@@ -876,8 +876,15 @@ bool Simulation::erode() {
   exempt_.assign(n_all_, 0);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     const RigidBody body = rigid_now(r);
-    for (int p : erosion_.candidates())
+    const std::vector<int>& candidates = erosion_.candidates();
+    const int n_candidates = static_cast<int>(candidates.size());
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_candidates >= parallel_thresholds.heavy)
+#endif
+    for (int i = 0; i < n_candidates; ++i) {
+      const int p = candidates[i];
       if (body.clearance(vec3(&px_[3 * p])) < contact_exempt_spacings * ph_[p]) exempt_[p] = 1;
+    }
   }
   // Between deformable bodies the contact surface is a mesh face, not a shape: points supported by a
   // node in contact with another body are its contact zone.
@@ -1221,7 +1228,7 @@ double Simulation::spacing_step() const {
   // by its smallest principal stretch, over the P-wave speed at its current density.
   double dt = std::numeric_limits<double>::infinity();
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.cheap)
+#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
