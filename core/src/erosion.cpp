@@ -6,6 +6,10 @@
 
 #include "otm/parallel.hpp"
 
+#ifdef OTM_HAVE_OPENMP
+#include <omp.h>
+#endif
+
 namespace otm {
 
 namespace {
@@ -64,7 +68,7 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   {
     std::exception_ptr failure[2];
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel sections num_threads(2) if (n >= parallel_thresholds.heavy)
+#pragma omp parallel sections num_threads(2) if (n >= parallel_thresholds.heavy && omp_get_max_threads() > 1)
 #endif
     {
 #ifdef OTM_HAVE_OPENMP
