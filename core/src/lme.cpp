@@ -36,9 +36,14 @@ struct State {
   double residual;  // |r|
 };
 
-// Below this the weight exp(d) < 1e-307 is negligible next to the largest weight, 1; the clamp
-// keeps 2^k a normal number in exp_nonpositive.
-constexpr double kExpFloor = -708.0;
+// Shifted exponents at or below this give the weight 0. exp(-300) = 5e-131 next to the largest weight,
+// 1, is 115 orders of magnitude below what a sum of doubles resolves, so no sum moves; but a weight
+// left at its true size (down to 1e-308) makes N, grad N and their products subnormal, and
+// arithmetic on subnormals is some hundred times slower on x86: the points of a crack's faces (tilted
+// far by lambda) and every pass over their entries ran at that speed (the broken beam's step 15 ms
+// slower on two threads; docs/performance.md "Eighth part"). Squares of grad N >= 1e-131 / h stay
+// normal too.
+constexpr double kExpFloor = -300.0;
 
 // The moment sums run in kLanes interleaved partial sums (entry i adds to lane i % kLanes), combined
 // in one fixed order at the end. Written with explicit lanes rather than left to the vectoriser, the
@@ -128,7 +133,7 @@ struct MomentLanes {
 inline double combine(const double (&s)[kLanes]) { return (s[0] + s[1]) + (s[2] + s[3]); }
 
 // w[0 .. n) holds the clamped shifted exponents on entry and the weights on return; the Support arrays
-// and w are padded to a multiple of kLanes (pads: y = 0, exponent kExpFloor, weight forced to 0).
+// and w are padded to a multiple of kLanes (pads: y = 0, exponent kExpFloor, so weight 0).
 inline void weights_and_moments(const double* X, const double* Y, const double* Z, double* w, int n,
                                 MomentLanes& m) {
   const int padded = (n + kLanes - 1) / kLanes * kLanes;
@@ -141,11 +146,8 @@ inline void weights_and_moments(const double* X, const double* Y, const double* 
     std::memcpy(&y, Y + i, sizeof y);
     std::memcpy(&z, Z + i, sizeof z);
     Lanes wi = exp_nonpositive(d);
-    if (i + kLanes > n) {
-      Lanes keep;
-      for (int l = 0; l < kLanes; ++l) keep[l] = i + l < n ? 1.0 : 0.0;
-      wi *= keep;
-    }
+    LaneBits kept = reinterpret_cast<LaneBits&>(wi) & (d > kExpFloor);  // the floor and the pads: 0
+    wi = reinterpret_cast<Lanes&>(kept);
     std::memcpy(w + i, &wi, sizeof wi);
     const Lanes wx = wi * x, wy = wi * y, wz = wi * z;
     s0 += wi;
@@ -174,7 +176,7 @@ inline void weights_and_moments(const double* X, const double* Y, const double* 
 #else
   for (int i = 0; i < padded; ++i) {
     const int l = i % kLanes;
-    const double wi = exp_nonpositive(w[i]) * (i < n ? 1.0 : 0.0);
+    const double wi = w[i] > kExpFloor ? exp_nonpositive(w[i]) : 0.0;  // the floor and the pads: 0
     w[i] = wi;
     const double wx = wi * X[i], wy = wi * Y[i], wz = wi * Z[i];
     m.s0[l] += wi;
@@ -321,7 +323,7 @@ LmeResult fail(LmeStatus status, int support_count) {
 
 }  // namespace
 
-double lme_exp_nonpositive(double d) { return exp_nonpositive(d < kExpFloor ? kExpFloor : d); }
+double lme_exp_nonpositive(double d) { return d > kExpFloor ? exp_nonpositive(d) : 0.0; }
 
 double lme_support_radius(double beta, double support_tolerance) {
   if (!(beta > 0.0) || !std::isfinite(beta) || !(support_tolerance > 0.0) ||

@@ -1268,10 +1268,12 @@ void Simulation::add_crack_mass(double spacing) {
   std::fill(crack_added_.begin(), crack_added_.end(), 0.0);
   node_flag_.assign(n_nodes_, 0);
   const int* off = supports_.offsets();
+  // "Supports" means within the failed point's support radius: a failed point whose multiplier ran off
+  // (a degenerate support beside the crack) has N below the LME's weight floor, 0, at all its nodes
+  // but one, and those nodes are by the crack all the same.
   for (int p = 0; p < n_points_; ++p) {
     if (!failed_[p]) continue;
-    for (int e = off[p]; e < shape_end_[p]; ++e)
-      if (shape_value(e) != 0.0) node_flag_[shape_node_[e]] = 1;
+    for (int e = off[p]; e < shape_end_[p]; ++e) node_flag_[shape_node_[e]] = 1;
   }
   stripped_.clear();
   for (int a = 0; a < n_nodes_; ++a) {

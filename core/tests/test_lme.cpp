@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -500,6 +501,43 @@ TEST(LmeShape, SumsInFourLanesWhateverTheCpu) {
   }
   EXPECT_GT(order_matters, 10);  // the order is visible in the bits: the comparison can fail
   for (int c = 0; c < 4; ++c) EXPECT_TRUE(size_class[c]) << "no support with " << c << " nodes modulo 4";
+}
+
+// A failed point beside a crack may have a multiplier that ran off (|lambda h| ~ 1e5 in the broken
+// paper beam): all its weights but a few are far below the largest. Those below exp(-300) of it are 0,
+// so that N, grad N and everything the solver multiplies them with stay normal numbers (arithmetic on
+// subnormals is some hundred times slower); the weights above are kept, and N still sums to one. With
+// the former floor (weights clamped at exp(-708)) N came out at 1e-308 / sum, subnormal.
+TEST(LmeShape, TinyWeightsAreZeroNotSubnormal) {
+  EXPECT_EQ(otm::lme_exp_nonpositive(-300.0), 0.0);
+  EXPECT_GT(otm::lme_exp_nonpositive(-299.5), std::numeric_limits<double>::min());
+  EXPECT_NEAR(otm::lme_exp_nonpositive(-299.5) / std::exp(-299.5), 1.0, 1e-15);
+  const std::vector<double> nodes = lattice(7, 0.3, 11);
+  const int K = static_cast<int>(nodes.size() / 3);
+  otm::LmeSettings s;
+  s.gamma = 3.0;
+  s.support_tolerance = 1e-4;
+  s.max_iterations = 0;  // the shape functions at the multiplier given, as for a failed point's capped solve
+  const std::vector<double> dx = offsets_to(nodes, at(3.1, 2.9, 3.2));
+  for (double tilt : {2e2, 2e3, 2e5}) {
+    double lambda[3] = {tilt / kH, 0.3 * tilt / kH, -0.2 * tilt / kH};
+    std::vector<double> out(4 * otm::lme_max_support);
+    std::vector<int> support(otm::lme_max_support);
+    const otm::LmeResult r = otm::lme_evaluate_support(dx.data(), K, kH, s, lambda, out.data(), 4, support.data());
+    ASSERT_GT(r.written, 10);
+    int zeros = 0;
+    double sum = 0.0;
+    for (int i = 0; i < 4 * r.written; ++i) {
+      EXPECT_NE(std::fpclassify(out[i]), FP_SUBNORMAL) << "tilt " << tilt << " value " << i << ": " << out[i];
+      EXPECT_TRUE(std::isfinite(out[i]));
+    }
+    for (int i = 0; i < r.written; ++i) {
+      zeros += out[4 * i] == 0.0;
+      sum += out[4 * i];
+    }
+    EXPECT_NEAR(sum, 1.0, 1e-14) << "tilt " << tilt;
+    if (tilt > 1e3) EXPECT_GT(zeros, 0) << "tilt " << tilt << ": the floor was not reached";
+  }
 }
 
 TEST(LmeShape, SupportRadius) {

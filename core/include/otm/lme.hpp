@@ -75,8 +75,9 @@ LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSetti
 // i % lme_sum_lanes; they are combined as (0 + 1) + (2 + 3)), so that the bits of the shape functions
 // do not depend on the vector instructions the CPU has (lme.cpp).
 constexpr int lme_sum_lanes = 4;
-// The exponential the weights use, exp(d) for -708 <= d <= 0, within 2 ulp of std::exp (for tests
-// that rebuild the weights bit for bit).
+// The exponential the weights use: exp(d) within 2 ulp of std::exp for -300 < d <= 0, and 0 for
+// d <= -300 (weights below 5e-131 of the largest are dropped, lme.cpp) (for tests that rebuild the
+// weights bit for bit).
 double lme_exp_nonpositive(double d);
 
 }  // namespace otm
