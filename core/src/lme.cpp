@@ -118,9 +118,10 @@ inline double exp_nonpositive(double d) {
 inline Lanes exp_nonpositive(Lanes d) {
   Lanes t;
   const Lanes p = exp_polynomial(d, t);
-  LaneBits bits = reinterpret_cast<LaneBits&>(t);
+  // A cast between vector types of one size keeps the bits (GCC/Clang vector extensions).
+  LaneBits bits = (LaneBits)t;
   bits = (bits + 1023) << 52;
-  return p * reinterpret_cast<Lanes&>(bits);
+  return p * (Lanes)bits;
 }
 #endif
 
@@ -146,8 +147,7 @@ inline void weights_and_moments(const double* X, const double* Y, const double* 
     std::memcpy(&y, Y + i, sizeof y);
     std::memcpy(&z, Z + i, sizeof z);
     Lanes wi = exp_nonpositive(d);
-    LaneBits kept = reinterpret_cast<LaneBits&>(wi) & (d > kExpFloor);  // the floor and the pads: 0
-    wi = reinterpret_cast<Lanes&>(kept);
+    wi = (Lanes)((LaneBits)wi & (d > kExpFloor));  // the floor and the pads: 0
     std::memcpy(w + i, &wi, sizeof wi);
     const Lanes wx = wi * x, wy = wi * y, wz = wi * z;
     s0 += wi;
@@ -370,45 +370,111 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
   return r;
 }
 
-LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSettings& s, double* lambda,
-                               double* out, int stride, int* support, double* grad_norm) {
-  if (stride < 4 || K < 0 || lambda == nullptr || (K > 0 && (dx == nullptr || out == nullptr || support == nullptr)) ||
-      !(h > 0.0) || !std::isfinite(h) || !(s.gamma > 0.0) || !std::isfinite(s.gamma) ||
-      !(s.support_tolerance > 0.0) || !(s.support_tolerance < 1.0) ||
-      !(s.newton_tolerance > 0.0) || s.max_iterations < 0) {
-    return fail(LmeStatus::bad_input, 0);
-  }
+namespace {
 
-  // Gather the candidates inside the support radius (in units of h). (A branch-free version, every
-  // candidate written and the slot kept only when inside, was 7 % slower in the paper's scene.)
-  Support sp;
+bool settings_ok(double h, const LmeSettings& s) {
+  return h > 0.0 && std::isfinite(h) && s.gamma > 0.0 && std::isfinite(s.gamma) && s.support_tolerance > 0.0 &&
+         s.support_tolerance < 1.0 && s.newton_tolerance > 0.0 && s.max_iterations >= 0;
+}
+
+// Gathers the candidates inside the support radius (in units of h) into sp, with sp.index = tag(a).
+// offset(a, d) writes x - x_a of candidate a into d and returns false for a candidate to leave out.
+// Returns bad_input for a non-finite offset, no_support / too_many_nodes, else converged (meaning:
+// gathered). (A branch-free version, every candidate written and the slot kept only when inside, was
+// 7 % slower in the paper's scene.)
+template <class Offset, class Tag>
+LmeStatus gather_support(int K, double h, const LmeSettings& s, Offset&& offset, Tag&& tag, Support& sp,
+                         double& y_max2, int& inside) {
   const double inv_h = 1.0 / h;
   const double radius2 = -std::log(s.support_tolerance) / s.gamma;
-  double y_max2 = 0.0;
-  int inside = 0;
+  y_max2 = 0.0;
+  inside = 0;
   for (int a = 0; a < K; ++a) {
-    const double yx = dx[3 * a] * inv_h;
-    const double yy = dx[3 * a + 1] * inv_h;
-    const double yz = dx[3 * a + 2] * inv_h;
+    double d[3];
+    if (!offset(a, d)) continue;
+    const double yx = d[0] * inv_h;
+    const double yy = d[1] * inv_h;
+    const double yz = d[2] * inv_h;
     const double r2 = yx * yx + yy * yy + yz * yz;
-    if (!std::isfinite(r2)) return fail(LmeStatus::bad_input, 0);
+    if (!std::isfinite(r2)) return LmeStatus::bad_input;
     if (r2 > radius2) continue;
     if (inside < lme_max_support) {
       sp.yx[inside] = yx;
       sp.yy[inside] = yy;
       sp.yz[inside] = yz;
       sp.base[inside] = -s.gamma * r2;
-      sp.index[inside] = a;
+      sp.index[inside] = tag(a);
       if (r2 > y_max2) y_max2 = r2;
     }
     ++inside;
   }
-  if (inside == 0) return fail(LmeStatus::no_support, 0);
-  if (inside > lme_max_support) return fail(LmeStatus::too_many_nodes, inside);
+  if (inside == 0) return LmeStatus::no_support;
+  if (inside > lme_max_support) return LmeStatus::too_many_nodes;
   sp.n = inside;
   for (int i = inside; i < (inside + kLanes - 1) / kLanes * kLanes; ++i)  // the lanes' pads (evaluate_state)
     sp.yx[i] = sp.yy[i] = sp.yz[i] = sp.base[i] = 0.0;
+  return LmeStatus::converged;
+}
 
+LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings& s, double* lambda, double* out,
+                        int stride, int* support, double* grad_norm);
+
+}  // namespace
+
+LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSettings& s, double* lambda,
+                               double* out, int stride, int* support, double* grad_norm) {
+  if (stride < 4 || K < 0 || lambda == nullptr || (K > 0 && (dx == nullptr || out == nullptr || support == nullptr)) ||
+      !settings_ok(h, s)) {
+    return fail(LmeStatus::bad_input, 0);
+  }
+  Support sp;
+  double y_max2 = 0.0;
+  int inside = 0;
+  const LmeStatus gathered = gather_support(
+      K, h, s,
+      [dx](int a, double d[3]) {
+        d[0] = dx[3 * a];
+        d[1] = dx[3 * a + 1];
+        d[2] = dx[3 * a + 2];
+        return true;
+      },
+      [](int a) { return a; }, sp, y_max2, inside);
+  if (gathered != LmeStatus::converged) return fail(gathered, gathered == LmeStatus::too_many_nodes ? inside : 0);
+  return solve_support(sp, y_max2, h, s, lambda, out, stride, support, grad_norm);
+}
+
+LmeResult lme_evaluate_nodes(const double* x, const double* node_x, const int* candidates,
+                             const std::uint8_t* left_out, int K, double h, const LmeSettings& s, double* lambda,
+                             double* out, int stride, int* support, double* grad_norm) {
+  if (stride < 4 || K < 0 || lambda == nullptr || x == nullptr ||
+      (K > 0 && (node_x == nullptr || candidates == nullptr || out == nullptr || support == nullptr)) ||
+      !settings_ok(h, s)) {
+    return fail(LmeStatus::bad_input, 0);
+  }
+  Support sp;
+  double y_max2 = 0.0;
+  int inside = 0;
+  const double x0 = x[0], x1 = x[1], x2 = x[2];
+  const LmeStatus gathered = gather_support(
+      K, h, s,
+      [=](int j, double d[3]) {
+        const double* xa = &node_x[3 * static_cast<std::size_t>(candidates[j])];
+        d[0] = x0 - xa[0];
+        d[1] = x1 - xa[1];
+        d[2] = x2 - xa[2];
+        return !(left_out && left_out[j]);
+      },
+      [candidates](int j) { return candidates[j]; }, sp, y_max2, inside);
+  if (gathered != LmeStatus::converged) return fail(gathered, gathered == LmeStatus::too_many_nodes ? inside : 0);
+  return solve_support(sp, y_max2, h, s, lambda, out, stride, support, grad_norm);
+}
+
+namespace {
+
+LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings& s, double* lambda, double* out,
+                        int stride, int* support, double* grad_norm) {
+  const double inv_h = 1.0 / h;
+  const double radius2 = -std::log(s.support_tolerance) / s.gamma;
   alignas(64) double w_a[lme_max_support];
   alignas(64) double w_b[lme_max_support];
   double* w = w_a;      // weights of the current iterate
@@ -528,5 +594,7 @@ LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSetti
   res.grad_norm_sum = grad_norm_sum;
   return res;
 }
+
+}  // namespace
 
 }  // namespace otm

@@ -494,8 +494,6 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
 #pragma omp parallel reduction(+ : newton) if (n_eval >= parallel_thresholds.heavy)
 #endif
   {
-    std::vector<double> dx(3 * std::max(1, supports_.max_count()));
-    std::vector<int> node_of_row(std::max(1, supports_.max_count()));
     std::vector<int> bad_local;
     // A failed point only carries its mass and momentum: its N must sum to one (true at any lambda),
     // exact linear reproduction does not matter. Next to a crack its support is often degenerate and
@@ -511,26 +509,14 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
       const int begin = off[p], k = off[p + 1] - begin;
       // The solve below takes long enough to bring in the lines this point's results go to.
       for (int j = 0; j < k; j += 2) prefetch_for_write(&nd_[nd_stride * static_cast<std::size_t>(begin + j)]);
-      // The pairs a crack blocked are left out of the solve (each candidate is written to the next
-      // row, which only an unblocked one keeps).
-      const double* x = &px_[3 * p];
-      int rows = 0;
-      for (int j = 0; j < k; ++j) {
-        const int a = idx[begin + j];
-        const double* xa = &nx_[3 * a];
-        dx[3 * rows] = x[0] - xa[0];
-        dx[3 * rows + 1] = x[1] - xa[1];
-        dx[3 * rows + 2] = x[2] - xa[2];
-        node_of_row[rows] = a;
-        rows += blocked ? !blocked[begin + j] : 1;
-      }
+      // The pairs a crack blocked are left out of the solve.
       const bool failed_point = p < n_points_ && failed_[p];
       const bool point = p < n_points_;
       int* node = &shape_node_[begin];
-      const LmeResult r = lme_evaluate_support(dx.data(), rows, ph_[p], failed_point ? failed_lme : settings_.lme,
-                                               &lambda_[3 * p], &nd_[nd_stride * static_cast<std::size_t>(begin)],
-                                               nd_stride, node, point && keep_norms ? &gnorm_[begin] : nullptr);
-      for (int j = 0; j < r.written; ++j) node[j] = node_of_row[node[j]];
+      const LmeResult r = lme_evaluate_nodes(&px_[3 * p], nx_.data(), &idx[begin], blocked ? &blocked[begin] : nullptr, k,
+                                             ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
+                                             &nd_[nd_stride * static_cast<std::size_t>(begin)], nd_stride, node,
+                                             point && keep_norms ? &gnorm_[begin] : nullptr);
       shape_end_[p] = begin + r.written;
       newton += r.iterations;
       if (point) grad2_[p] = r.grad2_max;

@@ -4,8 +4,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <limits>
+#include <numeric>
 #include <random>
 #include <string>
 #include <vector>
@@ -501,6 +503,51 @@ TEST(LmeShape, SumsInFourLanesWhateverTheCpu) {
   }
   EXPECT_GT(order_matters, 10);  // the order is visible in the bits: the comparison can fail
   for (int c = 0; c < 4; ++c) EXPECT_TRUE(size_class[c]) << "no support with " << c << " nodes modulo 4";
+}
+
+// The solver's entry point takes the offsets x - x_a itself from the node positions and leaves out the
+// candidates a crack blocks. Against lme_evaluate_support on the offsets of the candidates kept (taken
+// here with the same subtraction), bit for bit, with the support reported as node indices. Candidates
+// are listed shuffled and a few are left out, so a solve that ignored left_out, or reported positions
+// instead of nodes, would differ.
+TEST(LmeShape, NodeEntryPointMatchesTheOffsetsItTakes) {
+  const NearFace c;
+  std::vector<int> candidates(c.K);
+  std::iota(candidates.begin(), candidates.end(), 0);
+  std::mt19937 rng(3);
+  std::shuffle(candidates.begin(), candidates.end(), rng);
+  std::vector<std::uint8_t> left_out(c.K, 0);
+  for (int j = 0; j < c.K; j += 9) left_out[j] = 1;
+  std::vector<double> dx;
+  std::vector<int> kept;
+  for (int j = 0; j < c.K; ++j) {
+    if (left_out[j]) continue;
+    const double* xa = &c.nodes[3 * candidates[j]];
+    for (int d = 0; d < 3; ++d) dx.push_back(c.x[d] - xa[d]);
+    kept.push_back(candidates[j]);
+  }
+  std::vector<double> want(4 * c.K), got(4 * c.K), want_norm(c.K), got_norm(c.K);
+  std::vector<int> want_support(c.K), got_support(c.K, -1);
+  double lam_want[3] = {0.1 / kH, 0.0, 0.0}, lam_got[3] = {0.1 / kH, 0.0, 0.0};
+  const otm::LmeResult a = otm::lme_evaluate_support(dx.data(), static_cast<int>(kept.size()), kH, c.s, lam_want,
+                                                     want.data(), 4, want_support.data(), want_norm.data());
+  const otm::LmeResult b = otm::lme_evaluate_nodes(c.x.data(), c.nodes.data(), candidates.data(), left_out.data(), c.K,
+                                                   kH, c.s, lam_got, got.data(), 4, got_support.data(), got_norm.data());
+  ASSERT_TRUE(a.converged);
+  ASSERT_EQ(b.written, a.written);
+  EXPECT_EQ(b.iterations, a.iterations);
+  EXPECT_EQ(b.grad_norm_sum, a.grad_norm_sum);
+  for (int i = 0; i < a.written; ++i) {
+    EXPECT_EQ(got_support[i], kept[want_support[i]]) << i;
+    for (int d = 0; d < 4; ++d) EXPECT_EQ(got[4 * i + d], want[4 * i + d]) << i;
+    EXPECT_EQ(got_norm[i], want_norm[i]) << i;
+  }
+  for (int d = 0; d < 3; ++d) EXPECT_EQ(lam_got[d], lam_want[d]);
+  // Everything left out: nothing inside the support.
+  std::vector<std::uint8_t> all(c.K, 1);
+  EXPECT_EQ(otm::lme_evaluate_nodes(c.x.data(), c.nodes.data(), candidates.data(), all.data(), c.K, kH, c.s, lam_got,
+                                    got.data(), 4, got_support.data()).status,
+            otm::LmeStatus::no_support);
 }
 
 // A failed point beside a crack may have a multiplier that ran off (|lambda h| ~ 1e5 in the broken

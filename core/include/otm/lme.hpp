@@ -71,6 +71,14 @@ LmeResult lme_evaluate(const double* dx, int K, double h, const LmeSettings& s,
 LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSettings& s, double* lambda,
                                double* out, int stride, int* support, double* grad_norm = nullptr);
 
+// The same as lme_evaluate_support for the point x and the candidate nodes node_x[3 * candidates[j]]
+// (j < K), with the offsets x - x_a taken here (the same bits as passing them): candidate j with
+// left_out[j] != 0 (left_out may be null) is not in the solve, and support[i] is the node's index
+// candidates[j] instead of a position. What the solver calls: no offset rows to write and read back.
+LmeResult lme_evaluate_nodes(const double* x, const double* node_x, const int* candidates,
+                             const std::uint8_t* left_out, int K, double h, const LmeSettings& s, double* lambda,
+                             double* out, int stride, int* support, double* grad_norm = nullptr);
+
 // The sums over the support run in this many interleaved partial sums (entry i adds to partial sum
 // i % lme_sum_lanes; they are combined as (0 + 1) + (2 + 3)), so that the bits of the shape functions
 // do not depend on the vector instructions the CPU has (lme.cpp).
