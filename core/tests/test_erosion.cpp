@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "otm/erosion.hpp"
@@ -39,9 +40,12 @@ TEST(EigenErosion, CellBoundDecidesAsTheFullSum) {
   // G / G_c against the plain O(n^2) mass-weighted sums of Eq. (9) over the same points. The energy is
   // a bump about one spot and spikes, scaled so that about 40 points fail and many lie within ten percent
   // of G_c on either side, where a wrong skip would show. Failures must be the same set;
-  // the ratio agrees to the rounding of two sums in different order (1e-12 relative).
+  // the ratio agrees to the rounding of two sums in different order (1e-12 relative). The larger eps
+  // puts about a thousand points in a row of cells, so the sums test rows in several chunks.
   const int n = 4000;
-  const double eps = 0.012, c = 1.0, gc = 141.0;
+  for (const double eps : {0.012, 0.04}) {
+  SCOPED_TRACE("eps " + std::to_string(eps));
+  const double c = 1.0, gc = 141.0;
   std::vector<double> x(3 * n), mass(n), w(n);
   std::uint64_t state = 12345;
   auto uniform = [&state]() {
@@ -99,4 +103,5 @@ TEST(EigenErosion, CellBoundDecidesAsTheFullSum) {
   std::sort(out.begin(), out.end());
   EXPECT_EQ(out, expected);
   EXPECT_NEAR(e.last_max_release_rate(), expected_max, 1e-12 * expected_max);
+  }
 }
