@@ -886,9 +886,25 @@ bool Simulation::erode() {
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
   if (newly_failed_.empty()) return false;
   fail(newly_failed_);
-  // Only the points next to the new cut lost pairs: they are re-evaluated, the others keep theirs.
-  changed_ = supports_.pruned_points();
-  return true;
+  // Only the points next to the new cut lost pairs, and of those only the ones that lost a node of
+  // their support (inside its radius; the lists also hold the skin) are re-evaluated: the others'
+  // shape functions do not change. (Re-solving one anyway is not idempotent to the bit, since the
+  // warm start lambda h differs from the converged mu by rounding, so the skin, a cost parameter,
+  // showed in the results' last bits.)
+  changed_.clear();
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  const std::uint8_t* blocked = supports_.blocked();
+  for (int p : supports_.pruned_points()) {
+    const int* first = &shape_node_[off[p]];
+    const int* last = &shape_node_[0] + shape_end_[p];
+    for (int e = off[p]; e < off[p + 1]; ++e)
+      if (blocked && blocked[e] && std::binary_search(first, last, idx[e])) {
+        changed_.push_back(p);
+        break;
+      }
+  }
+  return !changed_.empty();
 }
 
 void Simulation::contact_forces() {
