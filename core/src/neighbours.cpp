@@ -185,6 +185,7 @@ void SupportLists::set_reference(const double* node_X0, int n_nodes, const doubl
   }
   n_nodes_ = n_nodes;
   n_points_ = n_points;
+  known_blocked_.clear();
   node_X0_.assign(node_X0, node_X0 + 3 * static_cast<size_t>(n_nodes));
   point_X0_.assign(point_X0, point_X0 + 3 * static_cast<size_t>(n_points));
   offsets_.assign(n_points + 1, 0);
@@ -222,6 +223,7 @@ void SupportLists::set_blockers(std::vector<Rect> rects) {
     rect_reach_.push_back(std::sqrt(g11) + std::sqrt(g22));
   }
   rects_ = std::move(rects);
+  known_blocked_.clear();  // a rect taken away may unblock a pair
   dirty_ = true;
   lists_valid_ = false;
 }
@@ -496,6 +498,7 @@ bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* poi
   const double reach = radius_build_max_ + point_motion;
   const bool have_groups = !node_group_.empty();
   const int n_fast = static_cast<int>(fast_nodes_.size());
+  known_blocked_.resize(n_nodes_);
   // The answer is one flag, the same whatever order the nodes are tested in: threads share them
   // (next to a crack each costs a ball search and segment tests against the crack's spheres).
   int lists_kept = 1;
@@ -512,7 +515,14 @@ bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* poi
       const double d[3] = {xp[0] - xa[0], xp[1] - xa[1], xp[2] - xa[2]};
       if (dot3(d, d) > radius[p] * radius[p]) return;
       if (std::binary_search(indices_.begin() + offsets_[p], indices_.begin() + offsets_[p + 1], a)) return;
-      if (!pair_blocked(p, a)) keep = false;  // a pair the lists lack
+      std::vector<int>& known = known_blocked_[a];  // this node is this thread's alone
+      const auto at = std::lower_bound(known.begin(), known.end(), p);
+      if (at != known.end() && *at == p) return;
+      if (!pair_blocked(p, a)) {
+        keep = false;  // a pair the lists lack
+        return;
+      }
+      known.insert(at, p);
     });
     if (!keep) lists_kept = 0;
   }

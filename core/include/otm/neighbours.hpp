@@ -202,6 +202,10 @@ class SupportLists {
   bool point_grid_build_stale_ = true;
   double radius_build_max_ = 0.0;
   std::vector<int> fast_nodes_;
+  // Per node, the points (ascending) whose pair with it a fast-node check found blocked. Spheres are
+  // only ever added, so such a verdict stands until the rects or the reference change; the same fast
+  // nodes come up step after step, and each check of a pair costs a ball search and segment tests.
+  std::vector<std::vector<int>> known_blocked_;
   long fast_node_checks_ = 0;
   double skin_build_ = 0.0;
   std::vector<std::vector<int>> thread_indices_;  // per-thread scratch, reused across rebuilds
