@@ -186,6 +186,7 @@ void SupportLists::set_reference(const double* node_X0, int n_nodes, const doubl
   n_nodes_ = n_nodes;
   n_points_ = n_points;
   known_blocked_.clear();
+  blocked_nodes_.clear();
   node_X0_.assign(node_X0, node_X0 + 3 * static_cast<size_t>(n_nodes));
   point_X0_.assign(point_X0, point_X0 + 3 * static_cast<size_t>(n_points));
   offsets_.assign(n_points + 1, 0);
@@ -224,6 +225,7 @@ void SupportLists::set_blockers(std::vector<Rect> rects) {
   }
   rects_ = std::move(rects);
   known_blocked_.clear();  // a rect taken away may unblock a pair
+  blocked_nodes_.clear();
   dirty_ = true;
   lists_valid_ = false;
 }
@@ -559,6 +561,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
   // The last lists (still in indices_ until the concatenation below) hold every pair's verdict.
   const bool reuse = lists_valid_;
   const std::uint8_t* old_blocked = any_blocked_ ? blocked_.data() : nullptr;
+  if (have_rects || have_spheres) blocked_nodes_.resize(n_points_);
   int used_threads = 1;
 
 #ifdef OTM_HAVE_OPENMP
@@ -580,7 +583,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
     std::vector<int>& counts = thread_counts_[t];
     out.clear();
     counts.assign(end - begin, 0);
-    std::vector<int> cand, near_rects, near_spheres;
+    std::vector<int> cand, near_rects, near_spheres, merged;
     enum Verdict : std::uint8_t { unknown, kept, blocked };
     std::vector<std::uint8_t> status;
     for (int p = begin; p < end; ++p) {
@@ -615,6 +618,15 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
               ++n_unknown;
           }
         }
+        // Pairs found blocked before (left out of the last lists) keep their verdict too.
+        std::vector<int>& known = blocked_nodes_[p];
+        if (n_unknown > 0 && !known.empty()) {
+          for (std::size_t c = 0; c < cand.size(); ++c)
+            if (status[c] == unknown && std::binary_search(known.begin(), known.end(), cand[c])) {
+              status[c] = blocked;
+              --n_unknown;
+            }
+        }
         if (n_unknown > 0) {
           const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
           const double lmax = longest_reference_pair(Xp, cand.data(), static_cast<int>(cand.size()));
@@ -637,6 +649,18 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
             status[c] = blocked_by(Xj, Xp, near_rects, near_spheres) ? blocked : kept;
           }
         }
+        // Remember this point's blocked pairs (the ones just tested and those masked since the last
+        // rebuild), then leave them out of its list.
+        merged.clear();
+        auto k = known.begin();
+        for (size_t c = 0; c < cand.size(); ++c) {
+          if (status[c] != blocked) continue;
+          while (k != known.end() && *k < cand[c]) merged.push_back(*k++);
+          if (k != known.end() && *k == cand[c]) ++k;
+          merged.push_back(cand[c]);
+        }
+        merged.insert(merged.end(), k, known.end());
+        known.swap(merged);
         size_t keep = 0;
         for (size_t c = 0; c < cand.size(); ++c)
           if (status[c] != blocked) cand[keep++] = cand[c];

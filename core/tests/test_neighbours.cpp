@@ -349,7 +349,19 @@ TEST(SupportLists, RectBlockersUseReferencePositions) {
   // Non-vacuous: the rects cut pairs (estimate: ~1500 x 0.24 m^2 points near the notch,
   // each with ~0.3 node across it within ~0.08 m: ~100; measured 162).
   EXPECT_GT(removed, 50);
-  // Changing the blockers makes the next update rebuild.
+  // A second rebuild takes the verdicts of the pairs the first left out (it remembers them) and must
+  // give the same lists.
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin, true));
+  for (int p = 0; p < np; ++p)
+    ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
+  // Changing the blockers makes the next update rebuild, and forgets the verdicts of the old ones:
+  // with the notch taken away, the pairs it cut are back.
+  sl.set_blockers({sc.rects[1]});
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  Scene tilted_only = sc;
+  tilted_only.rects.erase(tilted_only.rects.begin());
+  for (int p = 0; p < np; ++p)
+    ASSERT_EQ(list_of(sl, p), brute_list(tilted_only, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
   sl.set_blockers({});
   EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
   otm::Rect flat{{0, 0, 0}, {1, 0, 0}, {2, 0, 0}};

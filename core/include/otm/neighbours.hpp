@@ -206,6 +206,10 @@ class SupportLists {
   // only ever added, so such a verdict stands until the rects or the reference change; the same fast
   // nodes come up step after step, and each check of a pair costs a ball search and segment tests.
   std::vector<std::vector<int>> known_blocked_;
+  // Per point, the nodes (ascending) a blocker was found to cut it from, carried across rebuilds: the
+  // lists leave blocked pairs out, so without it every rebuild tested each of them again against the
+  // crack's spheres (420k pairs and ~60M sphere tests per rebuild in the broken paper beam).
+  std::vector<std::vector<int>> blocked_nodes_;
   long fast_node_checks_ = 0;
   double skin_build_ = 0.0;
   std::vector<std::vector<int>> thread_indices_;  // per-thread scratch, reused across rebuilds
