@@ -3,8 +3,9 @@
 // fork/join costs microseconds on idle cores but up to a scheduler time slice (milliseconds) when
 // another process holds one of them, which made a 2,000-point scene five times slower on two threads
 // than on one (docs/performance.md). "Heavy" loops do about a microsecond per item (shape functions,
-// stress, the update, the nodal sums, the erosion neighbourhoods), "cheap" ones a few nanoseconds
-// (the time-step estimate, the nodal kick, the contact test).
+// stress, the update, the nodal sums, the erosion neighbourhoods) or tens of nanoseconds over every
+// point (the spacing bound, the carry fill of the nodal sums, the erosion scans), "cheap" ones a few
+// nanoseconds (the time-step estimate, the nodal kick, the contact test).
 namespace otm {
 
 struct ParallelThresholds {
