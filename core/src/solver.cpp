@@ -632,11 +632,26 @@ const Simulation::NodeParts& Simulation::node_parts() {
   if (parts_.layout == layout_ && parts_.count == count) return parts_;
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
-  if (parts_.count != count || parts_.node_part.size() != static_cast<std::size_t>(n_nodes_)) {
-    // The parts are cut once (for this thread count) from the supports of the moment: the body
-    // deforms little between support rebuilds, and the sums are right whatever the parts.
-    std::vector<long> load(n_nodes_, 0);
-    for (int e = 0; e < off[n_points_]; ++e) ++load[idx[e]];  // tracers carry nothing to the nodes
+  // A node's load is the number of shape functions it carries (the entries every pass walks; before
+  // the first shape functions, its candidates).
+  std::vector<long> load(n_nodes_, 0);
+  const bool have_shape = shape_end_.size() >= static_cast<std::size_t>(n_points_);
+  for (int p = 0; p < n_points_; ++p) {  // tracers carry nothing to the nodes
+    const int* node = have_shape ? &shape_node_[0] : idx;
+    for (int e = off[p]; e < (have_shape ? shape_end_[p] : off[p + 1]); ++e) ++load[node[e]];
+  }
+  // The parts are cut for this thread count from the supports of the moment, and cut again at a
+  // support rebuild when their loads have drifted apart by more than a tenth: a crack changes where
+  // the shape functions are (the broken paper beam's parts, cut at t = 0, walked 862k and 506k
+  // entries). The sums are right whatever the parts, so this changes no bits.
+  bool recut = parts_.count != count || parts_.node_part.size() != static_cast<std::size_t>(n_nodes_);
+  if (!recut && count > 1) {
+    std::vector<long> part_load(count, 0);
+    for (int a = 0; a < n_nodes_; ++a) part_load[parts_.node_part[a]] += load[a];
+    const auto [lightest, heaviest] = std::minmax_element(part_load.begin(), part_load.end());
+    recut = *heaviest > 1.1 * static_cast<double>(*lightest);
+  }
+  if (recut) {
     std::vector<int> all(n_nodes_);
     std::iota(all.begin(), all.end(), 0);
     parts_.node_part.assign(n_nodes_, 0);
