@@ -10,6 +10,8 @@
 #include <cstring>
 #include <limits>
 
+#include "four_lanes.hpp"
+
 namespace otm {
 
 namespace {
@@ -53,22 +55,10 @@ constexpr double kExpFloor = -300.0;
 constexpr int kLanes = lme_sum_lanes;
 static_assert(kLanes == 4, "combine() adds four partial sums");
 
-#if defined(__GNUC__) || defined(__clang__)
-typedef double Lanes __attribute__((vector_size(8 * kLanes)));
-typedef long long LaneBits __attribute__((vector_size(8 * kLanes)));
-#define OTM_LME_VECTOR_LANES 1
-#endif
-
-// A second, AVX2 build of evaluate_state where the CPU has it (GCC/Clang function multi-versioning on
-// ELF targets, chosen once when the module loads). No FMA: a fused multiply-add would round once
-// where the baseline rounds twice, and the two builds must agree to the bit.
-#if defined(OTM_LME_VECTOR_LANES) && defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
-#if __has_attribute(target_clones)
-#define OTM_LME_CLONES __attribute__((target_clones("avx2", "default")))
-#endif
-#endif
-#ifndef OTM_LME_CLONES
-#define OTM_LME_CLONES
+// evaluate_state is also built for AVX2 where the CPU has it (OTM_AVX2_CLONES, four_lanes.hpp).
+#ifdef OTM_FOUR_LANES
+typedef lanes::Four Lanes;
+typedef lanes::FourBits LaneBits;
 #endif
 
 // exp(d) for kExpFloor <= d <= 0 (the shifted exponents), elementwise on a double or on Lanes (the
@@ -114,7 +104,7 @@ inline double exp_nonpositive(double d) {
   return p * scale;
 }
 
-#ifdef OTM_LME_VECTOR_LANES
+#ifdef OTM_FOUR_LANES
 inline Lanes exp_nonpositive(Lanes d) {
   Lanes t;
   const Lanes p = exp_polynomial(d, t);
@@ -138,7 +128,7 @@ inline double combine(const double (&s)[kLanes]) { return (s[0] + s[1]) + (s[2] 
 inline void weights_and_moments(const double* X, const double* Y, const double* Z, double* w, int n,
                                 MomentLanes& m) {
   const int padded = (n + kLanes - 1) / kLanes * kLanes;
-#ifdef OTM_LME_VECTOR_LANES
+#ifdef OTM_FOUR_LANES
   Lanes s0 = {}, sx = {}, sy = {}, sz = {}, sxx = {}, sxy = {}, sxz = {}, syy = {}, syz = {}, szz = {};
   for (int i = 0; i < padded; i += kLanes) {
     Lanes d, x, y, z;
@@ -193,7 +183,7 @@ inline void weights_and_moments(const double* X, const double* Y, const double* 
 #endif
 }
 
-OTM_LME_CLONES
+OTM_AVX2_CLONES
 void evaluate_state(const Support& sp, const double mu[3], double* w, State& st) {
   const int n = sp.n;
   const double* X = sp.yx;
@@ -417,61 +407,6 @@ LmeStatus gather_support(int K, double h, const LmeSettings& s, Offset&& offset,
 }
 
 LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings& s, double* lambda, double* out,
-                        int stride, int* support, double* grad_norm);
-
-}  // namespace
-
-LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSettings& s, double* lambda,
-                               double* out, int stride, int* support, double* grad_norm) {
-  if (stride < 4 || K < 0 || lambda == nullptr || (K > 0 && (dx == nullptr || out == nullptr || support == nullptr)) ||
-      !settings_ok(h, s)) {
-    return fail(LmeStatus::bad_input, 0);
-  }
-  Support sp;
-  double y_max2 = 0.0;
-  int inside = 0;
-  const LmeStatus gathered = gather_support(
-      K, h, s,
-      [dx](int a, double d[3]) {
-        d[0] = dx[3 * a];
-        d[1] = dx[3 * a + 1];
-        d[2] = dx[3 * a + 2];
-        return true;
-      },
-      [](int a) { return a; }, sp, y_max2, inside);
-  if (gathered != LmeStatus::converged) return fail(gathered, gathered == LmeStatus::too_many_nodes ? inside : 0);
-  return solve_support(sp, y_max2, h, s, lambda, out, stride, support, grad_norm);
-}
-
-LmeResult lme_evaluate_nodes(const double* x, const double* node_x, const int* candidates,
-                             const std::uint8_t* left_out, int K, double h, const LmeSettings& s, double* lambda,
-                             double* out, int stride, int* support, double* grad_norm) {
-  if (stride < 4 || K < 0 || lambda == nullptr || x == nullptr ||
-      (K > 0 && (node_x == nullptr || candidates == nullptr || out == nullptr || support == nullptr)) ||
-      !settings_ok(h, s)) {
-    return fail(LmeStatus::bad_input, 0);
-  }
-  Support sp;
-  double y_max2 = 0.0;
-  int inside = 0;
-  const double x0 = x[0], x1 = x[1], x2 = x[2];
-  const LmeStatus gathered = gather_support(
-      K, h, s,
-      [=](int j, double d[3]) {
-        const double* xa = &node_x[3 * static_cast<std::size_t>(candidates[j])];
-        d[0] = x0 - xa[0];
-        d[1] = x1 - xa[1];
-        d[2] = x2 - xa[2];
-        return !(left_out && left_out[j]);
-      },
-      [candidates](int j) { return candidates[j]; }, sp, y_max2, inside);
-  if (gathered != LmeStatus::converged) return fail(gathered, gathered == LmeStatus::too_many_nodes ? inside : 0);
-  return solve_support(sp, y_max2, h, s, lambda, out, stride, support, grad_norm);
-}
-
-namespace {
-
-LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings& s, double* lambda, double* out,
                         int stride, int* support, double* grad_norm) {
   const double inv_h = 1.0 / h;
   const double radius2 = -std::log(s.support_tolerance) / s.gamma;
@@ -595,6 +530,58 @@ LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings&
   return res;
 }
 
+
+// The gather and the solve: the support from offset and tag (see gather_support), then its solve.
+template <class Offset, class Tag>
+LmeResult gather_and_solve(int K, double h, const LmeSettings& s, Offset&& offset, Tag&& tag, double* lambda,
+                           double* out, int stride, int* support, double* grad_norm) {
+  Support sp;
+  double y_max2 = 0.0;
+  int inside = 0;
+  const LmeStatus gathered = gather_support(K, h, s, offset, tag, sp, y_max2, inside);
+  if (gathered != LmeStatus::converged) return fail(gathered, gathered == LmeStatus::too_many_nodes ? inside : 0);
+  return solve_support(sp, y_max2, h, s, lambda, out, stride, support, grad_norm);
+}
+
 }  // namespace
+
+LmeResult lme_evaluate_support(const double* dx, int K, double h, const LmeSettings& s, double* lambda,
+                               double* out, int stride, int* support, double* grad_norm) {
+  if (stride < 4 || K < 0 || lambda == nullptr || (K > 0 && (dx == nullptr || out == nullptr || support == nullptr)) ||
+      !settings_ok(h, s)) {
+    return fail(LmeStatus::bad_input, 0);
+  }
+  return gather_and_solve(
+      K, h, s,
+      [dx](int a, double d[3]) {
+        d[0] = dx[3 * a];
+        d[1] = dx[3 * a + 1];
+        d[2] = dx[3 * a + 2];
+        return true;
+      },
+      [](int a) { return a; }, lambda, out, stride, support, grad_norm);
+}
+
+LmeResult lme_evaluate_nodes(const double* x, const double* node_x, const int* candidates,
+                             const std::uint8_t* left_out, int K, double h, const LmeSettings& s, double* lambda,
+                             double* out, int stride, int* support, double* grad_norm) {
+  if (stride < 4 || K < 0 || lambda == nullptr || x == nullptr ||
+      (K > 0 && (node_x == nullptr || candidates == nullptr || out == nullptr || support == nullptr)) ||
+      !settings_ok(h, s)) {
+    return fail(LmeStatus::bad_input, 0);
+  }
+  const double x0 = x[0], x1 = x[1], x2 = x[2];
+  return gather_and_solve(
+      K, h, s,
+      [=](int j, double d[3]) {
+        if (left_out && left_out[j]) return false;
+        const double* xa = &node_x[3 * static_cast<std::size_t>(candidates[j])];
+        d[0] = x0 - xa[0];
+        d[1] = x1 - xa[1];
+        d[2] = x2 - xa[2];
+        return true;
+      },
+      [candidates](int j) { return candidates[j]; }, lambda, out, stride, support, grad_norm);
+}
 
 }  // namespace otm

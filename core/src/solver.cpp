@@ -12,6 +12,7 @@
 #include "otm/solver.hpp"
 
 #include "otm/parallel.hpp"
+#include "four_lanes.hpp"
 
 #ifdef OTM_HAVE_OPENMP
 #include <omp.h>
@@ -97,26 +98,23 @@ inline void prefetch_for_write(const void* p) {
 #endif
 }
 
+// |grad N| of one entry (N, grad N): the expression the LME's cached norms use too (the same bits).
+inline double entry_gradient_norm(const double* entry) {
+  return std::sqrt(entry[1] * entry[1] + entry[2] * entry[2] + entry[3] * entry[3]);
+}
+
 // A point's displacement u_p = sum_a N_a u_a and its increment dF = I + sum_a u_a (x) grad N_a in one
 // pass over its entries (N, grad N): row i of the result is (u_p,i, dF_i0, dF_i1, dF_i2), each row the
 // sum of u_a,i times the entry, starting from (0, delta_i0, delta_i1, delta_i2). Every element adds
 // the same products in the same order as one scalar sum per element would (the same bits); in four
 // lanes one load and three multiply-adds of a row serve an entry. Compiled for AVX2 too and chosen when
-// the module loads, without FMA, so both builds give the same bits (as the LME's evaluate_state).
-#if (defined(__GNUC__) || defined(__clang__)) && defined(__x86_64__) && defined(__ELF__) && defined(__has_attribute)
-#if __has_attribute(target_clones)
-#define OTM_SOLVER_CLONES __attribute__((target_clones("avx2", "default")))
-#endif
-#endif
-#ifndef OTM_SOLVER_CLONES
-#define OTM_SOLVER_CLONES
-#endif
+// the module loads, without FMA, so both builds give the same bits (four_lanes.hpp).
 static_assert(Simulation::nd_stride == 4, "displacement_rows reads an entry (N, grad N) as four doubles");
 
-OTM_SOLVER_CLONES
+OTM_AVX2_CLONES
 void displacement_rows(const double* nd, const int* node, int begin, int end, const double* ndx, double rows[12]) {
-#if defined(__GNUC__) || defined(__clang__)
-  typedef double Row __attribute__((vector_size(32)));
+#ifdef OTM_FOUR_LANES
+  using Row = lanes::Four;
   Row r0 = {0.0, 1.0, 0.0, 0.0}, r1 = {0.0, 0.0, 1.0, 0.0}, r2 = {0.0, 0.0, 0.0, 1.0};
   for (int e = begin; e < end; ++e) {
     prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
@@ -145,19 +143,19 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 // One point's terms of assemble_nodal, into the sums of the nodes of part k (acc: node_acc_stride
 // doubles per node: m, q, f, then the crack's Gershgorin row): m_p N, m_p N v_p, -V_p sigma_p grad N
 // and, when crack_rows, |grad N| gsum_p (|grad N| from gnorm when the shape functions cached it,
-// else from the entry, by gradient_norm's expression). c: the point's carry row. In lanes, the mass and momentum as
+// else from the entry, by entry_gradient_norm). c: the point's carry row. In lanes, the mass and momentum as
 // m_p N (1, v_p) and the force as V_p times the columns of sigma combined with grad N: each element is
 // the scalar expression of before, in its order (the same bits; lane 3 of the force adds an exact
 // zero to the crack row, which is never -0).
 static_assert(Simulation::node_acc_stride == 8, "scatter_point adds a node's sums as two rows of four");
 
-OTM_SOLVER_CLONES
+OTM_AVX2_CLONES
 void scatter_point(const double* nd, const int* node, const int* part, int k, int begin, int end, const double* c,
                    const double* gnorm, bool crack_rows, double* acc) {
   const double* sg = c + 5;
   const double v = c[4];
-#if defined(__GNUC__) || defined(__clang__)
-  typedef double Row __attribute__((vector_size(32)));
+#ifdef OTM_FOUR_LANES
+  using Row = lanes::Four;
   const Row mv = {1.0, c[1], c[2], c[3]};
   const Row s0 = {sg[0], sg[3], sg[6], 0.0}, s1 = {sg[1], sg[4], sg[7], 0.0}, s2 = {sg[2], sg[5], sg[8], 0.0};
 #endif
@@ -168,7 +166,7 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
     const double* ne = &nd[4 * static_cast<std::size_t>(e)];
     const double w = c[0] * ne[0];
     double* sum = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
-#if defined(__GNUC__) || defined(__clang__)
+#ifdef OTM_FOUR_LANES
     Row m, f;
     std::memcpy(&m, sum, sizeof m);
     std::memcpy(&f, sum + 4, sizeof f);
@@ -186,7 +184,7 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
     sum[5] -= v * (sg[3] * dn[0] + sg[4] * dn[1] + sg[5] * dn[2]);
     sum[6] -= v * (sg[6] * dn[0] + sg[7] * dn[1] + sg[8] * dn[2]);
 #endif
-    if (crack_rows) sum[7] += (gnorm ? gnorm[e] : std::sqrt(ne[1] * ne[1] + ne[2] * ne[2] + ne[3] * ne[3])) * c[14];
+    if (crack_rows) sum[7] += (gnorm ? gnorm[e] : entry_gradient_norm(ne)) * c[14];
   }
 }
 
@@ -632,14 +630,11 @@ const Simulation::NodeParts& Simulation::node_parts() {
   if (parts_.layout == layout_ && parts_.count == count) return parts_;
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
-  // A node's load is the number of shape functions it carries (the entries every pass walks; before
-  // the first shape functions, its candidates).
+  // A node's load is the number of shape functions it carries (the entries every pass walks; every
+  // caller runs after the shape functions of the current layout).
   std::vector<long> load(n_nodes_, 0);
-  const bool have_shape = shape_end_.size() >= static_cast<std::size_t>(n_points_);
-  for (int p = 0; p < n_points_; ++p) {  // tracers carry nothing to the nodes
-    const int* node = have_shape ? &shape_node_[0] : idx;
-    for (int e = off[p]; e < (have_shape ? shape_end_[p] : off[p + 1]); ++e) ++load[node[e]];
-  }
+  for (int p = 0; p < n_points_; ++p)  // tracers carry nothing to the nodes
+    for (int e = off[p]; e < shape_end_[p]; ++e) ++load[shape_node_[e]];
   // The parts are cut for this thread count from the supports of the moment, and cut again at a
   // support rebuild when their loads have drifted apart by more than a tenth: a crack changes where
   // the shape functions are (the broken paper beam's parts, cut at t = 0, walked 862k and 506k
@@ -1085,9 +1080,7 @@ bool Simulation::node_moves(int a) const { return nm_[a] > mass_floor_ && fixed_
 
 double Simulation::gradient_norm(int e, bool cached) const {
   // The same expression as the shape-function pass that fills gnorm_: the same bits either way.
-  if (cached) return gnorm_[e];
-  const double* g = &nd_[nd_stride * static_cast<std::size_t>(e) + 1];
-  return std::sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]);
+  return cached ? gnorm_[e] : entry_gradient_norm(&nd_[nd_stride * static_cast<std::size_t>(e)]);
 }
 
 double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
