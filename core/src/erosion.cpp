@@ -93,7 +93,6 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   // in sequence beside the positions instead of through two indirections per neighbour.
   slot_mass_.resize(n);
   slot_weighted_.resize(n);
-  for (std::vector<double>& v : slot_x_) v.resize(n);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n >= parallel_thresholds.cheap)
 #endif
@@ -101,7 +100,6 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     const int q = candidates_[grid_.item(s)];
     slot_mass_[s] = point_mass[q];
     slot_weighted_[s] = failed[q] ? 0.0 : point_mass[q] * tensile_energy[q];
-    for (int d = 0; d < 3; ++d) slot_x_[d][s] = xc_[3 * static_cast<std::size_t>(grid_.item(s)) + d];
   }
   // The same bound per point: G_p <= C eps max w over the cells its neighbourhood touches. Once a
   // crack runs, the energy is high only about its tip, and most points are cleared by a few cell
@@ -188,38 +186,33 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     // loop the compiler vectorises over the slot-ordered coordinates, then the slots inside the ball
     // picked without a branch and summed. (The test and the sum in one loop cost a mispredicted
     // branch at every edge of the ball: a neighbourhood is ~200 points among ~1,300 tested.)
-    int row_lo[3], row_hi[3];
-    if (!grid_.cell_block(&xc_[3 * i], eps, row_lo, row_hi)) continue;
     const double q0 = xc_[3 * i], q1 = xc_[3 * i + 1], q2 = xc_[3 * i + 2], r2 = eps * eps;
-    const double* X = slot_x_[0].data();
-    const double* Y = slot_x_[1].data();
-    const double* Z = slot_x_[2].data();
-    for (int ci = row_lo[0]; ci <= row_hi[0]; ++ci)
-      for (int cj = row_lo[1]; cj <= row_hi[1]; ++cj) {
-        const int begin = grid_.cell_begin(grid_.cell_index(ci, cj, row_lo[2]));
-        const int end = grid_.cell_end(grid_.cell_index(ci, cj, row_hi[2]));
-        for (int chunk = begin; chunk < end; chunk += kRowChunk) {
-          const int m = std::min(kRowChunk, end - chunk);
-          double dist2[kRowChunk];
+    const double* X = grid_.slot_coordinates(0);
+    const double* Y = grid_.slot_coordinates(1);
+    const double* Z = grid_.slot_coordinates(2);
+    grid_.for_each_row_within(&xc_[3 * i], eps, [&](int begin, int end) {
+      for (int chunk = begin; chunk < end; chunk += kRowChunk) {
+        const int m = std::min(kRowChunk, end - chunk);
+        double dist2[kRowChunk];
 #pragma omp simd
-          for (int t = 0; t < m; ++t) {
-            const double d0 = X[chunk + t] - q0, d1 = Y[chunk + t] - q1, d2 = Z[chunk + t] - q2;
-            dist2[t] = d0 * d0 + d1 * d1 + d2 * d2;
-          }
-          int hits[kRowChunk];
-          int n_hits = 0;
-          for (int t = 0; t < m; ++t) {
-            hits[n_hits] = chunk + t;
-            n_hits += dist2[t] <= r2;
-          }
-          for (int h = 0; h < n_hits; ++h) {
-            const int slot = hits[h];
-            if (by_body && body_[grid_.item(slot)] != body_[i]) continue;
-            mass += slot_mass_[slot];
-            weighted += slot_weighted_[slot];  // + 0 for a failed neighbour: the sum of the intact ones exactly
-          }
+        for (int t = 0; t < m; ++t) {
+          const double d0 = X[chunk + t] - q0, d1 = Y[chunk + t] - q1, d2 = Z[chunk + t] - q2;
+          dist2[t] = d0 * d0 + d1 * d1 + d2 * d2;
+        }
+        int hits[kRowChunk];
+        int n_hits = 0;
+        for (int t = 0; t < m; ++t) {
+          hits[n_hits] = chunk + t;
+          n_hits += dist2[t] <= r2;
+        }
+        for (int h = 0; h < n_hits; ++h) {
+          const int slot = hits[h];
+          if (by_body && body_[grid_.item(slot)] != body_[i]) continue;
+          mass += slot_mass_[slot];
+          weighted += slot_weighted_[slot];  // + 0 for a failed neighbour: the sum of the intact ones exactly
         }
       }
+    });
     const double release_rate = constant_[i] * eps * weighted / mass;
     const double ratio = release_rate / critical_[i];
     max_ratio = std::max(max_ratio, ratio);

@@ -93,7 +93,7 @@ void CellGrid::build(const double* x, int n, double cell_size) {
   }
   n_ = n;
   item_.resize(n);
-  pos_.resize(3 * static_cast<size_t>(n));
+  for (std::vector<double>& axis : slot_x_) axis.resize(n);
   cell_of_.resize(n);
   if (n == 0) {
     dims_[0] = dims_[1] = dims_[2] = 0;
@@ -152,9 +152,7 @@ void CellGrid::build(const double* x, int n, double cell_size) {
     const int slot = start_[cell_of_[i]]++;
     item_[slot] = i;
     const double* p = x + 3 * static_cast<size_t>(i);
-    pos_[3 * static_cast<size_t>(slot)] = p[0];
-    pos_[3 * static_cast<size_t>(slot) + 1] = p[1];
-    pos_[3 * static_cast<size_t>(slot) + 2] = p[2];
+    for (int k = 0; k < 3; ++k) slot_x_[k][slot] = p[k];
   }
   for (long c = cells; c > 0; --c) start_[c] = start_[c - 1];
   start_[0] = 0;

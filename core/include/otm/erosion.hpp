@@ -40,7 +40,6 @@ class EigenErosion {
   std::vector<double> cell_max_;  // largest intact w per cell of bound_grid_
   std::vector<double> block_max_;  // cell_max_'s largest over each cell and its (up to) 26 neighbours
   std::vector<double> slot_mass_, slot_weighted_;  // m and m w (0 failed) per slot of grid_
-  std::vector<double> slot_x_[3];                   // the positions per slot of grid_, one array per axis
   std::vector<std::uint8_t> decide_;
   double max_epsilon_ = 0.0, min_epsilon_ = 0.0;
   double max_ratio_ = 0.0;

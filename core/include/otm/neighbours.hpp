@@ -39,23 +39,30 @@ class CellGrid {
   // then read in sequence.
   template <class F>
   void for_each_slot_within(const double* q, double r, F&& f) const {
+    const double r2 = r * r;
+    const double *X = slot_coordinates(0), *Y = slot_coordinates(1), *Z = slot_coordinates(2);
+    for_each_row_within(q, r, [&](int begin, int end) {
+      for (int s = begin; s < end; ++s) {
+        const double d0 = X[s] - q[0], d1 = Y[s] - q[1], d2 = Z[s] - q[2];
+        const double dd = d0 * d0 + d1 * d1 + d2 * d2;
+        if (dd <= r2) f(s, dd);
+      }
+    });
+  }
+  // Calls f(begin, end) for every run of slots that for_each_slot_within(q, r, ...) tests, in its
+  // order (one run per row of cells of the block about q): for callers that test a run their own way.
+  template <class F>
+  void for_each_row_within(const double* q, double r, F&& f) const {
     int lo[3], hi[3];
     if (!cell_range(q, r, lo, hi)) return;
-    const double r2 = r * r;
-    for (int i = lo[0]; i <= hi[0]; ++i) {
+    for (int i = lo[0]; i <= hi[0]; ++i)
       for (int j = lo[1]; j <= hi[1]; ++j) {
         const long row = (static_cast<long>(i) * dims_[1] + j) * dims_[2];
-        const int begin = start_[row + lo[2]];
-        const int end = start_[row + hi[2] + 1];
-        for (int s = begin; s < end; ++s) {
-          const double* p = &pos_[3 * static_cast<long>(s)];
-          const double d0 = p[0] - q[0], d1 = p[1] - q[1], d2 = p[2] - q[2];
-          const double dd = d0 * d0 + d1 * d1 + d2 * d2;
-          if (dd <= r2) f(s, dd);
-        }
+        f(start_[row + lo[2]], start_[row + hi[2] + 1]);
       }
-    }
   }
+  // Coordinate `axis` of the point in each slot (slot order: the runs above are contiguous in it).
+  const double* slot_coordinates(int axis) const { return slot_x_[axis].data(); }
 
   // Calls f(c) for every cell c that for_each_within(q, r, ...) scans (a superset of the cells
   // holding points within r of q).
@@ -101,9 +108,9 @@ class CellGrid {
   double origin_[3] = {0.0, 0.0, 0.0};
   double inv_cell_ = 0.0;
   int dims_[3] = {0, 0, 0};
-  std::vector<int> start_;    // cells + 1 offsets into item_/pos_ (cells in x-major order)
+  std::vector<int> start_;    // cells + 1 offsets into item_/slot_x_ (cells in x-major order)
   std::vector<int> item_;     // original point indices, grouped by cell
-  std::vector<double> pos_;   // their positions, same order (contiguous scans)
+  std::vector<double> slot_x_[3];  // their coordinates, same order, one array per axis (contiguous scans)
   std::vector<int> cell_of_;  // scratch: cell of each point
 };
 
