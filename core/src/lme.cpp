@@ -406,6 +406,75 @@ LmeStatus gather_support(int K, double h, const LmeSettings& s, Offset&& offset,
   return LmeStatus::converged;
 }
 
+// N_a = w_a / sum, grad N_a = -N_a G y_a / h with G = J^-1, into out (stride per entry), the support's
+// tags, |grad N_a| and their sum (in entry order) and max |grad N_a|^2. Four entries at a time where
+// the lanes exist: each lane does the scalar loop's operations in its order, the square root is
+// correctly rounded in both, the maximum is exact and the sum still runs entry by entry, so the bits
+// are those of the scalar loop (the scalar square roots and their sum had been 7 % of a cracked
+// step's samples, one long chain of latencies).
+OTM_AVX2_CLONES
+void write_shape_functions(const Support& sp, const double* w, double inv_sum, double inv_h, const double G[6],
+                           double* out, int stride, int* support, double* grad_norm, double& grad2_max,
+                           double& grad_norm_sum) {
+  const int n = sp.n;
+  int i = 0;
+#ifdef OTM_FOUR_LANES
+  // w and the Support arrays are padded to a multiple of kLanes (weight 0), so whole lanes are read;
+  // only entries below n are written.
+  Lanes max_lanes = {};
+  for (; i < n; i += kLanes) {
+    Lanes yx, yy, yz, wi;
+    std::memcpy(&yx, sp.yx + i, sizeof yx);
+    std::memcpy(&yy, sp.yy + i, sizeof yy);
+    std::memcpy(&yz, sp.yz + i, sizeof yz);
+    std::memcpy(&wi, w + i, sizeof wi);
+    const Lanes Na = wi * inv_sum;
+    const Lanes c = -Na * inv_h;
+    const Lanes gx = c * (G[0] * yx + G[1] * yy + G[2] * yz);
+    const Lanes gy = c * (G[1] * yx + G[3] * yy + G[4] * yz);
+    const Lanes gz = c * (G[2] * yx + G[4] * yy + G[5] * yz);
+    const Lanes gg = gx * gx + gy * gy + gz * gz;
+    max_lanes = (Lanes)(((LaneBits)gg & (gg > max_lanes)) | ((LaneBits)max_lanes & ~(gg > max_lanes)));
+    Lanes norm;
+    for (int l = 0; l < kLanes; ++l) norm[l] = std::sqrt(gg[l]);
+    const int m = n - i < kLanes ? n - i : kLanes;
+    for (int l = 0; l < m; ++l) {
+      double* o = &out[static_cast<std::size_t>(stride) * (i + l)];
+      o[0] = Na[l];
+      o[1] = gx[l];
+      o[2] = gy[l];
+      o[3] = gz[l];
+      support[i + l] = sp.index[i + l];
+    }
+    if (grad_norm) {
+      for (int l = 0; l < m; ++l) {
+        grad_norm[i + l] = norm[l];
+        grad_norm_sum += norm[l];
+      }
+    }
+  }
+  for (int l = 0; l < kLanes; ++l) grad2_max = std::max(grad2_max, max_lanes[l]);
+#else
+  for (; i < n; ++i) {
+    const double yx = sp.yx[i], yy = sp.yy[i], yz = sp.yz[i];
+    const double Na = w[i] * inv_sum;
+    const double c = -Na * inv_h;
+    double* o = &out[static_cast<std::size_t>(stride) * i];
+    o[0] = Na;
+    o[1] = c * (G[0] * yx + G[1] * yy + G[2] * yz);
+    o[2] = c * (G[1] * yx + G[3] * yy + G[4] * yz);
+    o[3] = c * (G[2] * yx + G[4] * yy + G[5] * yz);
+    const double gg = o[1] * o[1] + o[2] * o[2] + o[3] * o[3];
+    grad2_max = std::max(grad2_max, gg);
+    if (grad_norm) {
+      grad_norm[i] = std::sqrt(gg);
+      grad_norm_sum += grad_norm[i];
+    }
+    support[i] = sp.index[i];
+  }
+#endif
+}
+
 LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings& s, double* lambda, double* out,
                         int stride, int* support, double* grad_norm) {
   const double inv_h = 1.0 / h;
@@ -497,23 +566,7 @@ LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings&
     G[5] = c2[2];
   }
   double grad2_max = 0.0, grad_norm_sum = 0.0;
-  for (int i = 0; i < sp.n; ++i) {
-    const double yx = sp.yx[i], yy = sp.yy[i], yz = sp.yz[i];
-    const double Na = w[i] * cur.inv_sum;
-    const double c = -Na * inv_h;
-    double* o = &out[static_cast<std::size_t>(stride) * i];
-    o[0] = Na;
-    o[1] = c * (G[0] * yx + G[1] * yy + G[2] * yz);
-    o[2] = c * (G[1] * yx + G[3] * yy + G[4] * yz);
-    o[3] = c * (G[2] * yx + G[4] * yy + G[5] * yz);
-    const double gg = o[1] * o[1] + o[2] * o[2] + o[3] * o[3];
-    grad2_max = std::max(grad2_max, gg);
-    if (grad_norm) {
-      grad_norm[i] = std::sqrt(gg);
-      grad_norm_sum += grad_norm[i];
-    }
-    support[i] = sp.index[i];
-  }
+  write_shape_functions(sp, w, cur.inv_sum, inv_h, G, out, stride, support, grad_norm, grad2_max, grad_norm_sum);
   lambda[0] = cur.mu[0] * inv_h;
   lambda[1] = cur.mu[1] * inv_h;
   lambda[2] = cur.mu[2] * inv_h;
