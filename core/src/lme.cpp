@@ -236,37 +236,65 @@ void evaluate_state(const Support& sp, const double mu[3], double* w, State& st)
   st.residual = std::sqrt(rx * rx + ry * ry + rz * rz);
 }
 
-// Cholesky of J + nu I (3x3, upper-triangle input). L is lower: l00, l10, l11, l20, l21, l22.
+// Cholesky factor of J + nu I (3x3, upper-triangle input): L lower (l00, l10, l11, l20, l21, l22) and
+// the reciprocals of its diagonal, so that the solves and the inverse below multiply instead of
+// divide (a division's latency is some four multiplications', and a point's solves are one chain).
+struct Factor {
+  double L[6];
+  double inv_diag[3];
+};
+
 // Fails when a pivot is below `floor`, i.e. when J + nu I is not safely positive definite.
-bool cholesky3(const double J[6], double nu, double floor, double L[6]) {
+bool cholesky3(const double J[6], double nu, double floor, Factor& f) {
   const double d0 = J[0] + nu;
   if (!(d0 > floor)) return false;
-  const double l00 = std::sqrt(d0);
-  const double l10 = J[1] / l00;
-  const double l20 = J[2] / l00;
+  const double l00 = std::sqrt(d0), i0 = 1.0 / l00;
+  const double l10 = J[1] * i0;
+  const double l20 = J[2] * i0;
   const double d1 = J[3] + nu - l10 * l10;
   if (!(d1 > floor)) return false;
-  const double l11 = std::sqrt(d1);
-  const double l21 = (J[4] - l20 * l10) / l11;
+  const double l11 = std::sqrt(d1), i1 = 1.0 / l11;
+  const double l21 = (J[4] - l20 * l10) * i1;
   const double d2 = J[5] + nu - l20 * l20 - l21 * l21;
   if (!(d2 > floor)) return false;
-  L[0] = l00;
-  L[1] = l10;
-  L[2] = l11;
-  L[3] = l20;
-  L[4] = l21;
-  L[5] = std::sqrt(d2);
+  const double l22 = std::sqrt(d2);
+  f.L[0] = l00;
+  f.L[1] = l10;
+  f.L[2] = l11;
+  f.L[3] = l20;
+  f.L[4] = l21;
+  f.L[5] = l22;
+  f.inv_diag[0] = i0;
+  f.inv_diag[1] = i1;
+  f.inv_diag[2] = 1.0 / l22;
   return true;
 }
 
 // Solves L L^T x = b.
-void cholesky3_solve(const double L[6], const double b[3], double x[3]) {
-  const double z0 = b[0] / L[0];
-  const double z1 = (b[1] - L[1] * z0) / L[2];
-  const double z2 = (b[2] - L[3] * z0 - L[4] * z1) / L[5];
-  x[2] = z2 / L[5];
-  x[1] = (z1 - L[4] * x[2]) / L[2];
-  x[0] = (z0 - L[1] * x[1] - L[3] * x[2]) / L[0];
+void cholesky3_solve(const Factor& f, const double b[3], double x[3]) {
+  const double* L = f.L;
+  const double* i = f.inv_diag;
+  const double z0 = b[0] * i[0];
+  const double z1 = (b[1] - L[1] * z0) * i[1];
+  const double z2 = (b[2] - L[3] * z0 - L[4] * z1) * i[2];
+  x[2] = z2 * i[2];
+  x[1] = (z1 - L[4] * x[2]) * i[1];
+  x[0] = (z0 - L[1] * x[1] - L[3] * x[2]) * i[0];
+}
+
+// (L L^T)^-1 = M^T M with M = L^-1 (lower), upper triangle as J: symmetric by construction.
+void cholesky3_inverse(const Factor& f, double G[6]) {
+  const double* L = f.L;
+  const double m00 = f.inv_diag[0], m11 = f.inv_diag[1], m22 = f.inv_diag[2];
+  const double m10 = -L[1] * m00 * m11;
+  const double m21 = -L[4] * m11 * m22;
+  const double m20 = -(L[3] * m00 + L[4] * m10) * m22;
+  G[0] = m00 * m00 + m10 * m10 + m20 * m20;
+  G[1] = m10 * m11 + m20 * m21;
+  G[2] = m20 * m22;
+  G[3] = m11 * m11 + m21 * m21;
+  G[4] = m21 * m22;
+  G[5] = m22 * m22;
 }
 
 // Pivots below this fraction of trace(J) mean cond(J) > ~1e10: the Newton step and the
@@ -286,7 +314,7 @@ constexpr int kMaxHalvings = 40;
 
 // Factor J + nu I with the smallest nu >= 0 of the sequence 0, f tr, 100 f tr, ...
 // Returns the nu used (0 means J itself is safely positive definite).
-double regularised_cholesky(const double J[6], double L[6]) {
+double regularised_cholesky(const double J[6], Factor& L) {
   const double trace = J[0] + J[3] + J[5];
   const double scale = trace > 0.0 ? trace : 1.0;
   const double floor = kPivotFraction * scale;
@@ -296,8 +324,9 @@ double regularised_cholesky(const double J[6], double L[6]) {
     if (cholesky3(J, nu, floor, L)) return nu;
   }
   // J is not finite; a multiple of the identity keeps the output finite.
-  L[0] = L[2] = L[5] = 1.0;
-  L[1] = L[3] = L[4] = 0.0;
+  L.L[0] = L.L[2] = L.L[5] = 1.0;
+  L.L[1] = L.L[3] = L.L[4] = 0.0;
+  L.inv_diag[0] = L.inv_diag[1] = L.inv_diag[2] = 1.0;
   return std::numeric_limits<double>::infinity();
 }
 
@@ -498,7 +527,7 @@ LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings&
   const double y_max = std::sqrt(y_max2);
   LmeStatus status = LmeStatus::not_converged;
   int iterations = 0;
-  double L[6];
+  Factor L;
   double nu = 0.0;
   for (;;) {
     nu = regularised_cholesky(cur.J, L);
@@ -549,22 +578,7 @@ LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings&
   // Gradient: grad N_a = -N_a J^-1 y_a / h (in physical units J_phys = h^2 J, dx = h y).
   // J^-1 from the factor of the final iterate (regularised if J was not safely definite).
   double G[6];
-  {
-    const double e0[3] = {1.0, 0.0, 0.0};
-    const double e1[3] = {0.0, 1.0, 0.0};
-    const double e2[3] = {0.0, 0.0, 1.0};
-    double c0[3], c1[3], c2[3];
-    cholesky3_solve(L, e0, c0);
-    cholesky3_solve(L, e1, c1);
-    cholesky3_solve(L, e2, c2);
-    // Symmetrise: the three solves agree to rounding.
-    G[0] = c0[0];
-    G[1] = 0.5 * (c0[1] + c1[0]);
-    G[2] = 0.5 * (c0[2] + c2[0]);
-    G[3] = c1[1];
-    G[4] = 0.5 * (c1[2] + c2[1]);
-    G[5] = c2[2];
-  }
+  cholesky3_inverse(L, G);
   double grad2_max = 0.0, grad_norm_sum = 0.0;
   write_shape_functions(sp, w, cur.inv_sum, inv_h, G, out, stride, support, grad_norm, grad2_max, grad_norm_sum);
   lambda[0] = cur.mu[0] * inv_h;
