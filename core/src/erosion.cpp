@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <exception>
 
 #include "otm/parallel.hpp"
 
@@ -15,8 +14,14 @@ namespace otm {
 namespace {
 // Relative slack of the per-point bound in evaluate (a few hundred ulp).
 constexpr double bound_margin = 1e-13;
-// Slots of one cell row tested at a time in the neighbourhood sums.
-constexpr int kRowChunk = 256;
+// Neighbours of one list tested at a time in the neighbourhood sums.
+constexpr int kListChunk = 256;
+// The lists hold the neighbours within eps + skin of the reference positions, skin = this * largest eps.
+// Wider lists last longer (a new set is due once a candidate has moved skin / 2) but test more pairs
+// per sum, as (1 + fraction)^3: 1.7 times the ball at 0.2.
+constexpr double kListSkinFraction = 0.2;
+// Relative widening of a list's radius, so that rounding cannot drop a pair at distance ~eps + skin.
+constexpr double kListRadiusMargin = 1e-12;
 }  // namespace
 
 void EigenErosion::configure(std::vector<int> candidates, std::vector<double> epsilon,
@@ -37,6 +42,23 @@ void EigenErosion::configure(std::vector<int> candidates, std::vector<double> ep
   }
   xc_.resize(3 * candidates_.size());
   decide_.resize(candidates_.size());
+  skin_ = kListSkinFraction * max_epsilon_;
+  xref_.clear();
+  near_.assign(candidates_.size(), {});
+  near_epoch_.assign(candidates_.size(), -1);
+  epoch_ = 0;
+}
+
+void EigenErosion::build_list(int i) {
+  std::vector<int>& near = near_[i];
+  near.clear();
+  const bool by_body = !body_.empty();
+  const double r = (epsilon_[i] + skin_) * (1.0 + kListRadiusMargin);
+  list_grid_.for_each_within(&xref_[3 * i], r, [&](int j, double) {
+    if (!by_body || body_[j] == body_[i]) near.push_back(j);
+  });
+  std::sort(near.begin(), near.end());
+  near_epoch_[i] = epoch_;
 }
 
 void EigenErosion::evaluate(const double* point_x, const double* point_mass, const double* tensile_energy,
@@ -65,48 +87,42 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
 #endif
   for (int i = 0; i < n; ++i)
     for (int d = 0; d < 3; ++d) xc_[3 * i + d] = point_x[3 * candidates_[i] + d];
-  // The two grids (cells of the largest eps for the sums, of the smallest for the bound) are
-  // independent counting sorts, each serial: built side by side they cost one instead of two.
-  {
-    std::exception_ptr failure[2];
+  // The neighbour lists stay valid while no candidate has moved skin / 2 from the reference positions:
+  // two points now within eps of each other were then within eps + skin. Past that, a new reference.
+  double moved2 = 0.0;
+  const bool have_reference = xref_.size() == xc_.size();
+  if (have_reference) {
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel sections num_threads(2) if (n >= parallel_thresholds.heavy && omp_get_max_threads() > 1)
+#pragma omp parallel for schedule(static) reduction(max : moved2) if (n >= parallel_thresholds.heavy)
 #endif
-    {
-#ifdef OTM_HAVE_OPENMP
-#pragma omp section
-#endif
-      {
-        try { grid_.build(xc_.data(), n, max_epsilon_); } catch (...) { failure[0] = std::current_exception(); }
-      }
-#ifdef OTM_HAVE_OPENMP
-#pragma omp section
-#endif
-      {
-        try { bound_grid_.build(xc_.data(), n, min_epsilon_); } catch (...) { failure[1] = std::current_exception(); }
-      }
+    for (int i = 0; i < n; ++i) {
+      const double d0 = xc_[3 * i] - xref_[3 * i], d1 = xc_[3 * i + 1] - xref_[3 * i + 1],
+                   d2 = xc_[3 * i + 2] - xref_[3 * i + 2];
+      moved2 = std::max(moved2, d0 * d0 + d1 * d1 + d2 * d2);
     }
-    for (const std::exception_ptr& f : failure)
-      if (f) std::rethrow_exception(f);
   }
-  // Each candidate's mass and m w (0 when failed) in the grid's slot order: the sums below read them
-  // in sequence beside the positions instead of through two indirections per neighbour.
-  slot_mass_.resize(n);
-  slot_weighted_.resize(n);
+  if (!have_reference || 4.0 * moved2 > skin_ * skin_) {
+    xref_ = xc_;
+    list_grid_.build(xref_.data(), n, max_epsilon_ + skin_);
+    ++epoch_;
+  }
+  bound_grid_.build(xc_.data(), n, min_epsilon_);
+  // Each candidate's mass and m w (0 when failed), read by the sums through the lists.
+  cand_mass_.resize(n);
+  cand_weighted_.resize(n);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n >= parallel_thresholds.cheap)
 #endif
-  for (int s = 0; s < n; ++s) {
-    const int q = candidates_[grid_.item(s)];
-    slot_mass_[s] = point_mass[q];
-    slot_weighted_[s] = failed[q] ? 0.0 : point_mass[q] * tensile_energy[q];
+  for (int i = 0; i < n; ++i) {
+    const int q = candidates_[i];
+    cand_mass_[i] = point_mass[q];
+    cand_weighted_[i] = failed[q] ? 0.0 : point_mass[q] * tensile_energy[q];
   }
   // The same bound per point: G_p <= C eps max w over the cells its neighbourhood touches. Once a
   // crack runs, the energy is high only about its tip, and most points are cleared by a few cell
   // maxima instead of a sum over the few hundred neighbours that decides nothing. The cells are as
   // small as the smallest neighbourhood (the finest mesh, where the crack runs), so that the box of
-  // cells about a point is not much larger than its ball; the sums keep grid_ (their order, and so
-  // their bits, stay those of the plain sums).
+  // cells about a point is not much larger than its ball.
   const int cells = bound_grid_.cell_count();
   cell_max_.assign(cells, 0.0);
 #ifdef OTM_HAVE_OPENMP
@@ -179,40 +195,35 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
       max_ratio = std::max(max_ratio, bound);
       continue;
     }
+    std::vector<int>& near = near_[i];
+    if (near_epoch_[i] != epoch_) build_list(i);
+    // The neighbours in ascending candidate order, so that the sums are Eq. (9)'s plain sums in index
+    // order whatever the lists, the grids or the threads: each chunk's distance tests first, then the
+    // neighbours inside the ball picked without a branch and summed. (The test and the sum in one loop
+    // cost a mispredicted branch at every edge of the ball: ~200 neighbours among ~350 listed.)
     double mass = 0.0, weighted = 0.0;
-    const bool by_body = !body_.empty();
-    // The neighbours in the order for_each_slot_within gives them (cell rows of the block, slots in
-    // order), so the sums are those of that loop bit for bit: each row's distance tests first, in a
-    // loop the compiler vectorises over the slot-ordered coordinates, then the slots inside the ball
-    // picked without a branch and summed. (The test and the sum in one loop cost a mispredicted
-    // branch at every edge of the ball: a neighbourhood is ~200 points among ~1,300 tested.)
     const double q0 = xc_[3 * i], q1 = xc_[3 * i + 1], q2 = xc_[3 * i + 2], r2 = eps * eps;
-    const double* X = grid_.slot_coordinates(0);
-    const double* Y = grid_.slot_coordinates(1);
-    const double* Z = grid_.slot_coordinates(2);
-    grid_.for_each_row_within(&xc_[3 * i], eps, [&](int begin, int end) {
-      for (int chunk = begin; chunk < end; chunk += kRowChunk) {
-        const int m = std::min(kRowChunk, end - chunk);
-        double dist2[kRowChunk];
-#pragma omp simd
-        for (int t = 0; t < m; ++t) {
-          const double d0 = X[chunk + t] - q0, d1 = Y[chunk + t] - q1, d2 = Z[chunk + t] - q2;
-          dist2[t] = d0 * d0 + d1 * d1 + d2 * d2;
-        }
-        int hits[kRowChunk];
-        int n_hits = 0;
-        for (int t = 0; t < m; ++t) {
-          hits[n_hits] = chunk + t;
-          n_hits += dist2[t] <= r2;
-        }
-        for (int h = 0; h < n_hits; ++h) {
-          const int slot = hits[h];
-          if (by_body && body_[grid_.item(slot)] != body_[i]) continue;
-          mass += slot_mass_[slot];
-          weighted += slot_weighted_[slot];  // + 0 for a failed neighbour: the sum of the intact ones exactly
-        }
+    const int listed = static_cast<int>(near.size());
+    for (int chunk = 0; chunk < listed; chunk += kListChunk) {
+      const int m = std::min(kListChunk, listed - chunk);
+      const int* js = near.data() + chunk;
+      double dist2[kListChunk];
+      for (int t = 0; t < m; ++t) {
+        const double* xj = &xc_[3 * static_cast<std::size_t>(js[t])];
+        const double d0 = xj[0] - q0, d1 = xj[1] - q1, d2 = xj[2] - q2;
+        dist2[t] = d0 * d0 + d1 * d1 + d2 * d2;
       }
-    });
+      int hits[kListChunk];
+      int n_hits = 0;
+      for (int t = 0; t < m; ++t) {
+        hits[n_hits] = js[t];
+        n_hits += dist2[t] <= r2;
+      }
+      for (int h = 0; h < n_hits; ++h) {
+        mass += cand_mass_[hits[h]];
+        weighted += cand_weighted_[hits[h]];  // + 0 for a failed neighbour: the sum of the intact ones exactly
+      }
+    }
     const double release_rate = constant_[i] * eps * weighted / mass;
     const double ratio = release_rate / critical_[i];
     max_ratio = std::max(max_ratio, ratio);

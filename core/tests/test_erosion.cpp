@@ -34,14 +34,16 @@ TEST(EigenErosion, NeighbourhoodsStayWithinABody) {
   }
 }
 
-TEST(EigenErosion, CellBoundDecidesAsTheFullSum) {
+TEST(EigenErosion, DecidesAsThePlainSumsInIndexOrder) {
   // evaluate() clears most points by an upper bound (C eps times the largest w in the cells about
-  // them) and sums only the rest. Compared: its failures and, when some point reaches G_c, its largest
-  // G / G_c against the plain O(n^2) mass-weighted sums of Eq. (9) over the same points. The energy is
-  // a bump about one spot and spikes, scaled so that about 40 points fail and many lie within ten percent
-  // of G_c on either side, where a wrong skip would show. Failures must be the same set;
-  // the ratio agrees to the rounding of two sums in different order (1e-12 relative). The larger eps
-  // puts about a thousand points in a row of cells, so the sums test rows in several chunks.
+  // them) and sums the rest over neighbour lists kept from step to step. Compared: its failures and,
+  // when some point reaches G_c, its largest G / G_c against the plain O(n^2) mass-weighted sums of
+  // Eq. (9) over all points in index order, which the lists are sorted to reproduce: the same
+  // operations in the same order, so equal to the bit. The energy is a bump about one spot and spikes,
+  // scaled so that about 40 points fail and many lie within ten percent of G_c on either side, where
+  // a wrong skip would show. Then the points move (a rigid drift plus a random jitter) and the same
+  // evaluator decides again: moves below half the lists' skin (0.2 eps) keep the lists, a
+  // neighbour that came into the ball must still be in them; a move of several eps makes new ones.
   const int n = 4000;
   for (const double eps : {0.012, 0.04}) {
   SCOPED_TRACE("eps " + std::to_string(eps));
@@ -65,9 +67,8 @@ TEST(EigenErosion, CellBoundDecidesAsTheFullSum) {
   auto brute_ratio = [&](int i) {
     double m = 0.0, mw = 0.0;
     for (int j = 0; j < n; ++j) {
-      const double d2 = std::pow(x[3 * i] - x[3 * j], 2) + std::pow(x[3 * i + 1] - x[3 * j + 1], 2) +
-                        std::pow(x[3 * i + 2] - x[3 * j + 2], 2);
-      if (d2 > eps * eps) continue;
+      const double d0 = x[3 * j] - x[3 * i], d1 = x[3 * j + 1] - x[3 * i + 1], d2 = x[3 * j + 2] - x[3 * i + 2];
+      if (d0 * d0 + d1 * d1 + d2 * d2 > eps * eps) continue;
       m += mass[j];
       if (!failed[j]) mw += mass[j] * w[j];
     }
@@ -81,27 +82,41 @@ TEST(EigenErosion, CellBoundDecidesAsTheFullSum) {
   std::sort(ranked.rbegin(), ranked.rend());
   const double scale = 2.0 / (ranked[39] + ranked[40]);
   for (double& v : w) v *= scale;
-  std::vector<int> expected;
-  double expected_max = 0.0;
-  int near_one = 0;
-  for (int i = 0; i < n; ++i) {
-    if (failed[i]) continue;
-    const double r = brute_ratio(i);
-    expected_max = std::max(expected_max, r);
-    if (r >= 1.0) expected.push_back(i);
-    if (std::abs(r - 1.0) < 0.1) ++near_one;
-  }
-  ASSERT_GT(near_one, 5);  // the test probes the threshold
-  ASSERT_FALSE(expected.empty());
-  ASSERT_LT(static_cast<int>(expected.size()), n / 10);  // most points are cleared by the bound
   std::vector<int> all(n);
   for (int i = 0; i < n; ++i) all[i] = i;
   otm::EigenErosion e;
   e.configure(all, std::vector<double>(n, eps), std::vector<double>(n, c), std::vector<double>(n, gc));
-  std::vector<int> out;
-  e.evaluate(x.data(), mass.data(), w.data(), failed.data(), nullptr, out);
-  std::sort(out.begin(), out.end());
-  EXPECT_EQ(out, expected);
-  EXPECT_NEAR(e.last_max_release_rate(), expected_max, 1e-12 * expected_max);
+  auto check = [&](const char* stage, bool probe_threshold) {
+    SCOPED_TRACE(stage);
+    std::vector<int> expected;
+    double expected_max = 0.0;
+    int near_one = 0;
+    for (int i = 0; i < n; ++i) {
+      if (failed[i]) continue;
+      const double r = brute_ratio(i);
+      expected_max = std::max(expected_max, r);
+      if (r >= 1.0) expected.push_back(i);
+      if (std::abs(r - 1.0) < 0.1) ++near_one;
+    }
+    if (probe_threshold) ASSERT_GT(near_one, 5);  // the test probes the threshold
+    ASSERT_FALSE(expected.empty());
+    ASSERT_LT(static_cast<int>(expected.size()), n / 10);  // most points are cleared by the bound
+    std::vector<int> out;
+    e.evaluate(x.data(), mass.data(), w.data(), failed.data(), nullptr, out);
+    std::sort(out.begin(), out.end());
+    EXPECT_EQ(out, expected);
+    EXPECT_EQ(e.last_max_release_rate(), expected_max);
+  };
+  check("first evaluation", true);
+  // Within the lists' validity: in three moves every coordinate moves by at most 0.03 eps, so every
+  // point by at most 0.052 eps < skin / 2 = 0.1 eps, and pairs up to 0.1 eps apart at the ball's edge
+  // come in and go out.
+  for (int step = 0; step < 3; ++step) {
+    for (int k = 0; k < 3 * n; ++k) x[k] += 0.005 * eps + 0.005 * eps * (2.0 * uniform() - 1.0);
+    check("small moves", false);
+  }
+  // Past it: new lists.
+  for (int k = 0; k < 3 * n; ++k) x[k] += 0.5 * eps * (2.0 * uniform() - 1.0);
+  check("large move", false);
   }
 }

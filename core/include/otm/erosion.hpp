@@ -31,15 +31,26 @@ class EigenErosion {
   double last_max_release_rate() const { return max_ratio_; }
 
  private:
+  // Fills near_[i]: the candidates (of i's body) within eps_i + skin of i at the reference positions.
+  void build_list(int i);
+
   std::vector<int> candidates_;
   std::vector<double> epsilon_, constant_, critical_;
   std::vector<int> body_;
   std::vector<double> xc_;  // candidate positions, gathered
-  CellGrid grid_;        // the neighbourhood sums (cells of the largest epsilon)
+  // Neighbour lists (Verlet lists) for the sums: candidate i's is made, in ascending order, the first
+  // time i needs a sum after the reference positions xref_ were taken, and serves until some candidate
+  // has moved skin_ / 2 from them. Only the points near a crack tip ever need one.
+  std::vector<double> xref_;
+  CellGrid list_grid_;  // xref_ in cells of the largest eps + skin_
+  std::vector<std::vector<int>> near_;
+  std::vector<long> near_epoch_;  // the reference (epoch_) near_[i] was made for; -1: none
+  long epoch_ = 0;
+  double skin_ = 0.0;
   CellGrid bound_grid_;  // the per-point bound (cells of the smallest epsilon)
   std::vector<double> cell_max_;  // largest intact w per cell of bound_grid_
   std::vector<double> block_max_;  // cell_max_'s largest over each cell and its (up to) 26 neighbours
-  std::vector<double> slot_mass_, slot_weighted_;  // m and m w (0 failed) per slot of grid_
+  std::vector<double> cand_mass_, cand_weighted_;  // m and m w (0 failed) per candidate
   std::vector<std::uint8_t> decide_;
   double max_epsilon_ = 0.0, min_epsilon_ = 0.0;
   double max_ratio_ = 0.0;
