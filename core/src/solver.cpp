@@ -401,6 +401,8 @@ bool Simulation::initialise(Instability& error) {
   }
   compute_shape_functions(false, error);
   if (error.happened) return false;
+  lambda_prev_ = lambda_;
+  lambda_prev_dt_ = 0.0;
   grad2_0_ = grad2_;
   if (!update_stress(error)) return false;
   assemble_nodal();
@@ -748,6 +750,31 @@ void Simulation::update_points(double dt) {
       for (int d = 0; d < 3; ++d) q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
     }
   }
+}
+
+// lambda moves smoothly with the configuration, so the previous solution is off by its change over a
+// step, which the Newton solve must then remove: with the tolerance of 1e-12 (on |r| / h) that took a
+// second iteration at 17 % of the moving beam's points and 74 % of the broken beam's, whose halves
+// turn. Extrapolated linearly, lambda starts off by the change of that change instead (second order
+// in dt), and one iteration is enough for nearly all of them. Only the starting point moves: the
+// converged lambda satisfies the same equations to the same tolerance. Failed points are left alone
+// (their multipliers run off beside the crack, docs/lme.md), and a point whose support a crack cut
+// restarts its history from the re-solved lambda (advance).
+void Simulation::predict_multipliers(double dt) {
+  const double ratio = lambda_prev_dt_ > 0.0 ? dt / lambda_prev_dt_ : 0.0;
+  const int P = n_all_;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (P >= parallel_thresholds.cheap)
+#endif
+  for (int p = 0; p < P; ++p) {
+    for (int d = 0; d < 3; ++d) {
+      const int i = 3 * p + d;
+      const double now = lambda_[i];
+      if (!failed_[p]) lambda_[i] = now + ratio * (now - lambda_prev_[i]);
+      lambda_prev_[i] = now;
+    }
+  }
+  lambda_prev_dt_ = dt;
 }
 
 // Mass, the momentum the points carry (into q_new_) and the internal + gravity force in one pass:
@@ -1436,6 +1463,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       PhaseTimer t{timers_, phase_search};
       if (supports_.update(nx_.data(), px_.data(), radius_.data(), skin_)) ++layout_;
     }
+    predict_multipliers(dt);
     compute_shape_functions(true, error);
     if (error.happened) return false;
     if (!update_stress(error)) return false;
@@ -1443,6 +1471,9 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       // The crack cut some supports: the points next to it see only the nodes on their own side now.
       compute_shape_functions(false, error, &changed_);
       if (error.happened) return false;
+      // Their change of lambda over this step is the cut's jump, not a trend to extrapolate.
+      for (int p : changed_)
+        for (int d = 0; d < 3; ++d) lambda_prev_[3 * p + d] = lambda_[3 * p + d];
     }
     // Nothing between the shape functions and here reads the nodal mass: one pass for all three.
     assemble_nodal();
@@ -1590,6 +1621,8 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("point_F", pF_);
   s.emplace_back("point_volume", pV_);
   s.emplace_back("lambda", lambda_);
+  s.emplace_back("lambda_previous", lambda_prev_);
+  s.emplace_back("lambda_previous_dt", std::vector<double>{lambda_prev_dt_});
   s.emplace_back("sigma", sigma_);
   s.emplace_back("energy_density", w_);
   s.emplace_back("tensile_energy_density", wt_);
@@ -1646,6 +1679,9 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
   OTM_LOAD("point_F", 9 * P, pF_);
   OTM_LOAD("point_volume", M, pV_);
   OTM_LOAD("lambda", 3 * P, lambda_);
+  OTM_LOAD("lambda_previous", 3 * P, lambda_prev_);
+  if (!(v = find("lambda_previous_dt", 1))) return false;
+  lambda_prev_dt_ = (*v)[0];
   OTM_LOAD("sigma", 9 * M, sigma_);
   OTM_LOAD("energy_density", M, w_);
   OTM_LOAD("tensile_energy_density", M, wt_);

@@ -33,7 +33,7 @@ from .io import atomic_write
 #: Appended to the result path to name its restart file.
 RESTART_SUFFIX = ".restart.npz"
 #: Format of the archive; bumped when the layout changes so old files are refused by name.
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4  # 4: the lambda predictor's history (lambda_previous, lambda_previous_dt)
 
 
 class RestartError(ResultFileError):

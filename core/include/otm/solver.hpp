@@ -232,6 +232,9 @@ class Simulation {
   // Eq. (8) for the points (x, F, V from the nodal displacements of the step) and, in the same pass,
   // the momentum they carry to each node under the old shape functions, q_old_ = sum_p m_p N_ap v_p.
   void update_points(double dt);
+  // Starts each intact point's Newton solve of the coming step at its multipliers extrapolated along
+  // the last step's change (dt: the coming step), and records the history for the next.
+  void predict_multipliers(double dt);
   void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
   // Point-major nodal sums without races: node parts, one per thread, and the points that touch each.
   struct NodeParts {
@@ -272,6 +275,9 @@ class Simulation {
   double remap_energy_ = 0.0;
   Eigen::Vector3d momentum_defect_ = Eigen::Vector3d::Zero();  // max |grad N_a|^2 per point, now and at t = 0
   std::vector<double> pX0_, px_, pF_, pV_, pV0_, pm_, ph_, lambda_, sigma_, w_, wt_, stretch_;
+  // The multipliers at the start of the last step and that step's length: the predictor's history.
+  std::vector<double> lambda_prev_;
+  double lambda_prev_dt_ = 0.0;
   std::vector<int> pmat_;
   std::vector<std::int8_t> failed_;
   // shape functions on the candidate lists (CSR from supports_)
