@@ -1045,12 +1045,13 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
   if (mass_scaled) {
-    // Each node's sqrt(m) once, not once per support entry (the same quotients bit for bit).
-    root_mass_.resize(n_nodes_);
+    // Each node's 1 / sqrt(m) once: the entries multiply by it (a division per entry was a quarter of
+    // the step bound's time).
+    inv_root_mass_.resize(n_nodes_);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
 #endif
-    for (int a = 0; a < n_nodes_; ++a) root_mass_[a] = node_moves(a) ? std::sqrt(nm_[a]) : 0.0;
+    for (int a = 0; a < n_nodes_; ++a) inv_root_mass_[a] = node_moves(a) ? 1.0 / std::sqrt(nm_[a]) : 0.0;
   }
   gershgorin_row_sums(mass_scaled);
   double omega2 = 0.0;
@@ -1117,12 +1118,7 @@ double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
   const bool cached = gnorm_step_ == step_;
   for (int e = supports_.offsets()[p]; e < shape_end_[p]; ++e) {
     const double gn = gradient_norm(e, cached);
-    if (!mass_scaled) {
-      sum += gn;
-    } else {
-      const double root_m = root_mass_[shape_node_[e]];  // 0: the node does not move
-      if (gn > 0.0 && root_m > 0.0) sum += gn / root_m;
-    }
+    sum += mass_scaled ? gn * inv_root_mass_[shape_node_[e]] : gn;  // 1 / sqrt(m) = 0: the node does not move
   }
   return sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
 }

@@ -216,7 +216,7 @@ class Simulation {
   bool node_moves(int a) const;                // has mass and is not held in all three directions
   double gradient_norm(int e, bool cached) const;  // |grad N| of entry e (cached: from gnorm_)
   double gershgorin_point_sum(int p, bool mass_scaled) const;
-  // row_acc_[a] = sum_p |grad N_ap| gsum_p (gershgorin_point_sum(p, mass_scaled); root_mass_ ready when
+  // row_acc_[a] = sum_p |grad N_ap| gsum_p (gershgorin_point_sum(p, mass_scaled); inv_root_mass_ ready when
   // mass_scaled).
   void gershgorin_row_sums(bool mass_scaled);
   // Node a's row from sum_p |grad N_ap| gsum_p (0 for a node that does not move).
@@ -258,7 +258,7 @@ class Simulation {
   std::vector<std::uint8_t> fixed_;
   int mirror_axis_ = -1;
   // material points (then tracers)
-  std::vector<double> grad2_, grad2_0_, root_mass_, gnorm_, row_acc_;
+  std::vector<double> grad2_, grad2_0_, inv_root_mass_, gnorm_, row_acc_;
   long gnorm_step_ = -1;  // the step whose shape functions gnorm_ holds (|grad N| per entry)
   std::vector<double> gnorm_sum_;  // per point: sum_b |grad N_bp| (with gnorm_)
   // add_crack_mass's rows sum_p |grad N_ap| gsum_p (plain), summed by assemble_nodal when
