@@ -5,10 +5,6 @@
 
 #include "otm/parallel.hpp"
 
-#ifdef OTM_HAVE_OPENMP
-#include <omp.h>
-#endif
-
 namespace otm {
 
 namespace {

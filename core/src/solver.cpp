@@ -758,8 +758,8 @@ void Simulation::update_points(double dt) {
 // turn. Extrapolated linearly, lambda starts off by the change of that change instead (second order
 // in dt), and one iteration is enough for nearly all of them. Only the starting point moves: the
 // converged lambda satisfies the same equations to the same tolerance. Failed points are left alone
-// (their multipliers run off beside the crack, docs/lme.md), and a point whose support a crack cut
-// restarts its history from the re-solved lambda (advance).
+// (beside the crack their multipliers run off, evaluate_shape_functions), and a point whose support a
+// crack cut restarts its history from the re-solved lambda (advance).
 void Simulation::predict_multipliers(double dt) {
   const double ratio = lambda_prev_dt_ > 0.0 ? dt / lambda_prev_dt_ : 0.0;
   const int P = n_all_;
@@ -1045,8 +1045,7 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
   if (mass_scaled) {
-    // Each node's 1 / sqrt(m) once: the entries multiply by it (a division per entry was a quarter of
-    // the step bound's time).
+    // Each node's 1 / sqrt(m) once: the entries multiply by it instead of dividing by sqrt(m).
     inv_root_mass_.resize(n_nodes_);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
