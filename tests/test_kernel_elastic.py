@@ -172,3 +172,24 @@ def test_sampling_finer_than_the_step_keeps_time_increasing_and_impulse_exact():
     v = ds.velocity.sel(xyz="z").values  # point velocities at t = 0 and at the end
     dp = mass * (v[-1].mean() - v[0].mean())  # equal point masses on the lattice
     assert abs(-impulse - dp) < 1e-5 * abs(dp)  # the wall took -impulse, the bar +impulse
+
+
+def test_lambda_predictor_keeps_a_spinning_body_at_one_newton_iteration():
+    # A 5 cm steel cube spinning rigidly (|omega| = 230 rad/s, omega dt = 1.2e-4) and translating, no
+    # gravity, nothing to hit. Under a rotation R the converged multipliers rotate with the body
+    # (lambda -> R lambda), so the previous step's lambda is off by omega dt |lambda| and the Newton
+    # solve, held to |r| / h < 1e-12, needs two iterations per point and step from it (measured 2.00
+    # with the warm start alone); extrapolated along the last step's change it is off by (omega dt)^2
+    # and one iteration is enough (1.005: the first step has no history). Iteration counts do not
+    # depend on the machine, so the bound 1.2 separates the two cleanly.
+    scene = _scene("box_free_flight.yaml", "bodies.cube.velocity=[0,0,0]", "gravity=false")
+    model = runner.build_model(scene)
+    sim = model.sim
+    x = model.disc.node_x
+    omega = np.array([0.3, -0.5, 1.0]) * 200.0
+    sim.set_node_velocity(np.cross(omega, x - x.mean(axis=0)) + np.array([1.0, 2.0, -0.5]))
+    sim.initialise()
+    sim.advance(1e-12)  # one step: the step length is known from here on
+    sim.advance(200 * sim.dt)
+    assert sim.step >= 200
+    assert 1.0 <= sim.newton_mean < 1.2
