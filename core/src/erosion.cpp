@@ -102,7 +102,7 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     list_grid_.build(xref_.data(), n, max_epsilon_ + skin_);
     ++epoch_;
   }
-  bound_grid_.build(xc_.data(), n, min_epsilon_);
+  bound_grid_.assign_cells(xc_.data(), n, min_epsilon_);
   // Each candidate's mass and m w (0 when failed), read by the sums through the lists.
   cand_mass_.resize(n);
   cand_weighted_.resize(n);
@@ -119,18 +119,29 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   // maxima instead of a sum over the few hundred neighbours that decides nothing. The cells are as
   // small as the smallest neighbourhood (the finest mesh, where the crack runs), so that the box of
   // cells about a point is not much larger than its ball.
+  // Each thread takes the maxima of its points into its own cells, then the largest over the threads:
+  // no sort of the points into cells (a serial counting sort had been half a millisecond of every step
+  // while the other thread waited), and a maximum is exact in any order.
   const int cells = bound_grid_.cell_count();
   cell_max_.assign(cells, 0.0);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n >= parallel_thresholds.heavy)
+#pragma omp parallel if (n >= parallel_thresholds.heavy)
 #endif
-  for (int c = 0; c < cells; ++c) {
-    double m = 0.0;
-    for (int s = bound_grid_.cell_begin(c); s < bound_grid_.cell_end(c); ++s) {
-      const int q = candidates_[bound_grid_.item(s)];
-      if (!failed[q]) m = std::max(m, tensile_energy[q]);
+  {
+    std::vector<double> local(cells, 0.0);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static) nowait
+#endif
+    for (int i = 0; i < n; ++i) {
+      const int q = candidates_[i];
+      if (failed[q]) continue;
+      double& m = local[bound_grid_.cell_of(i)];
+      m = std::max(m, tensile_energy[q]);
     }
-    cell_max_[c] = m;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical
+#endif
+    for (int c = 0; c < cells; ++c) cell_max_[c] = std::max(cell_max_[c], local[c]);
   }
   // A neighbourhood of the smallest eps spans the 3 x 3 x 3 cells about its point's cell: the maximum
   // over each such block, by three passes of a 3-wide running max, replaces 27 reads per point by one.

@@ -9,6 +9,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "otm/parallel.hpp"
+
 #ifdef OTM_HAVE_OPENMP
 #include <omp.h>
 #endif
@@ -86,18 +88,39 @@ double segment_point_distance2(const double* a, const double* b, const double* c
 // CellGrid
 
 void CellGrid::build(const double* x, int n, double cell_size) {
+  assign_cells(x, n, cell_size);
+  if (n == 0) {
+    start_.assign(1, 0);
+    return;
+  }
+  const long cells = cell_count();
+  item_.resize(n);
+  for (std::vector<double>& axis : slot_x_) axis.resize(n);
+  start_.assign(cells + 1, 0);
+  for (int i = 0; i < n; ++i) ++start_[cell_of_[i] + 1];
+  for (long c = 0; c < cells; ++c) start_[c + 1] += start_[c];
+  // Counting sort, stable in i; start_[c] advances to the end of cell c while filling and is
+  // shifted back afterwards.
+  for (int i = 0; i < n; ++i) {
+    const int slot = start_[cell_of_[i]]++;
+    item_[slot] = i;
+    const double* p = x + 3 * static_cast<size_t>(i);
+    for (int k = 0; k < 3; ++k) slot_x_[k][slot] = p[k];
+  }
+  for (long c = cells; c > 0; --c) start_[c] = start_[c - 1];
+  start_[0] = 0;
+}
+
+void CellGrid::assign_cells(const double* x, int n, double cell_size) {
   if (n < 0) throw_invalid("CellGrid::build: n = " + std::to_string(n) + ", expected >= 0");
   if (!(cell_size > 0.0) || !std::isfinite(cell_size)) {
     throw_invalid("CellGrid::build: cell_size = " + std::to_string(cell_size) +
                   ", expected a finite value > 0");
   }
   n_ = n;
-  item_.resize(n);
-  for (std::vector<double>& axis : slot_x_) axis.resize(n);
   cell_of_.resize(n);
   if (n == 0) {
     dims_[0] = dims_[1] = dims_[2] = 0;
-    start_.assign(1, 0);
     inv_cell_ = 1.0 / cell_size;
     return;
   }
@@ -118,22 +141,20 @@ void CellGrid::build(const double* x, int n, double cell_size) {
   // cannot blow up memory or the O(cells) sweep.
   const double cap = std::max(64.0, 4.0 * n);
   double cs = cell_size;
-  long cells = 0;
   for (;;) {
     for (int k = 0; k < 3; ++k) {
       dims_[k] = static_cast<int>(std::min(1e9, std::floor((hi[k] - lo[k]) / cs))) + 1;
     }
     const double total = static_cast<double>(dims_[0]) * dims_[1] * dims_[2];
-    if (total <= cap) {
-      cells = static_cast<long>(total);
-      break;
-    }
+    if (total <= cap) break;
     cs *= std::max(1.01, std::cbrt(total / cap));
   }
   for (int k = 0; k < 3; ++k) origin_[k] = lo[k];
   inv_cell_ = 1.0 / cs;
 
-  start_.assign(cells + 1, 0);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n >= parallel_thresholds.heavy)
+#endif
   for (int i = 0; i < n; ++i) {
     const double* p = x + 3 * static_cast<size_t>(i);
     int c[3];
@@ -141,21 +162,8 @@ void CellGrid::build(const double* x, int n, double cell_size) {
       const int ck = static_cast<int>((p[k] - origin_[k]) * inv_cell_);
       c[k] = ck < 0 ? 0 : (ck >= dims_[k] ? dims_[k] - 1 : ck);
     }
-    const int id = (c[0] * dims_[1] + c[1]) * dims_[2] + c[2];
-    cell_of_[i] = id;
-    ++start_[id + 1];
+    cell_of_[i] = (c[0] * dims_[1] + c[1]) * dims_[2] + c[2];
   }
-  for (long c = 0; c < cells; ++c) start_[c + 1] += start_[c];
-  // Counting sort, stable in i; start_[c] advances to the end of cell c while filling and is
-  // shifted back afterwards.
-  for (int i = 0; i < n; ++i) {
-    const int slot = start_[cell_of_[i]]++;
-    item_[slot] = i;
-    const double* p = x + 3 * static_cast<size_t>(i);
-    for (int k = 0; k < 3; ++k) slot_x_[k][slot] = p[k];
-  }
-  for (long c = cells; c > 0; --c) start_[c] = start_[c - 1];
-  start_[0] = 0;
 }
 
 // ---------------------------------------------------------------------------------------

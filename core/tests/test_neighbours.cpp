@@ -147,6 +147,36 @@ TEST(CellGrid, MatchesBruteForce) {
   EXPECT_THROW(g.build(bad.data(), n, 0.1), std::invalid_argument);
 }
 
+TEST(CellGrid, AssignedCellsAreTheCellsBuildSortsInto) {
+  // assign_cells gives the geometry and the cell of each point without sorting: compared with the
+  // cells whose slot ranges build() puts each point in, and with the cell block about a point, which
+  // must hold that point's own cell. 20,000 points, so that the cell loop runs on the threads too.
+  std::mt19937 rng(3);
+  const int n = 20000;
+  const std::vector<double> x = random_cloud(n, rng, -0.2, 0.7);
+  for (double cell : {0.02, 0.1, 1e-6}) {
+    otm::CellGrid sorted, assigned;
+    sorted.build(x.data(), n, cell);
+    assigned.assign_cells(x.data(), n, cell);
+    ASSERT_EQ(assigned.cell_count(), sorted.cell_count());
+    std::vector<int> cell_of_sorted(n, -1);
+    for (int c = 0; c < sorted.cell_count(); ++c)
+      for (int s = sorted.cell_begin(c); s < sorted.cell_end(c); ++s) cell_of_sorted[sorted.item(s)] = c;
+    for (int i = 0; i < n; ++i) {
+      ASSERT_EQ(assigned.cell_of(i), cell_of_sorted[i]) << "point " << i << " cell " << cell;
+      int lo[3], hi[3];
+      ASSERT_TRUE(assigned.cell_block(&x[3 * i], 0.0, lo, hi));
+      const int c = assigned.cell_of(i), d1 = assigned.dim(1), d2 = assigned.dim(2);
+      const int own[3] = {c / (d1 * d2), (c / d2) % d1, c % d2};
+      for (int k = 0; k < 3; ++k) ASSERT_TRUE(lo[k] <= own[k] && own[k] <= hi[k]) << "point " << i;
+    }
+  }
+  otm::CellGrid g;
+  std::vector<double> bad = x;
+  bad[7] = std::nan("");
+  EXPECT_THROW(g.assign_cells(bad.data(), n, 0.1), std::invalid_argument);
+}
+
 // Random cloud, a notch-like rect and some spheres.
 Scene make_scene(std::mt19937& rng, int n_nodes, int n_points) {
   Scene sc;

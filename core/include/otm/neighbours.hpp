@@ -29,6 +29,13 @@ class CellGrid {
   // Copies the positions; throws std::invalid_argument on n < 0, cell_size not finite and
   // > 0, or a non-finite coordinate (naming the point).
   void build(const double* x, int n, double cell_size);
+  // Only the cells: the geometry build() would choose and each point's cell (cell_of), without
+  // sorting the points into slots, for callers that need no walk over a cell's points. Until the next
+  // build(), the slot accessors (item, cell_begin / cell_end, slot_coordinates and the for_each_*
+  // walks over points) are not valid; the geometry ones (cell_count, dim, cell_index, cell_block,
+  // for_each_cell_within) are. The same checks and exceptions as build().
+  void assign_cells(const double* x, int n, double cell_size);
+  int cell_of(int i) const { return cell_of_[i]; }
 
   // Calls f(j, d2) for every point j with d2 = |x_j - q|^2 <= r^2, in cell order.
   template <class F>
@@ -81,7 +88,7 @@ class CellGrid {
   int dim(int k) const { return dims_[k]; }
   int cell_index(int i, int j, int k) const { return (i * dims_[1] + j) * dims_[2] + k; }
   // Cells and their points (the original indices given to build).
-  int cell_count() const { return static_cast<int>(start_.size()) - 1; }
+  int cell_count() const { return dims_[0] * dims_[1] * dims_[2]; }
   int cell_begin(int c) const { return start_[c]; }
   int cell_end(int c) const { return start_[c + 1]; }
   int item(int slot) const { return item_[slot]; }
@@ -111,7 +118,7 @@ class CellGrid {
   std::vector<int> start_;    // cells + 1 offsets into item_/slot_x_ (cells in x-major order)
   std::vector<int> item_;     // original point indices, grouped by cell
   std::vector<double> slot_x_[3];  // their coordinates, same order, one array per axis (contiguous scans)
-  std::vector<int> cell_of_;  // scratch: cell of each point
+  std::vector<int> cell_of_;  // cell of each point (build: scratch)
 };
 
 // For each material point, the candidate nodes that may support it: every node within
