@@ -238,7 +238,7 @@ void evaluate_state(const Support& sp, const double mu[3], double* w, State& st)
 
 // Cholesky factor of J + nu I (3x3, upper-triangle input): L lower (l00, l10, l11, l20, l21, l22) and
 // the reciprocals of its diagonal, so that the solves and the inverse below multiply instead of
-// divide (a division's latency is some four multiplications', and a point's solves are one chain).
+// divide (a division's latency is three to four multiplications', and a point's solves are one chain).
 struct Factor {
   double L[6];
   double inv_diag[3];
@@ -314,19 +314,19 @@ constexpr int kMaxHalvings = 40;
 
 // Factor J + nu I with the smallest nu >= 0 of the sequence 0, f tr, 100 f tr, ...
 // Returns the nu used (0 means J itself is safely positive definite).
-double regularised_cholesky(const double J[6], Factor& L) {
+double regularised_cholesky(const double J[6], Factor& factor) {
   const double trace = J[0] + J[3] + J[5];
   const double scale = trace > 0.0 ? trace : 1.0;
   const double floor = kPivotFraction * scale;
-  if (cholesky3(J, 0.0, floor, L)) return 0.0;
+  if (cholesky3(J, 0.0, floor, factor)) return 0.0;
   double nu = kLevenbergFraction * scale;
   for (int k = 0; k < 12; ++k, nu *= 100.0) {
-    if (cholesky3(J, nu, floor, L)) return nu;
+    if (cholesky3(J, nu, floor, factor)) return nu;
   }
   // J is not finite; a multiple of the identity keeps the output finite.
-  L.L[0] = L.L[2] = L.L[5] = 1.0;
-  L.L[1] = L.L[3] = L.L[4] = 0.0;
-  L.inv_diag[0] = L.inv_diag[1] = L.inv_diag[2] = 1.0;
+  factor.L[0] = factor.L[2] = factor.L[5] = 1.0;
+  factor.L[1] = factor.L[3] = factor.L[4] = 0.0;
+  factor.inv_diag[0] = factor.inv_diag[1] = factor.inv_diag[2] = 1.0;
   return std::numeric_limits<double>::infinity();
 }
 
@@ -439,8 +439,8 @@ LmeStatus gather_support(int K, double h, const LmeSettings& s, Offset&& offset,
 // tags, |grad N_a| and their sum (in entry order) and max |grad N_a|^2. Four entries at a time where
 // the lanes exist: each lane does the scalar loop's operations in its order, the square root is
 // correctly rounded in both, the maximum is exact and the sum still runs entry by entry, so the bits
-// are those of the scalar loop (the scalar square roots and their sum had been 7 % of a cracked
-// step's samples, one long chain of latencies).
+// are those of the scalar loop (which had been most of solve_support's 11.6 % of a cracked step's
+// samples: its square roots and their sum one long chain of latencies).
 OTM_AVX2_CLONES
 void write_shape_functions(const Support& sp, const double* w, double inv_sum, double inv_h, const double G[6],
                            double* out, int stride, int* support, double* grad_norm, double& grad2_max,
@@ -527,10 +527,10 @@ LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings&
   const double y_max = std::sqrt(y_max2);
   LmeStatus status = LmeStatus::not_converged;
   int iterations = 0;
-  Factor L;
+  Factor factor;
   double nu = 0.0;
   for (;;) {
-    nu = regularised_cholesky(cur.J, L);
+    nu = regularised_cholesky(cur.J, factor);
     if (cur.residual < s.newton_tolerance) {
       status = (nu == 0.0) ? LmeStatus::converged : LmeStatus::singular;
       break;
@@ -539,7 +539,7 @@ LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings&
 
     double step[3];
     const double minus_r[3] = {-cur.r[0], -cur.r[1], -cur.r[2]};
-    cholesky3_solve(L, minus_r, step);
+    cholesky3_solve(factor, minus_r, step);
     const double step_norm =
         std::sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2]);
     if (step_norm > kMaxStep) {
@@ -570,7 +570,7 @@ LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings&
     w_try = tmp;
     ++iterations;
     if (std::fabs(cur.mu[0]) + std::fabs(cur.mu[1]) + std::fabs(cur.mu[2]) > kMaxMu) {
-      nu = regularised_cholesky(cur.J, L);
+      nu = regularised_cholesky(cur.J, factor);
       break;  // escaping to infinity: log Z has no minimiser (x outside the hull)
     }
   }
@@ -578,7 +578,7 @@ LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings&
   // Gradient: grad N_a = -N_a J^-1 y_a / h (in physical units J_phys = h^2 J, dx = h y).
   // J^-1 from the factor of the final iterate (regularised if J was not safely definite).
   double G[6];
-  cholesky3_inverse(L, G);
+  cholesky3_inverse(factor, G);
   double grad2_max = 0.0, grad_norm_sum = 0.0;
   write_shape_functions(sp, w, cur.inv_sum, inv_h, G, out, stride, support, grad_norm, grad2_max, grad_norm_sum);
   lambda[0] = cur.mu[0] * inv_h;
