@@ -85,18 +85,10 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     for (int d = 0; d < 3; ++d) xc_[3 * i + d] = point_x[3 * candidates_[i] + d];
   // The neighbour lists stay valid while no candidate has moved skin / 2 from the reference positions:
   // two points now within eps of each other were then within eps + skin. Past that, a new reference.
-  double moved2 = 0.0;
   const bool have_reference = xref_.size() == xc_.size();
-  if (have_reference) {
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : moved2) if (n >= parallel_thresholds.heavy)
-#endif
-    for (int i = 0; i < n; ++i) {
-      const double d0 = xc_[3 * i] - xref_[3 * i], d1 = xc_[3 * i + 1] - xref_[3 * i + 1],
-                   d2 = xc_[3 * i + 2] - xref_[3 * i + 2];
-      moved2 = std::max(moved2, d0 * d0 + d1 * d1 + d2 * d2);
-    }
-  }
+  // (A non-finite position is named by the bound's grid below.)
+  const double moved2 =
+      have_reference ? largest_displacement2(xc_.data(), xref_.data(), n, n >= parallel_thresholds.heavy) : 0.0;
   if (!have_reference || 4.0 * moved2 > skin_ * skin_) {
     xref_ = xc_;
     list_grid_.build(xref_.data(), n, max_epsilon_ + skin_);

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <numeric>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -82,6 +83,23 @@ double segment_point_distance2(const double* a, const double* b, const double* c
   t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
   const double e[3] = {ca[0] - t * d[0], ca[1] - t * d[1], ca[2] - t * d[2]};
   return dot3(e, e);
+}
+
+double largest_displacement2(const double* x, const double* ref, int n, bool threaded, bool* all_finite) {
+  double largest = 0.0;
+  int bad = 0;
+  (void)threaded;  // unused without OpenMP
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : largest) reduction(| : bad) if (threaded)
+#endif
+  for (int i = 0; i < n; ++i) {
+    const double d0 = x[3 * i] - ref[3 * i], d1 = x[3 * i + 1] - ref[3 * i + 1], d2 = x[3 * i + 2] - ref[3 * i + 2];
+    const double dd = d0 * d0 + d1 * d1 + d2 * d2;
+    if (!std::isfinite(dd)) bad |= 1;
+    if (dd > largest) largest = dd;
+  }
+  if (all_finite) *all_finite = bad == 0;
+  return largest;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -414,27 +432,17 @@ bool SupportLists::update(const double* node_x, const double* point_x, const dou
   }
   bool need = force || dirty_;
   if (!need) {
-    double dn2 = 0.0, dp2 = 0.0, growth = 0.0;
-    int bad = 0;
+    double dp2 = 0.0, growth = 0.0;
     const int nn = n_nodes_, np = n_points_;
-    const double* xb = node_x_build_.data();
     const double* pb = point_x_build_.data();
     const double* rb = radius_build_.data();
     // A few flops per entry: threads only pay off for very large sets. Below that the fork/join
     // costs more than the loop (measured: 13-15 ms per step on 2 threads of a loaded 2-core machine
     // against 0.6 ms on one, at 81k points).
     const bool threaded = static_cast<long>(nn) + np > kParallelCheckEntries;
-    (void)threaded;  // unused without OpenMP
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : dn2) reduction(| : bad) if (threaded)
-#endif
-    for (int i = 0; i < nn; ++i) {
-      const double d0 = node_x[3 * i] - xb[3 * i], d1 = node_x[3 * i + 1] - xb[3 * i + 1],
-                   d2 = node_x[3 * i + 2] - xb[3 * i + 2];
-      const double dd = d0 * d0 + d1 * d1 + d2 * d2;
-      if (!std::isfinite(dd)) bad |= 1;
-      if (dd > dn2) dn2 = dd;
-    }
+    bool nodes_finite = true;
+    const double dn2 = largest_displacement2(node_x, node_x_build_.data(), nn, threaded, &nodes_finite);
+    int bad = nodes_finite ? 0 : 1;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) reduction(max : dp2, growth) reduction(| : bad) if (threaded)
 #endif
@@ -589,7 +597,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
     std::vector<int>& counts = thread_counts_[t];
     out.clear();
     counts.assign(end - begin, 0);
-    std::vector<int> cand, near_rects, near_spheres, merged;
+    std::vector<int> cand, near_rects, near_spheres, blocked_now, merged;
     enum Verdict : std::uint8_t { unknown, kept, blocked };
     std::vector<std::uint8_t> status;
     for (int p = begin; p < end; ++p) {
@@ -657,15 +665,11 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
         }
         // Remember this point's blocked pairs (the ones just tested and those masked since the last
         // rebuild), then leave them out of its list.
+        blocked_now.clear();
+        for (size_t c = 0; c < cand.size(); ++c)
+          if (status[c] == blocked) blocked_now.push_back(cand[c]);
         merged.clear();
-        auto k = known.begin();
-        for (size_t c = 0; c < cand.size(); ++c) {
-          if (status[c] != blocked) continue;
-          while (k != known.end() && *k < cand[c]) merged.push_back(*k++);
-          if (k != known.end() && *k == cand[c]) ++k;
-          merged.push_back(cand[c]);
-        }
-        merged.insert(merged.end(), k, known.end());
+        std::set_union(known.begin(), known.end(), blocked_now.begin(), blocked_now.end(), std::back_inserter(merged));
         known.swap(merged);
         size_t keep = 0;
         for (size_t c = 0; c < cand.size(); ++c)

@@ -22,6 +22,11 @@ bool segment_crosses_rect(const double* a, const double* b, const Rect& rect);
 // Squared distance from c to the segment a-b.
 double segment_point_distance2(const double* a, const double* b, const double* c);
 
+// The largest |x_i - ref_i|^2 over n points (three coordinates each): how far a set has moved since
+// the reference a Verlet list was built on. A non-finite displacement is left out of the maximum and
+// clears *all_finite (when given). On the OpenMP team when `threaded` (a maximum: the same bits).
+double largest_displacement2(const double* x, const double* ref, int n, bool threaded, bool* all_finite = nullptr);
+
 // Uniform cell list over n points, rebuilt in O(n + cells). The cell count is capped at a
 // few per point (the cell size is enlarged if the box is large compared with cell_size).
 class CellGrid {
@@ -31,8 +36,7 @@ class CellGrid {
   void build(const double* x, int n, double cell_size);
   // Only the cells: the geometry build() would choose and each point's cell (cell_of), without
   // sorting the points into slots, for callers that need no walk over a cell's points. Until the next
-  // build(), the slot accessors (item, cell_begin / cell_end, slot_coordinates and the for_each_*
-  // walks over points) are not valid; the geometry ones (cell_count, dim, cell_index, cell_block,
+  // build(), the slot accessors (item, cell_begin / cell_end and the for_each_* walks over points) are not valid; the geometry ones (cell_count, dim, cell_index, cell_block,
   // for_each_cell_within) are. The same checks and exceptions as build().
   void assign_cells(const double* x, int n, double cell_size);
   int cell_of(int i) const { return cell_of_[i]; }
@@ -47,7 +51,7 @@ class CellGrid {
   template <class F>
   void for_each_slot_within(const double* q, double r, F&& f) const {
     const double r2 = r * r;
-    const double *X = slot_coordinates(0), *Y = slot_coordinates(1), *Z = slot_coordinates(2);
+    const double *X = slot_x_[0].data(), *Y = slot_x_[1].data(), *Z = slot_x_[2].data();
     for_each_row_within(q, r, [&](int begin, int end) {
       for (int s = begin; s < end; ++s) {
         const double d0 = X[s] - q[0], d1 = Y[s] - q[1], d2 = Z[s] - q[2];
@@ -56,20 +60,6 @@ class CellGrid {
       }
     });
   }
-  // Calls f(begin, end) for every run of slots that for_each_slot_within(q, r, ...) tests, in its
-  // order (one run per row of cells of the block about q): for callers that test a run their own way.
-  template <class F>
-  void for_each_row_within(const double* q, double r, F&& f) const {
-    int lo[3], hi[3];
-    if (!cell_range(q, r, lo, hi)) return;
-    for (int i = lo[0]; i <= hi[0]; ++i)
-      for (int j = lo[1]; j <= hi[1]; ++j) {
-        const long row = (static_cast<long>(i) * dims_[1] + j) * dims_[2];
-        f(start_[row + lo[2]], start_[row + hi[2] + 1]);
-      }
-  }
-  // Coordinate `axis` of the point in each slot (slot order: the runs above are contiguous in it).
-  const double* slot_coordinates(int axis) const { return slot_x_[axis].data(); }
 
   // Calls f(c) for every cell c that for_each_within(q, r, ...) scans (a superset of the cells
   // holding points within r of q).
@@ -97,6 +87,18 @@ class CellGrid {
   double cell_size() const { return inv_cell_ > 0.0 ? 1.0 / inv_cell_ : 0.0; }
 
  private:
+  // Calls f(begin, end) for every run of slots that for_each_slot_within(q, r, ...) tests, in its
+  // order (one run per row of cells of the block about q).
+  template <class F>
+  void for_each_row_within(const double* q, double r, F&& f) const {
+    int lo[3], hi[3];
+    if (!cell_range(q, r, lo, hi)) return;
+    for (int i = lo[0]; i <= hi[0]; ++i)
+      for (int j = lo[1]; j <= hi[1]; ++j) {
+        const long row = (static_cast<long>(i) * dims_[1] + j) * dims_[2];
+        f(start_[row + lo[2]], start_[row + hi[2] + 1]);
+      }
+  }
   // The block of cells [lo, hi] that the box q +- r overlaps; false when it overlaps none.
   bool cell_range(const double* q, double r, int lo[3], int hi[3]) const {
     if (n_ == 0 || !(r >= 0.0)) return false;
