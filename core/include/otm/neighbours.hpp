@@ -52,8 +52,8 @@ class CellGrid {
   void for_each_slot_within(const double* q, double r, F&& f) const {
     const double r2 = r * r;
     const double *X = slot_x_[0].data(), *Y = slot_x_[1].data(), *Z = slot_x_[2].data();
-    for_each_row_within(q, r, [&](int begin, int end) {
-      for (int s = begin; s < end; ++s) {
+    for_each_block_row(q, r, [&](long row, int k_lo, int k_hi) {
+      for (int s = start_[row + k_lo], end = start_[row + k_hi + 1]; s < end; ++s) {
         const double d0 = X[s] - q[0], d1 = Y[s] - q[1], d2 = Z[s] - q[2];
         const double dd = d0 * d0 + d1 * d1 + d2 * d2;
         if (dd <= r2) f(s, dd);
@@ -65,13 +65,9 @@ class CellGrid {
   // holding points within r of q).
   template <class F>
   void for_each_cell_within(const double* q, double r, F&& f) const {
-    int lo[3], hi[3];
-    if (!cell_range(q, r, lo, hi)) return;
-    for (int i = lo[0]; i <= hi[0]; ++i)
-      for (int j = lo[1]; j <= hi[1]; ++j) {
-        const long row = (static_cast<long>(i) * dims_[1] + j) * dims_[2];
-        for (int k = lo[2]; k <= hi[2]; ++k) f(static_cast<int>(row + k));
-      }
+    for_each_block_row(q, r, [&](long row, int k_lo, int k_hi) {
+      for (int k = k_lo; k <= k_hi; ++k) f(static_cast<int>(row + k));
+    });
   }
   // The block of cells [lo, hi] that for_each_cell_within(q, r, ...) visits; false when none.
   bool cell_block(const double* q, double r, int lo[3], int hi[3]) const { return cell_range(q, r, lo, hi); }
@@ -87,17 +83,14 @@ class CellGrid {
   double cell_size() const { return inv_cell_ > 0.0 ? 1.0 / inv_cell_ : 0.0; }
 
  private:
-  // Calls f(begin, end) for every run of slots that for_each_slot_within(q, r, ...) tests, in its
-  // order (one run per row of cells of the block about q).
+  // Calls f(row, k_lo, k_hi) for every row of cells of the block that the box q +- r overlaps, in
+  // cell order: cells row + k_lo .. row + k_hi (row: the index of the row's first cell).
   template <class F>
-  void for_each_row_within(const double* q, double r, F&& f) const {
+  void for_each_block_row(const double* q, double r, F&& f) const {
     int lo[3], hi[3];
     if (!cell_range(q, r, lo, hi)) return;
     for (int i = lo[0]; i <= hi[0]; ++i)
-      for (int j = lo[1]; j <= hi[1]; ++j) {
-        const long row = (static_cast<long>(i) * dims_[1] + j) * dims_[2];
-        f(start_[row + lo[2]], start_[row + hi[2] + 1]);
-      }
+      for (int j = lo[1]; j <= hi[1]; ++j) f((static_cast<long>(i) * dims_[1] + j) * dims_[2], lo[2], hi[2]);
   }
   // The block of cells [lo, hi] that the box q +- r overlaps; false when it overlaps none.
   bool cell_range(const double* q, double r, int lo[3], int hi[3]) const {
