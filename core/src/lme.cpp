@@ -396,16 +396,19 @@ bool settings_ok(double h, const LmeSettings& s) {
          s.support_tolerance < 1.0 && s.newton_tolerance > 0.0 && s.max_iterations >= 0;
 }
 
-// Gathers the candidates inside the support radius (in units of h) into sp, with sp.index = tag(a).
+// The squared support radius in units of h: exp(-gamma r^2) = support_tolerance.
+double support_radius2(const LmeSettings& s) { return -std::log(s.support_tolerance) / s.gamma; }
+
+// Gathers the candidates inside the support radius (radius2: its square in units of h, support_radius2)
+// into sp, with sp.index = tag(a).
 // offset(a, d) writes x - x_a of candidate a into d and returns false for a candidate to leave out.
 // Returns bad_input for a non-finite offset, no_support / too_many_nodes, else converged (meaning:
 // gathered). (A branch-free version, every candidate written and the slot kept only when inside, was
 // 7 % slower in the paper's scene.)
 template <class Offset, class Tag>
-LmeStatus gather_support(int K, double h, const LmeSettings& s, Offset&& offset, Tag&& tag, Support& sp,
-                         double& y_max2, int& inside) {
+LmeStatus gather_support(int K, double h, const LmeSettings& s, double radius2, Offset&& offset, Tag&& tag,
+                         Support& sp, double& y_max2, int& inside) {
   const double inv_h = 1.0 / h;
-  const double radius2 = -std::log(s.support_tolerance) / s.gamma;
   y_max2 = 0.0;
   inside = 0;
   for (int a = 0; a < K; ++a) {
@@ -504,10 +507,9 @@ void write_shape_functions(const Support& sp, const double* w, double inv_sum, d
 #endif
 }
 
-LmeResult solve_support(Support& sp, double y_max2, double h, const LmeSettings& s, double* lambda, double* out,
-                        int stride, int* support, double* grad_norm) {
+LmeResult solve_support(Support& sp, double y_max2, double h, double radius2, const LmeSettings& s, double* lambda,
+                        double* out, int stride, int* support, double* grad_norm) {
   const double inv_h = 1.0 / h;
-  const double radius2 = -std::log(s.support_tolerance) / s.gamma;
   alignas(64) double w_a[lme_max_support];
   alignas(64) double w_b[lme_max_support];
   double* w = w_a;      // weights of the current iterate
@@ -605,9 +607,11 @@ LmeResult gather_and_solve(int K, double h, const LmeSettings& s, Offset&& offse
   Support sp;
   double y_max2 = 0.0;
   int inside = 0;
-  const LmeStatus gathered = gather_support(K, h, s, offset, tag, sp, y_max2, inside);
+  // One logarithm per point for both (two of them were 1 % of a cracked step).
+  const double radius2 = support_radius2(s);
+  const LmeStatus gathered = gather_support(K, h, s, radius2, offset, tag, sp, y_max2, inside);
   if (gathered != LmeStatus::converged) return fail(gathered, gathered == LmeStatus::too_many_nodes ? inside : 0);
-  return solve_support(sp, y_max2, h, s, lambda, out, stride, support, grad_norm);
+  return solve_support(sp, y_max2, h, radius2, s, lambda, out, stride, support, grad_norm);
 }
 
 }  // namespace

@@ -188,6 +188,32 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
   }
 }
 
+// One point's momentum m_p N_ap v_p into the sums q_a (the first three of node_acc_stride doubles per
+// node) of the nodes of part k; mv = (m_p, v_p). In lanes as (q, spare) += w (v_p, 0): each of the three
+// is the scalar sum of before, and the fourth lane, which the gather never reads, adds a zero.
+OTM_AVX2_CLONES
+void scatter_momentum(const double* nd, const int* node, const int* part, int k, int begin, int end, const double mv[4],
+                      double* acc) {
+#ifdef OTM_FOUR_LANES
+  using Row = lanes::Four;
+  const Row v = {mv[1], mv[2], mv[3], 0.0};
+#endif
+  for (int e = begin; e < end; ++e) {
+    const int a = node[e];
+    if (part[a] != k) continue;
+    const double w = mv[0] * nd[Simulation::nd_stride * static_cast<std::size_t>(e)];
+    double* q = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
+#ifdef OTM_FOUR_LANES
+    Row sum;
+    std::memcpy(&sum, q, sizeof sum);
+    sum += w * v;
+    std::memcpy(q, &sum, sizeof sum);
+#else
+    for (int d = 0; d < 3; ++d) q[d] += w * mv[1 + d];
+#endif
+  }
+}
+
 inline Eigen::Map<const Eigen::Vector3d> vec3(const double* p) { return Eigen::Map<const Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Vector3d> vec3(double* p) { return Eigen::Map<Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(double* p) {
@@ -733,16 +759,8 @@ void Simulation::update_points(double dt) {
         if (p < n_points_) pV_[p] *= dF.determinant();
       }
       if (p >= n_points_) continue;  // tracers carry no mass
-      const double m = carry_[carry_stride * static_cast<std::size_t>(p)];
-      for (int e = off[p]; e < end[p]; ++e) {
-        const int a = node[e];
-        if (part[a] != k) continue;
-        const double w = m * nd_[nd_stride * static_cast<std::size_t>(e)];
-        double* q = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
-        q[0] += w * vx;
-        q[1] += w * vy;
-        q[2] += w * vz;
-      }
+      const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
+      scatter_momentum(nd_.data(), node, part, k, off[p], end[p], mv, node_acc_.data());
     }
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
       const int a = R.part_nodes[j];
