@@ -1,0 +1,134 @@
+"""What two cores of this machine give over one, beside what the kernel gets from its second thread.
+
+    python experiments/benchmarks/thread_ceiling.py [--repeat 3] [--start 1.2e-4] [--state-dir DIR]
+        [--core PATH/_core...so] [--no-kernel]
+
+Issue 6 asks for two threads about twice as fast as one. On a virtual machine two vCPUs need not give
+twice one: the host may place them on the two hyperthreads of one core, and the memory bandwidth of
+the socket is shared with other guests. So each repeat measures, in this order and with nothing else
+of ours running:
+
+- compute ceiling: numpy's exp over an array that stays in L1 (32 KB), in one process alone, then
+  in two processes at once; the throughput ratio 2 t_one / t_two (2.0 when the two vCPUs do not share
+  a core's arithmetic units);
+- memory ceiling: the same for a copy of 64 MB arrays (far past the caches): 2.0 when each vCPU gets
+  the bandwidth one had alone;
+- the kernel: paper_scene_bench.py from the saved state at --start (half model, the paper's
+  resolution) on one thread and on two: the ratio of the wall ms per step (and that the state hashes
+  agree).
+
+The step mixes both kinds of work (the LME solves are arithmetic; the passes over N and grad N are
+mostly memory traffic), so its speed-up is to be read against the two ceilings of the same minute.
+Medians over the repeats are printed at the end. A benchmark: it asserts nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+BENCH = Path(__file__).resolve().parent / "paper_scene_bench.py"
+RUN = re.compile(r"([\d.]+) ms/step wall, ([\d.]+) ms/step CPU.*hash (\w+)")
+COMPUTE_ELEMENTS = 4096          # 32 KB of doubles: the loop never leaves L1
+COMPUTE_CALLS = 300_000
+STREAM_BYTES = 64_000_000        # per array, far past the L2 of a core
+STREAM_COPIES = 30
+
+
+def _compute(start, out) -> None:
+    x = np.linspace(-5.0, 0.0, COMPUTE_ELEMENTS)
+    y = np.empty_like(x)
+    np.exp(x, out=y)
+    start.wait()
+    t = time.perf_counter()
+    for _ in range(COMPUTE_CALLS):
+        np.exp(x, out=y)
+    out.put(time.perf_counter() - t)
+
+
+def _stream(start, out) -> None:
+    a = np.ones(STREAM_BYTES // 8)
+    b = np.empty_like(a)
+    np.copyto(b, a)  # the pages touched before the clock starts
+    start.wait()
+    t = time.perf_counter()
+    for _ in range(STREAM_COPIES):
+        np.copyto(b, a)
+    out.put(time.perf_counter() - t)
+
+
+def throughput_ratio(work) -> tuple[float, float, float]:
+    """(t_one, t_two, 2 t_one / t_two): work alone in one process, then in two at once (the slower
+    of the two, both started together by a barrier)."""
+    times = []
+    for count in (1, 2):
+        ctx = mp.get_context("fork")
+        start, out = ctx.Barrier(count), ctx.Queue()
+        procs = [ctx.Process(target=work, args=(start, out)) for _ in range(count)]
+        for p in procs:
+            p.start()
+        elapsed = [out.get() for _ in procs]
+        for p in procs:
+            p.join()
+        times.append(max(elapsed))
+    return times[0], times[1], 2.0 * times[0] / times[1]
+
+
+def kernel_ms(threads: int, start: float, state: Path, core: Path | None) -> tuple[float, str]:
+    cmd = [sys.executable, str(BENCH), "--threads", str(threads), "--warmup", "5", "--steps", "20",
+           "--set", "symmetry=[y]", "--set", "materials.hsc.fracture.region.max=[0.015,0.06,0.098]"]
+    if start > 0:
+        cmd += ["--start", repr(start), "--state", str(state)]
+    if core is not None:
+        cmd += ["--core", str(core)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    m = RUN.search(proc.stdout)
+    if proc.returncode != 0 or m is None:
+        sys.exit(f"paper_scene_bench.py on {threads} thread(s) failed (rc {proc.returncode}):\n"
+                 f"{proc.stdout}{proc.stderr}")
+    return float(m.group(1)), m.group(3)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--start", type=float, default=1.2e-4, help="simulated start time of the kernel runs (s)")
+    ap.add_argument("--state-dir", type=Path, default=Path(tempfile.gettempdir()))
+    ap.add_argument("--core", type=Path, default=None, help="another build of the extension module")
+    ap.add_argument("--no-kernel", action="store_true", help="the two ceilings only")
+    args = ap.parse_args()
+    if args.repeat < 1 or args.start < 0:
+        ap.error(f"--repeat {args.repeat}, --start {args.start}: expected a positive count and a time >= 0")
+    if args.core is not None and not args.core.is_file():
+        ap.error(f"--core: got {str(args.core)!r}; expected an existing _core extension module")
+    args.state_dir.mkdir(parents=True, exist_ok=True)
+    state = args.state_dir / f"paper_state_half_{args.start:g}.npz"
+    rows: dict[str, list[float]] = {"compute": [], "memory": [], "kernel": []}
+    for rep in range(args.repeat):
+        t1, t2, r = throughput_ratio(_compute)
+        rows["compute"].append(r)
+        line = f"repeat {rep}: compute {t1:.2f} s alone, {t2:.2f} s two at once: {r:.2f}x"
+        s1, s2, q = throughput_ratio(_stream)
+        rows["memory"].append(q)
+        gb = STREAM_COPIES * 2 * STREAM_BYTES / 1e9
+        line += f"; memory {gb / s1:.1f} GB/s alone, {2 * gb / s2:.1f} GB/s both: {q:.2f}x"
+        if not args.no_kernel:
+            one, h1 = kernel_ms(1, args.start, state, args.core)
+            two, h2 = kernel_ms(2, args.start, state, args.core)
+            rows["kernel"].append(one / two)
+            line += (f"; kernel {one:.1f} ms one thread, {two:.1f} ms two: {one / two:.2f}x"
+                     f" (hashes {'agree' if h1 == h2 else f'differ: {h1} / {h2}'})")
+        print(line, flush=True)
+    print("medians: " + ", ".join(f"{k} {statistics.median(v):.2f}x" for k, v in rows.items() if v))
+
+
+if __name__ == "__main__":
+    main()
