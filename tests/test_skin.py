@@ -2,10 +2,11 @@
 
 The lists hold every node within a point's support radius plus the skin; the shape functions use only
 the nodes inside the radius, so a wider skin only makes the lists longer and their rebuilds rarer.
-Where a crack cuts supports, a point is solved again only when it lost a node inside its radius:
-re-solving the others (which lost only skin pairs) is not idempotent to the bit (the warm start lambda h
-differs from the converged multiplier by rounding), and the skin then showed in the last bits of
-every field once the beam cracked. Compared with array_equal, not a tolerance.
+The crack is decided before the step's shape functions, so every point is solved once, on the
+supports the crack left it (solving a point twice is not idempotent to the bit: the warm start lambda
+h differs from the converged multiplier by rounding, and an earlier code that re-solved the points
+beside a new cut showed the skin in the last bits of every field once the beam cracked). Compared with
+array_equal, not a tolerance.
 """
 from __future__ import annotations
 
@@ -31,3 +32,30 @@ def test_the_skin_does_not_change_a_fracturing_run(monkeypatch):
     assert thin["step"] == wide["step"]
     for key in ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x"):
         assert np.array_equal(thin[key], wide[key], equal_nan=True), key
+
+
+def test_the_fused_pass_gives_the_bits_of_the_separate_passes(monkeypatch):
+    # A step makes its shape functions and the nodal sums (mass, momentum, force, the crack's rows) in
+    # one pass over the node parts (Simulation::shape_functions_and_nodal_sums); on a step whose lists
+    # were just rebuilt there are no parts yet and the two separate passes run, as at initialise. With
+    # no skin the lists are rebuilt at every step, so that run takes only the separate passes; with the
+    # default skin nearly every step takes the fused one. Two threads, so that the parts' shared
+    # points and the claims of the other part's solves are exercised.
+    # (Thresholds 1, 1: the bar's 8,640 points would otherwise be one part on one thread.)
+    before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
+    core.set_parallel_thresholds(1, 1)
+    runs = []
+    try:
+        for skin in (0.0, runner.SKIN_FRACTION):
+            monkeypatch.setattr(runner, "SKIN_FRACTION", skin)
+            runs.append(_run(2))
+    finally:
+        core.set_num_threads(before)
+        core.set_parallel_thresholds(*thresholds)
+    separate, fused = runs
+    assert separate["rebuilds"] >= separate["step"]  # a rebuild at every step (and one at the start)
+    assert fused["rebuilds"] <= fused["step"] // 4
+    assert 0 < fused["n_failed"] < fused["failed"].size // 2
+    assert separate["step"] == fused["step"]
+    for key in ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x"):
+        assert np.array_equal(separate[key], fused[key], equal_nan=True), key

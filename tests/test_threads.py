@@ -48,7 +48,8 @@ def _run(threads: int):
     sim.advance(1.5e-5)
     return {"node_x": sim.node_x.copy(), "node_v": sim.node_v.copy(), "point_F": sim.point_F.copy(),
             "failed": sim.point_failed.copy(), "impulses": np.asarray(sim.take_impulses()),
-            "rigid_x": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step}
+            "rigid_x": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step,
+            "rebuilds": sim.support_rebuilds}
 
 
 def test_one_and_two_threads_give_bitwise_the_same_run():

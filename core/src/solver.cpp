@@ -19,6 +19,7 @@
 #endif
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -456,12 +457,12 @@ bool Simulation::initialise(Instability& error) {
   return true;
 }
 
-void Simulation::compute_shape_functions(bool count_newton, Instability& error, const std::vector<int>* subset) {
+void Simulation::compute_shape_functions(bool count_newton, Instability& error) {
   // A point next to a crack may be left with too few visible nodes once the failed points cut its
   // supports: it is then isolated by the crack and fails too (it keeps its mass). Anywhere else a
   // failed solve is an instability.
   {
-    std::vector<int> bad = evaluate_shape_functions(count_newton, subset);
+    std::vector<int> bad = evaluate_shape_functions(count_newton);
     if (n_failed_ > 0 && !grad2_0_.empty()) {
       // A point next to the crack whose remaining supports are nearly flat has gradients many times
       // its initial ones: it is as good as cut off, and keeping it would force a tiny time step.
@@ -475,21 +476,11 @@ void Simulation::compute_shape_functions(bool count_newton, Instability& error, 
     for (int p : bad)
       if (can_isolate_[p] && n_failed_ > 0) isolated.push_back(p);
     if (isolated.size() != bad.size()) {
-      int p = -1;
       for (int q : bad)
-        if (!(can_isolate_[q] && n_failed_ > 0)) { p = q; break; }
-      const int* off = supports_.offsets();
-      std::ostringstream msg;
-      const int k = off[p + 1] - off[p];
-      if (k > lme_max_support)
-        msg << "too many nodes in a shape-function support (" << k << " candidates, the local max-ent solver "
-            << "takes at most " << lme_max_support << "): the point's spacing h_p = " << ph_[p]
-            << " m is much larger than the node spacing around it (a steeply graded mesh: lower h_far / h)";
-      else
-        msg << "degenerate shape-function support (local max-ent Newton solve did not converge, " << k
-            << " candidate nodes)";
-      error = {true, step_, time_, msg.str(), p, vec3(&px_[3 * p])};
-      return;
+        if (!(can_isolate_[q] && n_failed_ > 0)) {
+          error = shape_function_error(q);
+          return;
+        }
     }
     // Isolated points fail without cutting more supports themselves (otherwise each cut-off point
     // would cut off its neighbours in turn, through the whole body), so one pass settles it.
@@ -498,55 +489,81 @@ void Simulation::compute_shape_functions(bool count_newton, Instability& error, 
   }
 }
 
-std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const std::vector<int>* subset) {
-  PhaseTimer t{timers_, phase_shape};
+Instability Simulation::shape_function_error(int p) const {
+  const int* off = supports_.offsets();
+  std::ostringstream msg;
+  const int k = off[p + 1] - off[p];
+  if (k > lme_max_support)
+    msg << "too many nodes in a shape-function support (" << k << " candidates, the local max-ent solver "
+        << "takes at most " << lme_max_support << "): the point's spacing h_p = " << ph_[p]
+        << " m is much larger than the node spacing around it (a steeply graded mesh: lower h_far / h)";
+  else
+    msg << "degenerate shape-function support (local max-ent Newton solve did not converge, " << k
+        << " candidate nodes)";
+  return {true, step_, time_, msg.str(), p, vec3(&px_[3 * p])};
+}
+
+LmeSettings Simulation::failed_point_settings() const {
+  // A failed point only carries its mass and momentum: its N must sum to one (true at any lambda),
+  // exact linear reproduction does not matter. Next to a crack its support is often degenerate and
+  // the solve would run to max_iterations every step; capped, lambda still improves from step to
+  // step through the warm start.
+  LmeSettings failed_lme = settings_.lme;
+  failed_lme.max_iterations = std::min(failed_lme.max_iterations, failed_point_max_iterations);
+  return failed_lme;
+}
+
+LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool keep_norms) {
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   const std::uint8_t* blocked = supports_.blocked();
-  const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
+  const int begin = off[p], k = off[p + 1] - begin;
+  // The solve below takes long enough to bring in the lines this point's results go to.
+  for (int j = 0; j < k; j += 2) prefetch_for_write(&nd_[nd_stride * static_cast<std::size_t>(begin + j)]);
+  // The pairs a crack blocked are left out of the solve.
+  const bool point = p < n_points_;
+  const bool failed_point = point && failed_[p];
+  const LmeResult r = lme_evaluate_nodes(&px_[3 * p], nx_.data(), &idx[begin], blocked ? &blocked[begin] : nullptr, k,
+                                         ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
+                                         &nd_[nd_stride * static_cast<std::size_t>(begin)], nd_stride,
+                                         &shape_node_[begin], point && keep_norms ? &gnorm_[begin] : nullptr);
+  shape_end_[p] = begin + r.written;
+  if (point) grad2_[p] = r.grad2_max;
+  if (point && keep_norms) gnorm_sum_[p] = r.grad_norm_sum;
+  return r;
+}
+
+bool Simulation::begin_shape_pass() {
+  const std::size_t nnz = static_cast<std::size_t>(supports_.offsets()[n_all_]);
   if (nd_.size() < nd_stride * nnz) nd_.resize(nd_stride * nnz);
   if (shape_node_.size() < nnz) shape_node_.resize(nnz);
   shape_end_.resize(n_all_);
-  long newton = 0;
-  std::vector<int> bad;
-  const int n_eval = subset ? static_cast<int>(subset->size()) : n_all_;
   // The post-failure step cap reads every gradient norm twice: kept here where the gradients are
-  // made, once a crack exists (a full pass starts the cache; subset passes keep it current).
-  if (!subset) gnorm_step_ = -1;
-  const bool keep_norms = n_failed_ > 0 && erosion_.active() && (!subset || gnorm_step_ == step_);
+  // made, once a crack exists (valid for this step once the pass is done, gnorm_step_).
+  gnorm_step_ = -1;
+  const bool keep_norms = n_failed_ > 0 && erosion_.active();
   if (keep_norms && gnorm_.size() < nnz) gnorm_.resize(nnz);
   if (keep_norms) gnorm_sum_.resize(n_points_);
+  return keep_norms;
+}
+
+std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
+  PhaseTimer t{timers_, phase_shape};
+  const bool keep_norms = begin_shape_pass();
+  long newton = 0;
+  std::vector<int> bad;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel reduction(+ : newton) if (n_eval >= parallel_thresholds.heavy)
+#pragma omp parallel reduction(+ : newton) if (n_all_ >= parallel_thresholds.heavy)
 #endif
   {
     std::vector<int> bad_local;
-    // A failed point only carries its mass and momentum: its N must sum to one (true at any lambda),
-    // exact linear reproduction does not matter. Next to a crack its support is often degenerate and
-    // the solve would run to max_iterations every step; capped, lambda still improves from step to
-    // step through the warm start.
-    LmeSettings failed_lme = settings_.lme;
-    failed_lme.max_iterations = std::min(failed_lme.max_iterations, failed_point_max_iterations);
+    const LmeSettings failed_lme = failed_point_settings();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(dynamic, 256) nowait
 #endif
-    for (int i = 0; i < n_eval; ++i) {
-      const int p = subset ? (*subset)[i] : i;
-      const int begin = off[p], k = off[p + 1] - begin;
-      // The solve below takes long enough to bring in the lines this point's results go to.
-      for (int j = 0; j < k; j += 2) prefetch_for_write(&nd_[nd_stride * static_cast<std::size_t>(begin + j)]);
-      // The pairs a crack blocked are left out of the solve.
-      const bool failed_point = p < n_points_ && failed_[p];
-      const bool point = p < n_points_;
-      int* node = &shape_node_[begin];
-      const LmeResult r = lme_evaluate_nodes(&px_[3 * p], nx_.data(), &idx[begin], blocked ? &blocked[begin] : nullptr, k,
-                                             ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
-                                             &nd_[nd_stride * static_cast<std::size_t>(begin)], nd_stride, node,
-                                             point && keep_norms ? &gnorm_[begin] : nullptr);
-      shape_end_[p] = begin + r.written;
+    for (int p = 0; p < n_all_; ++p) {
+      const LmeResult r = solve_point(p, failed_lme, keep_norms);
       newton += r.iterations;
-      if (point) grad2_[p] = r.grad2_max;
-      if (point && keep_norms) gnorm_sum_[p] = r.grad_norm_sum;
       // Tracers (gauges on a face) may sit on the hull, where lambda is only approached: not fatal.
       if (!r.converged && p < n_points_ && !failed_[p]) bad_local.push_back(p);
     }
@@ -556,8 +573,8 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton, const s
     bad.insert(bad.end(), bad_local.begin(), bad_local.end());
   }
   std::sort(bad.begin(), bad.end());
-  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; }  // full passes only
-  if (keep_norms && !subset) gnorm_step_ = step_;
+  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; }
+  if (keep_norms) gnorm_step_ = step_;
   return bad;
 }
 
@@ -691,6 +708,8 @@ const Simulation::NodeParts& Simulation::node_parts() {
   std::vector<std::vector<int>> lists(count);
   std::vector<std::vector<std::uint8_t>> owns(count);
   std::vector<int> stamp(count, -1);
+  parts_.shared.assign(n_all_, 0);
+  parts_.shared_points.clear();
   for (int p = 0; p < n_all_; ++p) {
     const int owner = off[p + 1] > off[p] ? node_part[idx[off[p]]] : 0;
     lists[owner].push_back(p);
@@ -703,6 +722,8 @@ const Simulation::NodeParts& Simulation::node_parts() {
       stamp[r] = p;
       lists[r].push_back(p);
       owns[r].push_back(0);
+      if (!parts_.shared[p]) parts_.shared_points.push_back(p);
+      parts_.shared[p] = 1;
     }
   }
   parts_.slot_begin.assign(count + 1, 0);
@@ -797,17 +818,39 @@ void Simulation::predict_multipliers(double dt) {
 
 // Mass, the momentum the points carry (into q_new_) and the internal + gravity force in one pass:
 // m_a = sum_p m_p N_ap, q_a = sum_p m_p N_ap v_p, f_a = -sum_p V_p sigma_p grad N_ap (+ m_a g).
+// (The step itself makes these in the pass of its shape functions, shape_functions_and_nodal_sums;
+// this is for the other callers and for a step whose candidate lists were just rebuilt.)
 void Simulation::assemble_nodal() {
   PhaseTimer t{timers_, phase_scatter};
-  q_new_.resize(3 * n_nodes_);
-  // Volume (0 for a failed point, whose stress is zero anyway) and stress beside mass and velocity,
-  // so that a point's data for the sums are two cache lines. Once a crack runs, add_crack_mass needs
-  // each node's plain Gershgorin row sum_p |grad N_ap| gsum_p with gsum_p = V_p M_p sum_b |grad N_bp|
-  // (0 for a failed point): summed here too, from the norms the shape functions cached, in the order
-  // gershgorin_point_sum and gershgorin_row_sums use (the same bits), instead of two more passes; on
-  // the step of the first failure the norms are not cached yet and come from the entries.
+  // Once a crack runs, add_crack_mass needs each node's plain Gershgorin row sum_p |grad N_ap| gsum_p
+  // with gsum_p = V_p M_p sum_b |grad N_bp| (0 for a failed point): summed here too, from the norms
+  // the shape functions cached, in the order gershgorin_point_sum and gershgorin_row_sums use (the
+  // same bits), instead of two more passes; when the norms are not cached they come from the entries.
   const bool crack_rows = crack_mass_active();
   const bool cached = gnorm_step_ == step_;
+  fill_carry();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
+#endif
+  for (int p = 0; p < n_points_; ++p)
+    carry_[carry_stride * static_cast<std::size_t>(p) + 14] = !crack_rows ? 0.0
+                                                              : !cached   ? gershgorin_point_sum(p, false)
+                                                                          : crack_point_sum(p);
+  const NodeParts& R = node_parts();
+  begin_node_sums(crack_rows);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
+#endif
+  for (int k = 0; k < R.count; ++k) {
+    clear_node_sums(R, k);
+    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) sum_point_into_part(R, k, R.slot_point[s], cached, crack_rows);
+    finish_node_sums(R, k, crack_rows);
+  }
+}
+
+void Simulation::fill_carry() {
+  // Volume (0 for a failed point, whose stress is zero anyway) and stress beside mass and velocity,
+  // so that a point's data for the sums are two cache lines.
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
@@ -815,45 +858,178 @@ void Simulation::assemble_nodal() {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
     c[4] = failed_[p] ? 0.0 : pV_[p];
     for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
-    c[14] = !crack_rows ? 0.0
-            : !cached   ? gershgorin_point_sum(p, false)
-            : failed_[p] ? 0.0
-                         : gnorm_sum_[p] * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
   }
+}
+
+double Simulation::crack_point_sum(int p) const {
+  return failed_[p] ? 0.0 : gnorm_sum_[p] * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
+}
+
+void Simulation::begin_node_sums(bool crack_rows) {
+  q_new_.resize(3 * n_nodes_);
   if (crack_rows) crack_row_.resize(n_nodes_);
-  const NodeParts& R = node_parts();
-  const int* off = supports_.offsets();
-  const int* end = shape_end_.data();
-  const int* node = shape_node_.data();
   node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
+}
+
+void Simulation::clear_node_sums(const NodeParts& R, int k) {
+  for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
+    double* acc = &node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j])];
+    std::fill(acc, acc + node_acc_stride, 0.0);
+  }
+}
+
+void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cached, bool crack_rows) {
+  if (p >= n_points_) return;  // tracers carry no mass and no stress
+  scatter_point(nd_.data(), shape_node_.data(), R.node_part.data(), k, supports_.offsets()[p], shape_end_[p],
+                &carry_[carry_stride * static_cast<std::size_t>(p)], cached ? gnorm_.data() : nullptr, crack_rows,
+                node_acc_.data());
+}
+
+void Simulation::finish_node_sums(const NodeParts& R, int k, bool crack_rows) {
   const Eigen::Vector3d g = gravity_;
-  const bool grav = has_gravity_;
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
-#endif
-  for (int k = 0; k < R.count; ++k) {
-    const int* part = R.node_part.data();
-    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
-      double* acc = &node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j])];
-      std::fill(acc, acc + node_acc_stride, 0.0);
+  for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
+    const int a = R.part_nodes[j];
+    const double* sum = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
+    nm_[a] = sum[0];
+    for (int d = 0; d < 3; ++d) {
+      q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : sum[1 + d];
+      nf_[3 * a + d] = has_gravity_ ? sum[4 + d] + sum[0] * g[d] : sum[4 + d];
     }
-    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
-      const int p = R.slot_point[s];
-      if (p >= n_points_) continue;  // tracers carry no mass and no stress
-      scatter_point(nd_.data(), node, part, k, off[p], end[p], &carry_[carry_stride * static_cast<std::size_t>(p)],
-                    cached ? gnorm_.data() : nullptr, crack_rows, node_acc_.data());
-    }
-    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
-      const int a = R.part_nodes[j];
-      const double* sum = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
-      nm_[a] = sum[0];
-      for (int d = 0; d < 3; ++d) {
-        q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : sum[1 + d];
-        nf_[3 * a + d] = grav ? sum[4 + d] + sum[0] * g[d] : sum[4 + d];
+    if (crack_rows) crack_row_[a] = sum[7];
+  }
+}
+
+// The shape-function pass that also sums what assemble_nodal sums. Each thread's part of the nodes
+// needs, in ascending order, the entries of every point that touches it (node_parts): the points
+// inside one part are solved by that part's thread right before their terms are added, while their
+// entries are still in cache; the points shared by two parts are solved first, by whichever thread
+// is free, and both parts then add them in their place in the order. So every node adds the same
+// terms in the same order as the separate passes (the same bits, tests/test_threads.py), without a
+// second read of the 1.4M entries (136 -> ~92 bytes per entry and step, docs/performance.md "Tenth
+// part"). A point that the crack isolates (its solve fails or its gradients blow up beside the
+// crack) is known as soon as it is solved, before any part adds it: its force and crack row are left
+// out as for any failed point, and it fails after the pass.
+bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
+  if (parts_.layout != layout_) {
+    // The candidate lists were rebuilt this step: the parts are cut from the new shape functions.
+    compute_shape_functions(true, error);
+    if (error.happened) return false;
+    assemble_nodal();
+    return true;
+  }
+  const NodeParts& R = node_parts();
+  PhaseTimer t{timers_, phase_shape};
+  const bool keep_norms = begin_shape_pass();
+  const bool crack_rows = crack_mass_active();  // implies keep_norms
+  fill_carry();
+  begin_node_sums(crack_rows);
+  const LmeSettings failed_lme = failed_point_settings();
+  const bool steep_test = n_failed_ > 0 && !grad2_0_.empty();
+  if (solve_claim_size_ != n_all_) {
+    solve_claim_.reset(new std::atomic<std::uint8_t>[n_all_]);
+    solve_claim_size_ = n_all_;
+  }
+  for (int p = 0; p < n_all_; ++p) solve_claim_[p].store(claim_free, std::memory_order_relaxed);
+  long newton = 0;
+  std::vector<int> bad, isolated;
+  // After p's solve: whether the crack isolated it (compute_shape_functions' test), and its crack row.
+  auto settle = [&](int p, const LmeResult& r, std::vector<int>& bad_local, std::vector<int>& isolated_local) {
+    if (p >= n_points_) return;
+    double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+    bool cut_off = false;
+    if (!failed_[p]) {
+      const bool steep = steep_test && can_isolate_[p] && grad2_[p] > isolation_gradient_ratio2 * grad2_0_[p];
+      if (!r.converged || steep) {
+        cut_off = can_isolate_[p] && n_failed_ > 0;
+        (cut_off ? isolated_local : bad_local).push_back(p);
       }
-      if (crack_rows) crack_row_[a] = sum[7];
+    }
+    if (cut_off) std::fill(c + 4, c + 14, 0.0);  // no volume, no stress: as once it has failed
+    c[14] = crack_rows && !cut_off ? crack_point_sum(p) : 0.0;
+  };
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel num_threads(R.count) reduction(+ : newton) if (R.count > 1)
+#endif
+  {
+    std::vector<int> bad_local, isolated_local;
+    const int n_shared = static_cast<int>(R.shared_points.size());
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(dynamic, 64)
+#endif
+    for (int i = 0; i < n_shared; ++i) {
+      const int p = R.shared_points[i];
+      const LmeResult r = solve_point(p, failed_lme, keep_norms);
+      newton += r.iterations;
+      settle(p, r, bad_local, isolated_local);
+    }
+    // (The loop's barrier: every shared point is solved before a part adds it.)
+    // A part's own points cost what their Newton solves cost, which the parts' entry counts do not
+    // balance (the broken beam's failed points solve in a few iterations, and they lie on one side):
+    // a thread done with its part solves the other parts' own points from their ends, and each point
+    // goes to whichever thread claims it first. A solve gives the same bits on either thread and the
+    // sums keep their order, so the claims change only who waits.
+    auto claim = [&](int p) {
+      std::uint8_t free = claim_free;
+      return solve_claim_[p].compare_exchange_strong(free, claim_solving, std::memory_order_acq_rel);
+    };
+    auto solve_claimed = [&](int p) {
+      const LmeResult r = solve_point(p, failed_lme, keep_norms);
+      newton += r.iterations;
+      settle(p, r, bad_local, isolated_local);
+      solve_claim_[p].store(claim_done, std::memory_order_release);
+    };
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static, 1) nowait
+#endif
+    for (int k = 0; k < R.count; ++k) {
+      clear_node_sums(R, k);
+      for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
+        const int p = R.slot_point[s];
+        if (R.slot_owns[s] && !R.shared[p]) {
+          if (claim(p))
+            solve_claimed(p);
+          else
+            while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
+            }
+        }
+        sum_point_into_part(R, k, p, keep_norms, crack_rows);
+      }
+      finish_node_sums(R, k, crack_rows);
+    }
+#ifdef OTM_HAVE_OPENMP
+    const int me = omp_get_thread_num();
+#else
+    const int me = 0;
+#endif
+    for (int j = 1; j < R.count; ++j) {
+      const int k = (me + j) % R.count;
+      for (int s = R.slot_begin[k + 1] - 1; s >= R.slot_begin[k]; --s) {
+        const int p = R.slot_point[s];
+        if (!R.slot_owns[s] || R.shared[p]) continue;
+        if (!claim(p)) break;  // its thread has come this far
+        solve_claimed(p);
+      }
+    }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical
+#endif
+    {
+      bad.insert(bad.end(), bad_local.begin(), bad_local.end());
+      isolated.insert(isolated.end(), isolated_local.begin(), isolated_local.end());
     }
   }
+  newton_sum_ += newton;
+  newton_count_ += n_all_;
+  if (keep_norms) gnorm_step_ = step_;
+  if (!bad.empty()) {
+    error = shape_function_error(*std::min_element(bad.begin(), bad.end()));
+    return false;
+  }
+  std::sort(isolated.begin(), isolated.end());
+  // Isolated points fail without cutting more supports themselves (compute_shape_functions).
+  fail(isolated, false);
+  n_isolated_ += static_cast<long>(isolated.size());
+  return true;
 }
 
 bool Simulation::update_stress(Instability& error) {
@@ -928,7 +1104,8 @@ bool Simulation::erode() {
     }
   }
   // Between deformable bodies the contact surface is a mesh face, not a shape: points supported by a
-  // node in contact with another body are its contact zone.
+  // node in contact with another body are its contact zone (by the last step's shape functions and
+  // contact pass: erosion comes before this step's).
   if (!in_contact_.empty()) ensure_transpose();
   for (int a = 0; a < n_nodes_ && !in_contact_.empty(); ++a) {
     if (!in_contact_[a]) continue;
@@ -942,10 +1119,9 @@ bool Simulation::erode() {
   if (newly_failed_.empty()) return false;
   fail(newly_failed_);
   // Only the points next to the new cut lost pairs, and of those only the ones that lost a node of
-  // their support (inside its radius; the lists also hold the skin) are re-evaluated: the others'
-  // shape functions do not change. (Re-solving one anyway is not idempotent to the bit, since the
-  // warm start lambda h differs from the converged mu by rounding, so the skin, a cost parameter,
-  // showed in the results' last bits.)
+  // their support (inside its radius; the lists also hold the skin) see their shape functions jump:
+  // the predictor must not extrapolate that jump (advance). A point that lost only skin pairs is
+  // solved as any other.
   changed_.clear();
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
@@ -1472,24 +1648,22 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     ++step_;
     if (!check_finite(error)) return false;
     m_old_ = nm_;
+    // The stress and the crack need only the points' new F and positions, so they come first: the
+    // shape functions then see the supports the crack has just cut, and they and the nodal sums are
+    // made once, in one pass.
+    if (!update_stress(error)) return false;
+    const bool cut = erode();
     {
       PhaseTimer t{timers_, phase_search};
       if (supports_.update(nx_.data(), px_.data(), radius_.data(), skin_)) ++layout_;
     }
     predict_multipliers(dt);
-    compute_shape_functions(true, error);
-    if (error.happened) return false;
-    if (!update_stress(error)) return false;
-    if (erode()) {
-      // The crack cut some supports: the points next to it see only the nodes on their own side now.
-      compute_shape_functions(false, error, &changed_);
-      if (error.happened) return false;
-      // Their change of lambda over this step is the cut's jump, not a trend to extrapolate.
+    if (!shape_functions_and_nodal_sums(error)) return false;
+    // The points next to the new cut see only the nodes on their own side now: their change of
+    // lambda over this step is the cut's jump, not a trend to extrapolate.
+    if (cut)
       for (int p : changed_)
         for (int d = 0; d < 3; ++d) lambda_prev_[3 * p + d] = lambda_[3 * p + d];
-    }
-    // Nothing between the shape functions and here reads the nodal mass: one pass for all three.
-    assemble_nodal();
     // Nothing from here to estimate_time_step changes the points' spacing, stretch or density.
     const double spacing = spacing_step();
     add_crack_mass(spacing);

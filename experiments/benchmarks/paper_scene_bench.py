@@ -8,7 +8,9 @@ The scene is experiments/scenes/drop_weight_hsc.yaml with the paper's mesh (h 2 
 refine_halfwidth 3 mm: 77,656 points, 16,301 nodes; the mesh is cached by the discretiser, so only the
 first run meshes). Contact, gravity and eigen-erosion are on, as in a real run. After `--warmup` steps
 (the warm start of lambda settles, the hammer is in contact) it times `--steps` steps and prints:
-ms per step (wall and process CPU), us per point and step, the phases of Simulation.timers(), the
+ms per step (wall and process CPU), us per point and step, the phases of Simulation.timers() (since
+session 17 shape_functions includes the nodal sums, made in the same pass; scatter is then the
+momentum re-lumping and the rebuild steps' separate sums), the
 Newton iterations per point and step (over the timed steps, and over all steps since t = 0), the mean number of
 nonzero shape functions per point, support-list rebuilds (and the updates at which the fast-node test
 kept the lists past the skin bound), peak RSS, the ratio of the step's wall time

@@ -6,8 +6,10 @@
 // interact only through contact (docs/contact.md).
 #include <Eigen/Dense>
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <new>
 #include <string>
 #include <vector>
@@ -69,10 +71,11 @@ struct Energies {
 };
 
 // Timed phases of a step (Simulation::timers, result attributes timer_*): search = support-list
-// check and rebuilds; shape = LME shape functions (and their re-evaluation after a crack cut);
-// gather = Eq. (8), nodal displacements to the points, with the momentum projection of the old
-// shape functions; stress = constitutive update; scatter = nodal mass, momentum and force, and the
-// momentum re-lumping; update = nodal kick and drift (and the rigid bodies); contact; erosion =
+// check and rebuilds; shape = LME shape functions and, in the same pass, the nodal mass, momentum
+// and force (shape_functions_and_nodal_sums: the two cannot be timed apart there); gather = Eq. (8),
+// nodal displacements to the points, with the momentum projection of the old shape functions;
+// stress = constitutive update; scatter = the momentum re-lumping (and the nodal sums on a step
+// whose candidate lists were rebuilt, assemble_nodal); update = nodal kick and drift (and the rigid bodies); contact; erosion =
 // eigen-erosion; time_step = the post-failure step cap and the crack-stripped nodes' inertia.
 enum Phase { phase_search, phase_shape, phase_gather, phase_stress, phase_scatter, phase_update,
              phase_contact, phase_erosion, phase_time_step, n_phases };
@@ -199,11 +202,24 @@ class Simulation {
   void point_velocity(double* out) const;
 
  private:
-  // subset: only these points (the others keep their shape functions); null: all.
-  void compute_shape_functions(bool count_newton, Instability& error, const std::vector<int>* subset = nullptr);
-  std::vector<int> evaluate_shape_functions(bool count_newton, const std::vector<int>* subset);  // failed solves
+  // Every point's and tracer's shape functions (the points a crack isolated failed); then the nodal
+  // sums come from assemble_nodal. The step itself uses shape_functions_and_nodal_sums.
+  void compute_shape_functions(bool count_newton, Instability& error);
+  std::vector<int> evaluate_shape_functions(bool count_newton);  // failed solves
+  // Point p's shape functions into its entries (lambda_, shape_end_, grad2_, and gnorm_ / gnorm_sum_
+  // when keep_norms); failed_lme: the settings of a failed point. The one solve every pass uses.
+  LmeResult solve_point(int p, const LmeSettings& failed_lme, bool keep_norms);
+  // Sizes the shape-function storage for the layout and returns whether the norms are kept.
+  bool begin_shape_pass();
+  LmeSettings failed_point_settings() const;  // the LME settings of a failed point's solve
+  // The error for a point whose solve failed and that a crack cannot have isolated.
+  Instability shape_function_error(int p) const;
+  // The step's shape functions and, in the same pass, what assemble_nodal sums (the same sums in the
+  // same order, so the same bits), with the points the crack isolated failed before their forces
+  // count; false with error set on a failed solve that no crack explains.
+  bool shape_functions_and_nodal_sums(Instability& error);
   bool update_stress(Instability& error);
-  bool erode();  // true when points failed
+  bool erode();  // true when a new cut took nodes from some points' supports (changed_)
   void contact_forces();
   void body_contact_forces();  // between deformable bodies, into nf_ and pair_force_
   int pair_index(int i, int j) const { return i * (2 * n_bodies_ - i - 1) / 2 + (j - i - 1); }  // i < j
@@ -236,6 +252,12 @@ class Simulation {
   // the last step's change (dt: the coming step), and records the history for the next.
   void predict_multipliers(double dt);
   void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
+  // The pieces assemble_nodal and shape_functions_and_nodal_sums share: each point's volume and
+  // stress into its carry row; its crack row term from the cached norms; the node sums' storage;
+  // a part's sums zeroed, one point's terms added to them, and the part's nodes' results.
+  void fill_carry();
+  double crack_point_sum(int p) const;
+  void begin_node_sums(bool crack_rows);
   // Point-major nodal sums without races: node parts, one per thread, and the points that touch each.
   struct NodeParts {
     long layout = -1;
@@ -246,8 +268,13 @@ class Simulation {
     std::vector<int> slot_begin;          // count + 1: part k's points are slots slot_begin[k] .. slot_begin[k+1] - 1
     std::vector<int> slot_point;          // ascending within each part
     std::vector<std::uint8_t> slot_owns;  // 1 in the one part that updates the point
+    std::vector<int> shared_points;       // ascending: the material points in more than one part's slots
+    std::vector<std::uint8_t> shared;     // per point and tracer: 1 for the shared points
   };
   const NodeParts& node_parts();
+  void clear_node_sums(const NodeParts& parts, int k);
+  void sum_point_into_part(const NodeParts& parts, int k, int p, bool cached, bool crack_rows);
+  void finish_node_sums(const NodeParts& parts, int k, bool crack_rows);
   void ensure_transpose() { if (transpose_built_for_ != layout_) build_transpose(); }
 
   int n_nodes_, n_points_, n_all_ = 0;
@@ -295,6 +322,10 @@ class Simulation {
   // node -> points whose candidates hold it (for the loops over a few nodes' points; ensure_transpose)
   std::vector<int> t_offsets_, t_points_;
   NodeParts parts_;
+  // Per point and tracer, in shape_functions_and_nodal_sums: whether its solve is free, taken, done.
+  static constexpr std::uint8_t claim_free = 0, claim_solving = 1, claim_done = 2;
+  std::unique_ptr<std::atomic<std::uint8_t>[]> solve_claim_;
+  int solve_claim_size_ = 0;
   std::vector<double, CacheAligned<double>> node_acc_;
   long transpose_built_for_ = -1;
   long layout_ = 0;  // bumped whenever the candidate lists change
