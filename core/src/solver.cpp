@@ -904,9 +904,9 @@ void Simulation::finish_node_sums(const NodeParts& R, int k, bool crack_rows) {
 // inside one part are solved by that part's thread right before their terms are added, while their
 // entries are still in cache; the points shared by two parts are solved first, by whichever thread
 // is free, and both parts then add them in their place in the order. So every node adds the same
-// terms in the same order as the separate passes (the same bits, tests/test_threads.py), without a
-// second read of the 1.4M entries (136 -> ~92 bytes per entry and step, docs/performance.md "Tenth
-// part"). A point that the crack isolates (its solve fails or its gradients blow up beside the
+// terms in the same order as the separate passes (the same bits, tests/test_skin.py), and the
+// entries of the points inside a part (85 % of them in the paper's half model) are not read a second
+// time from memory (docs/performance.md "Tenth part"). A point that the crack isolates (its solve fails or its gradients blow up beside the
 // crack) is known as soon as it is solved, before any part adds it: its force and crack row are left
 // out as for any failed point, and it fails after the pass.
 bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
