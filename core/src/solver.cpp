@@ -61,6 +61,12 @@ double damping_force(double zeta, double k, double m, double vn, double spring_f
 }
 // Fraction of its mass below which a node counts as stripped by a crack in one step.
 constexpr double abrupt_mass_loss = 0.5;
+// Fraction of its initial mass below which a node, once a crack runs, stands for no material wherever
+// it is (add_crack_mass): a node left in an opening crack keeps one intact point at the edge of its
+// reach after the faces and the failed points have moved out of its lists (the paper-resolution
+// half model at 0.65 ms: 4e-4 of its initial mass, no failed point within reach, and its row set
+// the step of the whole beam to 1.6e-8 s, an eighth of the spacing's, to the end of the run).
+constexpr double stranded_mass_fraction = 0.01;
 // Depth of the contact zone that does not erode, in nodal spacings from the rigid body's surface.
 constexpr double contact_exempt_spacings = 1.0;
 // A point counts as supported by a node in contact with another deformable body when that node's
@@ -1482,8 +1488,9 @@ void Simulation::add_crack_mass(double spacing) {
   // of the whole body. Such a node stands for no resolved material (the mass lumped from the points is
   // what is left of a crack face), so it gets the inertia that brings its plain Gershgorin row R_a /
   // m_a down to the step the spacing allows (fraction crack_step_fraction of it, the contact springs'
-  // share left free), never more than the mass it had at t = 0, and only next to failed points. The
-  // added mass has no weight (gravity acts on the points) and carries momentum like the rest.
+  // share left free), never more than the mass it had at t = 0, and only next to failed points or
+  // with less than stranded_mass_fraction of that mass left. The added mass has no weight (gravity
+  // acts on the points) and carries momentum like the rest.
   const double dt = settings_.cfl * spacing;
   if (!std::isfinite(dt)) return;
   const double target2 = std::pow(2.0 * crack_step_fraction / dt, 2) - contact_omega2();
@@ -1503,7 +1510,7 @@ void Simulation::add_crack_mass(double spacing) {
   }
   stripped_.clear();
   for (int a = 0; a < n_nodes_; ++a) {
-    node_flag_[a] = node_flag_[a] && nm_[a] < m0_[a];
+    node_flag_[a] = (node_flag_[a] && nm_[a] < m0_[a]) || nm_[a] < stranded_mass_fraction * m0_[a];
     if (node_flag_[a]) stripped_.push_back(a);
   }
   if (stripped_.empty()) return;
