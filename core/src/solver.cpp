@@ -63,10 +63,13 @@ double damping_force(double zeta, double k, double m, double vn, double spring_f
 constexpr double abrupt_mass_loss = 0.5;
 // Fraction of its initial mass below which a node, once a crack runs, stands for no material wherever
 // it is (add_crack_mass): a node left in an opening crack keeps one intact point at the edge of its
-// reach after the faces and the failed points have moved out of its lists (the paper-resolution
-// half model at 0.65 ms: 4e-4 of its initial mass, no failed point within reach, and its row set
-// the step of the whole beam to 1.6e-8 s, an eighth of the spacing's, to the end of the run).
-constexpr double stranded_mass_fraction = 0.01;
+// reach after the faces and the failed points have moved out of its lists. Measured: the
+// paper-resolution half model at 0.65 ms, a node at 4e-4 of its initial mass whose row set the step
+// of the whole beam to 1.6e-8 s, an eighth of the spacing's, to the end of the run; the default
+// study's 10 mm beam at 1.76 m/s, one at 3.6 % that held the step at 0.41 of the spacing's from
+// 0.2 ms on. Inside an intact body the points move little against the nodes, which keep most of
+// their mass.
+constexpr double stranded_mass_fraction = 0.1;
 // Depth of the contact zone that does not erode, in nodal spacings from the rigid body's surface.
 constexpr double contact_exempt_spacings = 1.0;
 // A point counts as supported by a node in contact with another deformable body when that node's
