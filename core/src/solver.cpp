@@ -915,9 +915,9 @@ void Simulation::finish_node_sums(const NodeParts& R, int k, bool crack_rows) {
 // is free, and both parts then add them in their place in the order. So every node adds the same
 // terms in the same order as the separate passes (the same bits, tests/test_skin.py), and the
 // entries of the points inside a part (85 % of them in the paper's half model) are not read a second
-// time from memory (docs/performance.md "Tenth part"). A point that the crack isolates (its solve fails or its gradients blow up beside the
-// crack) is known as soon as it is solved, before any part adds it: its force and crack row are left
-// out as for any failed point, and it fails after the pass.
+// time from memory (docs/performance.md "Tenth part"). A point that the crack isolates (its solve
+// fails or its gradients blow up beside the crack) is known as soon as it is solved, before any part
+// adds it: its force and crack row are left out as for any failed point, and it fails after the pass.
 bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   if (parts_.layout != layout_) {
     // The candidate lists were rebuilt this step: the parts are cut from the new shape functions.

@@ -75,8 +75,9 @@ struct Energies {
 // and force (shape_functions_and_nodal_sums: the two cannot be timed apart there); gather = Eq. (8),
 // nodal displacements to the points, with the momentum projection of the old shape functions;
 // stress = constitutive update; scatter = the momentum re-lumping (and the nodal sums on a step
-// whose candidate lists were rebuilt, assemble_nodal); update = nodal kick and drift (and the rigid bodies); contact; erosion =
-// eigen-erosion; time_step = the post-failure step cap and the crack-stripped nodes' inertia.
+// whose candidate lists were rebuilt, assemble_nodal); update = nodal kick and drift (and the rigid
+// bodies); contact; erosion = eigen-erosion; time_step = the post-failure step cap and the
+// crack-stripped nodes' inertia.
 enum Phase { phase_search, phase_shape, phase_gather, phase_stress, phase_scatter, phase_update,
              phase_contact, phase_erosion, phase_time_step, n_phases };
 extern const char* const phase_names[n_phases];
