@@ -467,35 +467,36 @@ bool Simulation::initialise(Instability& error) {
 }
 
 void Simulation::compute_shape_functions(bool count_newton, Instability& error) {
+  const std::vector<int> unconverged = evaluate_shape_functions(count_newton);  // ascending
+  std::vector<int> isolated;
+  std::size_t next = 0;
+  for (int p = 0; p < n_points_; ++p) {
+    const bool converged = !(next < unconverged.size() && unconverged[next] == p);
+    if (!converged) ++next;
+    switch (solve_verdict(p, converged)) {
+      case SolveVerdict::fine: break;
+      case SolveVerdict::isolated: isolated.push_back(p); break;
+      case SolveVerdict::unstable: error = shape_function_error(p); return;
+    }
+  }
+  // Isolated points fail without cutting more supports themselves (otherwise each cut-off point
+  // would cut off its neighbours in turn, through the whole body), so one pass settles it.
+  fail(isolated, false);
+  n_isolated_ += static_cast<long>(isolated.size());
+}
+
+Simulation::SolveVerdict Simulation::solve_verdict(int p, bool converged) const {
   // A point next to a crack may be left with too few visible nodes once the failed points cut its
   // supports: it is then isolated by the crack and fails too (it keeps its mass). Anywhere else a
-  // failed solve is an instability.
-  {
-    std::vector<int> bad = evaluate_shape_functions(count_newton);
-    if (n_failed_ > 0 && !grad2_0_.empty()) {
-      // A point next to the crack whose remaining supports are nearly flat has gradients many times
-      // its initial ones: it is as good as cut off, and keeping it would force a tiny time step.
-      for (int p = 0; p < n_points_; ++p)
-        if (!failed_[p] && can_isolate_[p] && grad2_[p] > isolation_gradient_ratio2 * grad2_0_[p]) bad.push_back(p);
-      std::sort(bad.begin(), bad.end());
-      bad.erase(std::unique(bad.begin(), bad.end()), bad.end());
-    }
-    if (bad.empty()) return;
-    std::vector<int> isolated;
-    for (int p : bad)
-      if (can_isolate_[p] && n_failed_ > 0) isolated.push_back(p);
-    if (isolated.size() != bad.size()) {
-      for (int q : bad)
-        if (!(can_isolate_[q] && n_failed_ > 0)) {
-          error = shape_function_error(q);
-          return;
-        }
-    }
-    // Isolated points fail without cutting more supports themselves (otherwise each cut-off point
-    // would cut off its neighbours in turn, through the whole body), so one pass settles it.
-    fail(isolated, false);
-    n_isolated_ += static_cast<long>(isolated.size());
-  }
+  // failed solve is an instability. (Failed points and tracers are never judged: their solves may
+  // stop short, evaluate_shape_functions.)
+  if (p >= n_points_ || failed_[p]) return SolveVerdict::fine;
+  // A point next to the crack whose remaining supports are nearly flat has gradients many times
+  // its initial ones: it is as good as cut off, and keeping it would force a tiny time step.
+  const bool by_crack = can_isolate_[p] && n_failed_ > 0;
+  const bool steep = by_crack && !grad2_0_.empty() && grad2_[p] > isolation_gradient_ratio2 * grad2_0_[p];
+  if (converged && !steep) return SolveVerdict::fine;
+  return by_crack ? SolveVerdict::isolated : SolveVerdict::unstable;
 }
 
 Instability Simulation::shape_function_error(int p) const {
@@ -837,14 +838,7 @@ void Simulation::assemble_nodal() {
   // same bits), instead of two more passes; when the norms are not cached they come from the entries.
   const bool crack_rows = crack_mass_active();
   const bool cached = gnorm_step_ == step_;
-  fill_carry();
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
-#endif
-  for (int p = 0; p < n_points_; ++p)
-    carry_[carry_stride * static_cast<std::size_t>(p) + 14] = !crack_rows ? 0.0
-                                                              : !cached   ? gershgorin_point_sum(p, false)
-                                                                          : crack_point_sum(p);
+  fill_carry(true);
   const NodeParts& R = node_parts();
   begin_node_sums(crack_rows);
 #ifdef OTM_HAVE_OPENMP
@@ -857,9 +851,11 @@ void Simulation::assemble_nodal() {
   }
 }
 
-void Simulation::fill_carry() {
+void Simulation::fill_carry(bool with_crack_row) {
   // Volume (0 for a failed point, whose stress is zero anyway) and stress beside mass and velocity,
   // so that a point's data for the sums are two cache lines.
+  const bool crack_rows = with_crack_row && crack_mass_active();
+  const bool cached = gnorm_step_ == step_;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
 #endif
@@ -867,6 +863,7 @@ void Simulation::fill_carry() {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
     c[4] = failed_[p] ? 0.0 : pV_[p];
     for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
+    if (with_crack_row) c[14] = !crack_rows ? 0.0 : !cached ? gershgorin_point_sum(p, false) : crack_point_sum(p);
   }
 }
 
@@ -930,10 +927,9 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   PhaseTimer t{timers_, phase_shape};
   const bool keep_norms = begin_shape_pass();
   const bool crack_rows = crack_mass_active();  // implies keep_norms
-  fill_carry();
+  fill_carry(false);  // the crack rows come with each solve (settle)
   begin_node_sums(crack_rows);
   const LmeSettings failed_lme = failed_point_settings();
-  const bool steep_test = n_failed_ > 0 && !grad2_0_.empty();
   if (solve_claim_size_ != n_all_) {
     solve_claim_.reset(new std::atomic<std::uint8_t>[n_all_]);
     solve_claim_size_ = n_all_;
@@ -941,18 +937,14 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   for (int p = 0; p < n_all_; ++p) solve_claim_[p].store(claim_free, std::memory_order_relaxed);
   long newton = 0;
   std::vector<int> bad, isolated;
-  // After p's solve: whether the crack isolated it (compute_shape_functions' test), and its crack row.
+  // After p's solve: whether the crack isolated it (solve_verdict), and its crack row.
   auto settle = [&](int p, const LmeResult& r, std::vector<int>& bad_local, std::vector<int>& isolated_local) {
     if (p >= n_points_) return;
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
-    bool cut_off = false;
-    if (!failed_[p]) {
-      const bool steep = steep_test && can_isolate_[p] && grad2_[p] > isolation_gradient_ratio2 * grad2_0_[p];
-      if (!r.converged || steep) {
-        cut_off = can_isolate_[p] && n_failed_ > 0;
-        (cut_off ? isolated_local : bad_local).push_back(p);
-      }
-    }
+    const SolveVerdict verdict = solve_verdict(p, r.converged);
+    const bool cut_off = verdict == SolveVerdict::isolated;
+    if (cut_off) isolated_local.push_back(p);
+    if (verdict == SolveVerdict::unstable) bad_local.push_back(p);
     if (cut_off) std::fill(c + 4, c + 14, 0.0);  // no volume, no stress: as once it has failed
     c[14] = crack_rows && !cut_off ? crack_point_sum(p) : 0.0;
   };

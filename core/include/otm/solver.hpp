@@ -203,8 +203,8 @@ class Simulation {
   void point_velocity(double* out) const;
 
  private:
-  // Every point's and tracer's shape functions (the points a crack isolated failed); then the nodal
-  // sums come from assemble_nodal. The step itself uses shape_functions_and_nodal_sums.
+  // Every point's and tracer's shape functions (the points a crack isolated failed, solve_verdict);
+  // then the nodal sums come from assemble_nodal. The step itself uses shape_functions_and_nodal_sums.
   void compute_shape_functions(bool count_newton, Instability& error);
   std::vector<int> evaluate_shape_functions(bool count_newton);  // failed solves
   // Point p's shape functions into its entries (lambda_, shape_end_, grad2_, and gnorm_ / gnorm_sum_
@@ -213,6 +213,10 @@ class Simulation {
   // Sizes the shape-function storage for the layout and returns whether the norms are kept.
   bool begin_shape_pass();
   LmeSettings failed_point_settings() const;  // the LME settings of a failed point's solve
+  // What point p's solve (converged or not) means: fine, cut off by the crack (it fails without
+  // cutting more), or an instability (shape_function_error).
+  enum class SolveVerdict { fine, isolated, unstable };
+  SolveVerdict solve_verdict(int p, bool converged) const;
   // The error for a point whose solve failed and that a crack cannot have isolated.
   Instability shape_function_error(int p) const;
   // The step's shape functions and, in the same pass, what assemble_nodal sums (the same sums in the
@@ -254,9 +258,10 @@ class Simulation {
   void predict_multipliers(double dt);
   void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
   // The pieces assemble_nodal and shape_functions_and_nodal_sums share: each point's volume and
-  // stress into its carry row; its crack row term from the cached norms; the node sums' storage;
-  // a part's sums zeroed, one point's terms added to them, and the part's nodes' results.
-  void fill_carry();
+  // stress into its carry row (with_crack_row: its crack row term too, from the shape functions in
+  // place); that term from the cached norms; the node sums' storage; a part's sums zeroed, one point's
+  // terms added to them, and the part's nodes' results.
+  void fill_carry(bool with_crack_row);
   double crack_point_sum(int p) const;
   void begin_node_sums(bool crack_rows);
   // Point-major nodal sums without races: node parts, one per thread, and the points that touch each.
