@@ -46,6 +46,20 @@ def test_energy_balance_closes_with_fracture(coarse_run):
 
 
 @pytest.mark.slow
+def test_energy_balance_holds_while_the_crack_runs_under_the_tup(coarse_run):
+    # From about 0.13 ms the crack runs up under the tup, where the nodes in contact with the hammer
+    # lose mass (supports cut) and take it back (the stripped nodes' inertia) from one step to the
+    # next. The penalty springs' stiffness comes from the nodes' masses at t = 0, so a spring holds
+    # only the work done on it. With springs that followed the current mass, a node whose mass tripled
+    # in one step tripled its spring's energy: the balance gained 0.33 J in that step and stood at
+    # 2.9e-3 at 0.16 ms (docs/contact.md "Spring stiffness"); with fixed springs its largest value to
+    # 0.16 ms is 1.1e-4. 5e-4 separates the two by a factor of four or more either way.
+    crack_top = coarse_run.crack_tip_height.values
+    assert np.nanmax(crack_top) > 0.09  # the crack reached the tup's zone in this run
+    assert float(np.abs(coarse_run.energy_error.values).max()) < 5e-4
+
+
+@pytest.mark.slow
 def test_crack_starts_at_the_notch_tip(coarse_run):
     # The first points to fail sit in the ligament just above the notch tip (z = 50 mm), within two
     # spacings of it; all failed points lie in the fracture band (|x| <= 15 mm) or within the two

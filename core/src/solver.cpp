@@ -1142,10 +1142,15 @@ bool Simulation::erode() {
 void Simulation::contact_forces() {
   if (rigid_.empty() && n_bodies_ < 2) return;
   PhaseTimer t{timers_, phase_contact};
-  // Penalty kappa m_a / dt0^2 (dt0 the first step): the contact spring has omega dt = sqrt(kappa) dt/dt0
-  // whatever the mesh and material, so the user tunes nothing and the step stays stable.
-  // The springs keep the stiffness set by the first step: a stiffness that followed dt would change
-  // the energy they store whenever the step changes (as it does once a crack steepens gradients).
+  // Penalty kappa m0_a / dt0^2 (dt0 the first step, m0_a the node's mass at t = 0): the contact spring
+  // has omega dt = sqrt(kappa) dt/dt0 whatever the mesh and material, so the user tunes nothing and
+  // the step stays stable. The stiffness is fixed for the run, so the spring is a potential and stores
+  // only the work done on it: one that followed dt, or the node's mass, would change the energy it
+  // holds at a given depth whenever those change. The mass does once a crack runs under a body (the
+  // supports cut, the stripped nodes' inertia): with k = kappa m_a / dt0^2 a node under the tup whose
+  // mass tripled in one failure step tripled its spring's energy, 0.27 J of the 0.33 J the default
+  // run gained in that step (docs/contact.md "Spring stiffness"). Where the node has less mass than at
+  // t = 0 its spring is stiffer than kappa / dt0^2 per unit mass: contact_mass_ratio_ tells the step.
   const double dt = contact_dt_;
   const double kappa = settings_.contact_penalty;
   const double zeta = settings_.contact_damping;
@@ -1157,10 +1162,11 @@ void Simulation::contact_forces() {
   contact_force_.resize(3 * static_cast<std::size_t>(n_nodes_));
   contact_spring_.resize(n_nodes_);
   if (zeta > 0.0) contact_damp_.resize(3 * static_cast<std::size_t>(n_nodes_));
+  double ratio = 1.0;  // the largest m0_a / m_a in contact (a maximum: the same in any order)
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     const RigidBody body = rigid_now(r);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
+#pragma omp parallel for schedule(static) reduction(max : ratio) if (n_nodes_ >= parallel_thresholds.cheap)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
       contact_spring_[a] = 0.0;
@@ -1171,7 +1177,8 @@ void Simulation::contact_forces() {
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(&nx_[3 * a]), n);
       if (depth <= 0.0) continue;
-      const double k = kappa * nm_[a] / (dt * dt);
+      const double k = kappa * m0_[a] / (dt * dt);
+      ratio = std::max(ratio, m0_[a] / nm_[a]);
       double normal_force = k * depth;
       if (zeta > 0.0) {
         // The node's velocity over the last drift, relative to the body's surface along the normal.
@@ -1202,6 +1209,7 @@ void Simulation::contact_forces() {
     if (mirror_axis_ >= 0) rigid_force_[r][mirror_axis_] = 0.0;
     contact_energy_ += energy;
   }
+  contact_mass_ratio_ = ratio;
   if (n_bodies_ > 1) {
     in_contact_.assign(n_nodes_, 0);
     body_contact_forces();
@@ -1418,7 +1426,12 @@ void Simulation::body_contact_forces() {
       const Eigen::Vector3d& w = best_w[body_t];
       const double m_t = w[0] * nm_[v[0]] + w[1] * nm_[v[1]] + w[2] * nm_[v[2]];
       if (!(m_t > mass_floor_)) continue;
-      const double m_r = nm_[a] * m_t / (nm_[a] + m_t);
+      // The stiffness from the masses at t = 0, as on a rigid body (contact_forces); the reduced mass
+      // still moves with the contact point over the triangle.
+      const double m0_t = w[0] * m0_[v[0]] + w[1] * m0_[v[1]] + w[2] * m0_[v[2]];
+      const double m_r = m0_[a] * m0_t / (m0_[a] + m0_t);
+      if (nm_[a] > mass_floor_)
+        contact_mass_ratio_ = std::max(contact_mass_ratio_, std::max(m0_[a] / nm_[a], m0_t / m_t));
       const double k = kappa * m_r * inv_dt2;
       double normal_force = -k * g;
       if (settings_.contact_damping > 0.0) {
@@ -1426,7 +1439,7 @@ void Simulation::body_contact_forces() {
         Eigen::Vector3d v_rel = vec3(&nv_[3 * a]);
         for (int j = 0; j < 3; ++j) v_rel -= w[j] * vec3(&nv_[3 * v[j]]);
         const double vn = v_rel.dot(best_n[body_t]);
-        const double fd = damping_force(settings_.contact_damping, k, m_r, vn, normal_force);
+        const double fd = damping_force(settings_.contact_damping, k, nm_[a] * m_t / (nm_[a] + m_t), vn, normal_force);
         normal_force += fd;
         dashpots_.push_back({a, -1, {v[0], v[1], v[2]}, {w[0], w[1], w[2]}, fd * best_n[body_t]});
       }
@@ -1468,9 +1481,12 @@ double Simulation::spacing_step() const {
 }
 
 double Simulation::contact_omega2() const {
-  // A contact spring adds k / m = kappa / dt_c^2 to its node's row (the reduced mass of a pair
-  // gives k / m_a <= kappa / dt_c^2 as well).
-  return (!rigid_.empty() || n_bodies_ > 1) ? settings_.contact_penalty / (contact_dt_ * contact_dt_) : 0.0;
+  // A contact spring adds k / m_a = kappa m0_a / (m_a dt_c^2) to its node's row (the reduced mass of a
+  // pair is below either mass): at most kappa / dt_c^2 times the largest m0 / m in contact at the last
+  // contact pass (1 at t = 0 and wherever no crack has moved mass away from a contact node).
+  return (!rigid_.empty() || n_bodies_ > 1)
+             ? settings_.contact_penalty * contact_mass_ratio_ / (contact_dt_ * contact_dt_)
+             : 0.0;
 }
 
 void Simulation::add_crack_mass(double spacing) {
@@ -1702,8 +1718,8 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       }
     }
     remap_energy_ += remap_before - remap_after;
+    contact_forces();  // first: estimate_time_step reads the springs' mass ratio it finds
     estimate_time_step(spacing);
-    contact_forces();
     for (std::size_t r = 0; r < rigid_.size(); ++r)
       if (!rigid_[r].is_free()) prescribed_work_ += 0.5 * (-rigid_force_[r]).dot(rigid_[r].velocity) * dt;
     dt_min_ = std::min(dt_min_, dt);
@@ -1795,8 +1811,8 @@ bool Simulation::rederive(Instability& error, const std::vector<double>* mass_be
       for (int d = 0; d < 3; ++d) nl_[3 * a + d] *= scale;
     }
   }
-  estimate_time_step(spacing);
   contact_forces();
+  estimate_time_step(spacing);
   return true;
 }
 
@@ -1836,7 +1852,7 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
                                                 double(newton_sum_), double(newton_count_), contact_dissipation_,
-                                                remap_energy_});
+                                                remap_energy_, contact_mass_ratio_});
   const std::vector<double> mass_before = nm_;
   rederive(error, &mass_before);
   return s;
@@ -1895,12 +1911,13 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
     for (std::size_t k = 0; k < pair_impulse_.size(); ++k)
       for (int d = 0; d < 3; ++d) pair_impulse_[k][d] = (*v)[3 * k + d];
   }
-  if (!(v = find("scalars", 15))) return false;
+  if (!(v = find("scalars", 16))) return false;
   const std::vector<double>& c = *v;
   prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);
   time_ = c[4]; dt_prev_ = c[5]; dt_min_ = c[6]; dt_max_ = c[7]; step_ = long(c[8]); energy0_ = c[9];
   energy_scale_ = c[10]; newton_sum_ = long(c[11]); newton_count_ = long(c[12]); contact_dissipation_ = c[13];
   remap_energy_ = c[14];
+  contact_mass_ratio_ = c[15];  // add_crack_mass reads it before the re-derivation's contact pass
   // The crack's cuts through the supports: one sphere per failed point, as fail() adds them.
   std::vector<double> centres, radii;
   for (int p = 0; p < n_points_; ++p)

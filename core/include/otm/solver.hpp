@@ -358,6 +358,7 @@ class Simulation {
   double dashpot_power() const;
   std::vector<double> contact_force_, contact_spring_, contact_damp_;  // per node, for the body being processed
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
+  double contact_mass_ratio_ = 1.0;  // the largest m0_a / m_a of the nodes in contact at the last contact pass
   // deformable bodies
   int n_bodies_ = 1;
   std::vector<int> nbody_, pbody_;  // body of each node; of each point, then tracer (filled at initialise)
