@@ -31,6 +31,7 @@ struct Support {
 // The weights w are left unnormalised (N_a = w_a * inv_sum): only the final iterate needs N.
 struct State {
   double mu[3];
+  double shift;  // the weights are exp(exponent - shift)
   double log_z;
   double inv_sum;
   double r[3];
@@ -183,6 +184,34 @@ inline void weights_and_moments(const double* X, const double* Y, const double* 
 #endif
 }
 
+// The State from the moment sums of the weights exp(exponent - shift) at mu.
+void finish_state(const MomentLanes& lanes, const double mu[3], double shift, State& st) {
+  const double s0 = combine(lanes.s0), sx = combine(lanes.sx), sy = combine(lanes.sy),
+               sz = combine(lanes.sz), sxx = combine(lanes.sxx), sxy = combine(lanes.sxy),
+               sxz = combine(lanes.sxz), syy = combine(lanes.syy), syz = combine(lanes.syz),
+               szz = combine(lanes.szz);
+  const double inv = 1.0 / s0;
+  st.mu[0] = mu[0];
+  st.mu[1] = mu[1];
+  st.mu[2] = mu[2];
+  st.shift = shift;
+  st.log_z = shift + std::log(s0);
+  st.inv_sum = inv;
+  const double rx = sx * inv, ry = sy * inv, rz = sz * inv;
+  st.r[0] = rx;
+  st.r[1] = ry;
+  st.r[2] = rz;
+  // Near convergence r -> 0, so subtracting r r^T loses nothing; far from it the
+  // second moments are O(|y|^2) and the covariance keeps ~14 digits, enough for a search direction.
+  st.J[0] = sxx * inv - rx * rx;
+  st.J[1] = sxy * inv - rx * ry;
+  st.J[2] = sxz * inv - rx * rz;
+  st.J[3] = syy * inv - ry * ry;
+  st.J[4] = syz * inv - ry * rz;
+  st.J[5] = szz * inv - rz * rz;
+  st.residual = std::sqrt(rx * rx + ry * ry + rz * rz);
+}
+
 OTM_AVX2_CLONES
 void evaluate_state(const Support& sp, const double mu[3], double* w, State& st) {
   const int n = sp.n;
@@ -211,29 +240,88 @@ void evaluate_state(const Support& sp, const double mu[3], double* w, State& st)
   // The exp and the zeroth, first and second moments in one pass (they used to take twelve).
   MomentLanes lanes;
   weights_and_moments(X, Y, Z, w, n, lanes);
-  const double s0 = combine(lanes.s0), sx = combine(lanes.sx), sy = combine(lanes.sy),
-               sz = combine(lanes.sz), sxx = combine(lanes.sxx), sxy = combine(lanes.sxy),
-               sxz = combine(lanes.sxz), syy = combine(lanes.syy), syz = combine(lanes.syz),
-               szz = combine(lanes.szz);
-  const double inv = 1.0 / s0;
-  st.mu[0] = m0;
-  st.mu[1] = m1;
-  st.mu[2] = m2;
-  st.log_z = shift + std::log(s0);
-  st.inv_sum = inv;
-  const double rx = sx * inv, ry = sy * inv, rz = sz * inv;
-  st.r[0] = rx;
-  st.r[1] = ry;
-  st.r[2] = rz;
-  // Near convergence r -> 0, so subtracting r r^T loses nothing; far from it the
-  // second moments are O(|y|^2) and the covariance keeps ~14 digits, enough for a search direction.
-  st.J[0] = sxx * inv - rx * rx;
-  st.J[1] = sxy * inv - rx * ry;
-  st.J[2] = sxz * inv - rx * rz;
-  st.J[3] = syy * inv - ry * ry;
-  st.J[4] = syz * inv - ry * rz;
-  st.J[5] = szz * inv - rz * rz;
-  st.residual = std::sqrt(rx * rx + ry * ry + rz * rz);
+  finish_state(lanes, mu, shift, st);
+}
+
+// A Newton step small enough that every weight changes by a factor exp(d_a), |d_a| <= kSmallStep, with
+// d_a = step . y_a: the weights of mu + step are those of mu times that factor, from its Taylor
+// polynomial of degree four (truncation below |d|^5 / 120 = 8.3e-18 relative, a tenth of an ulp),
+// instead of a fresh exponential of every exponent. Near convergence that is every step after the
+// predicted start (the start, ~1e-8 from the solution, moves mu by about that much). The shift stays
+// that of the weights given (they then lie within exp(kSmallStep) of the largest, 1).
+constexpr double kSmallStep = 1e-3;
+
+template <class T>
+inline T exp_small(T d) {
+  return 1.0 + d * (1.0 + d * (1.0 / 2.0 + d * (1.0 / 6.0 + d * (1.0 / 24.0))));
+}
+
+OTM_AVX2_CLONES
+void step_state(const Support& sp, const State& from, const double* w_from, const double step[3], double* w,
+                State& st) {
+  const int n = sp.n;
+  const int padded = (n + kLanes - 1) / kLanes * kLanes;
+  const double* X = sp.yx;
+  const double* Y = sp.yy;
+  const double* Z = sp.yz;
+  const double s0x = step[0], s0y = step[1], s0z = step[2];
+  MomentLanes m;
+#ifdef OTM_FOUR_LANES
+  Lanes s0 = {}, sx = {}, sy = {}, sz = {}, sxx = {}, sxy = {}, sxz = {}, syy = {}, syz = {}, szz = {};
+  for (int i = 0; i < padded; i += kLanes) {  // the pads: y = 0 and weight 0, so weight 0
+    Lanes w0, x, y, z;
+    std::memcpy(&w0, w_from + i, sizeof w0);
+    std::memcpy(&x, X + i, sizeof x);
+    std::memcpy(&y, Y + i, sizeof y);
+    std::memcpy(&z, Z + i, sizeof z);
+    const Lanes d = s0x * x + s0y * y + s0z * z;
+    const Lanes wi = w0 * exp_small(d);
+    std::memcpy(w + i, &wi, sizeof wi);
+    const Lanes wx = wi * x, wy = wi * y, wz = wi * z;
+    s0 += wi;
+    sx += wx;
+    sy += wy;
+    sz += wz;
+    sxx += wx * x;
+    sxy += wx * y;
+    sxz += wx * z;
+    syy += wy * y;
+    syz += wy * z;
+    szz += wz * z;
+  }
+  for (int l = 0; l < kLanes; ++l) {
+    m.s0[l] = s0[l];
+    m.sx[l] = sx[l];
+    m.sy[l] = sy[l];
+    m.sz[l] = sz[l];
+    m.sxx[l] = sxx[l];
+    m.sxy[l] = sxy[l];
+    m.sxz[l] = sxz[l];
+    m.syy[l] = syy[l];
+    m.syz[l] = syz[l];
+    m.szz[l] = szz[l];
+  }
+#else
+  for (int i = 0; i < padded; ++i) {
+    const int l = i % kLanes;
+    const double d = s0x * X[i] + s0y * Y[i] + s0z * Z[i];
+    const double wi = w_from[i] * exp_small(d);
+    w[i] = wi;
+    const double wx = wi * X[i], wy = wi * Y[i], wz = wi * Z[i];
+    m.s0[l] += wi;
+    m.sx[l] += wx;
+    m.sy[l] += wy;
+    m.sz[l] += wz;
+    m.sxx[l] += wx * X[i];
+    m.sxy[l] += wx * Y[i];
+    m.sxz[l] += wx * Z[i];
+    m.syy[l] += wy * Y[i];
+    m.syz[l] += wy * Z[i];
+    m.szz[l] += wz * Z[i];
+  }
+#endif
+  const double mu[3] = {from.mu[0] + s0x, from.mu[1] + s0y, from.mu[2] + s0z};
+  finish_state(m, mu, from.shift, st);
 }
 
 // Cholesky factor of J + nu I (3x3, upper-triangle input): L lower (l00, l10, l11, l20, l21, l22) and
@@ -559,7 +647,10 @@ LmeResult solve_support(Support& sp, double y_max2, double h, double radius2, co
     for (int k = 0; k < kMaxHalvings; ++k, t *= 0.5) {
       const double mu_t[3] = {cur.mu[0] + t * step[0], cur.mu[1] + t * step[1],
                               cur.mu[2] + t * step[2]};
-      evaluate_state(sp, mu_t, w_try, trial);
+      if (k == 0 && step_norm * y_max <= kSmallStep)
+        step_state(sp, cur, w, step, w_try, trial);
+      else
+        evaluate_state(sp, mu_t, w_try, trial);
       if (trial.log_z <= cur.log_z + kArmijo * t * slope + slack) {
         accepted = true;
         break;

@@ -183,6 +183,36 @@ TEST(LmeShape, TruncationZeroesFarCandidatesAndIgnoresThem) {
 // another order: ~10 ulp of 10 -> ~2e-14 absolute in the exponent, at most ~1e-14 after the
 // normalisation cancels the common part). Checked: changing the r^7 coefficient of that exp by 1%
 // (1/5040 -> 1/5000) makes this test fail with 5e-10 to 1.3e-9, while every other test passes.
+// Largest relative difference between e.N and the closed form exp(-beta |x - x_a|^2 + lambda . (x - x_a)) / Z
+// with std::exp at e's own lambda (and N = 0 outside the support radius: a nonzero there counts as 1).
+double worst_against_closed_form(const std::vector<double>& nodes, const std::vector<double>& x,
+                                 const otm::LmeSettings& s, const Eval& e) {
+  const double beta = s.gamma / (kH * kH);
+  const double R = otm::lme_support_radius(beta, s.support_tolerance);
+  const int K = static_cast<int>(nodes.size() / 3);
+  std::vector<double> f(K, 0.0);
+  double fmax = -1e300;
+  for (int a = 0; a < K; ++a) {
+    double d2 = 0.0, ld = 0.0;
+    for (int d = 0; d < 3; ++d) {
+      const double dx = x[d] - nodes[3 * a + d];
+      d2 += dx * dx;
+      ld += e.lambda[d] * dx;
+    }
+    f[a] = d2 <= R * R ? -beta * d2 + ld : -1e300;
+    fmax = std::max(fmax, f[a]);
+  }
+  double z = 0.0;
+  for (int a = 0; a < K; ++a) z += f[a] > -1e299 ? std::exp(f[a] - fmax) : 0.0;
+  double worst = 0.0;
+  for (int a = 0; a < K; ++a) {
+    const double exact = f[a] > -1e299 ? std::exp(f[a] - fmax) / z : 0.0;
+    if (exact > 0.0) worst = std::max(worst, std::fabs(e.N[a] - exact) / exact);
+    else if (e.N[a] != 0.0) worst = 1.0;
+  }
+  return worst;
+}
+
 TEST(LmeShape, WeightsMatchTheClosedFormWithStdExp) {
   const std::vector<double> nodes = lattice(11, 0.2);
   for (double gamma : {0.8, 1.8, 4.0}) {
@@ -192,30 +222,33 @@ TEST(LmeShape, WeightsMatchTheClosedFormWithStdExp) {
       const std::vector<double> x = at(loc.a, loc.b, loc.c);
       const Eval e = evaluate(nodes, x, s);
       ASSERT_TRUE(e.res.converged) << loc.name << " gamma " << gamma;
-      const double beta = gamma / (kH * kH);
-      const double R = otm::lme_support_radius(beta, s.support_tolerance);
-      const int K = static_cast<int>(nodes.size() / 3);
-      std::vector<double> f(K, 0.0);
-      double fmax = -1e300;
-      for (int a = 0; a < K; ++a) {
-        double d2 = 0.0, ld = 0.0;
-        for (int d = 0; d < 3; ++d) {
-          const double dx = x[d] - nodes[3 * a + d];
-          d2 += dx * dx;
-          ld += e.lambda[d] * dx;
-        }
-        f[a] = d2 <= R * R ? -beta * d2 + ld : -1e300;
-        fmax = std::max(fmax, f[a]);
-      }
-      double z = 0.0;
-      for (int a = 0; a < K; ++a) z += f[a] > -1e299 ? std::exp(f[a] - fmax) : 0.0;
-      double worst = 0.0;
-      for (int a = 0; a < K; ++a) {
-        const double exact = f[a] > -1e299 ? std::exp(f[a] - fmax) / z : 0.0;
-        if (exact > 0.0) worst = std::max(worst, std::fabs(e.N[a] - exact) / exact);
-        else EXPECT_EQ(e.N[a], 0.0);
-      }
-      EXPECT_LT(worst, 1e-14) << loc.name << " gamma " << gamma;
+      EXPECT_LT(worst_against_closed_form(nodes, x, s, e), 1e-14) << loc.name << " gamma " << gamma;
+    }
+  }
+}
+
+TEST(LmeShape, SmallNewtonStepsUpdateTheWeightsToTheClosedForm) {
+  // A Newton step that moves every exponent by at most 1e-3 (lme.cpp kSmallStep) multiplies the
+  // weights by a degree-four Taylor polynomial of exp instead of taking exp afresh. Started at the
+  // solution moved by 5e-4 / y_max in units of 1/h, the first step is that large (a wrong quadratic
+  // or cubic coefficient would move N by ~1e-7 or ~2e-11) and the next ones are smaller; the
+  // result must be the closed form at the returned lambda as closely as a cold solve's is (1e-14).
+  const std::vector<double> nodes = lattice(11, 0.2);
+  for (double gamma : {1.8, 4.0}) {
+    otm::LmeSettings s;
+    s.gamma = gamma;
+    const double y_max = std::sqrt(-std::log(s.support_tolerance) / gamma);  // the support radius / h
+    for (const Location& loc : kLocations) {
+      const std::vector<double> x = at(loc.a, loc.b, loc.c);
+      const Eval cold = evaluate(nodes, x, s);
+      ASSERT_TRUE(cold.res.converged) << loc.name;
+      const double shift = 5e-4 / y_max / std::sqrt(3.0) / kH;  // per component, 1/m
+      const double start[3] = {cold.lambda[0] + shift, cold.lambda[1] - shift, cold.lambda[2] + shift};
+      const Eval e = evaluate(nodes, x, s, start);
+      ASSERT_TRUE(e.res.converged) << loc.name << " gamma " << gamma;
+      EXPECT_GE(e.res.iterations, 1) << loc.name;
+      EXPECT_LT(worst_against_closed_form(nodes, x, s, e), 1e-14) << loc.name << " gamma " << gamma;
+      for (int d = 0; d < 3; ++d) EXPECT_NEAR(e.lambda[d], cold.lambda[d], 1e-9 / kH) << loc.name;
     }
   }
 }
