@@ -324,8 +324,8 @@ QUANTITIES: dict[str, Quantity] = {
     "bar_contact_duration": Quantity("s", "contact duration", bar_contact_duration,
                                      _bar_exact("bar_contact_duration")),
     "bar_wave_speed": Quantity("m s-1", "wave speed (gauge arrival)", bar_wave_speed, _bar_exact("bar_wave_speed")),
-    "griffith_critical_load": Quantity("N", "reaction force (smoothed) at the first failure vs LEFM P_c",
-                                       lambda ds: lefm.initiation_load(ds)[0],
+    "griffith_critical_load": Quantity("N", "static load k delta of the mid-span deflection at the first failure vs LEFM P_c",
+                                       lambda ds: lefm.static_initiation_load(ds)[0],
                                        lambda ds: lefm.lefm_critical_load(scene(ds))),
 }
 for _key, _long in (("peak_reaction_force", "peak reaction force"),

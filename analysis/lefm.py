@@ -1,4 +1,4 @@
-"""Linear-elastic fracture mechanics of the three-point-bend specimen, and the peak load of a run.
+"""Linear-elastic fracture mechanics of the three-point-bend specimen, and the loads of a run it is compared with.
 
 Shared by experiments/validation/griffith.py and the convergence study (otmfrac.analysis.convergence).
 """
@@ -90,3 +90,31 @@ def initiation_load(ds: xr.Dataset, smoothing: float = PEAK_SMOOTHING) -> tuple[
         return float("nan"), float("nan")
     i = int(np.argmax(failed > 0))
     return float(smooth[i]), float(t[i])
+
+
+def static_initiation_load(ds: xr.Dataset) -> tuple[float, float, float]:
+    """(k delta in N, absolute time in s, k in N/m) at the first sample with a failed point: the load
+    that the beam's mid-span deflection delta carries in a static bend, with the stiffness k fitted to
+    the run's own reaction force against that deflection over all samples before the first failure
+    (least squares through the origin). NaN, NaN, NaN when no point fails.
+
+    LEFM's K_I = P S f / (B W^1.5) is a static relation: the near-tip field follows the beam's bend,
+    not the support reaction, which in the pushed beam rings with the first bending mode (period
+    about 1 ms) around the static line. Which ring the first failure meets then decides the reaction
+    there: at h = 12.5 / 10 mm, with nodes on the cylinders' contact lines, the smoothed reaction at
+    the first failure is 1.30 / 0.70 P_c while k delta is 1.15 / 1.01 P_c (docs/performance.md
+    "Eleventh part"). The fit needs midspan_deflection, reaction_force and n_failed."""
+    t = times(ds)
+    failed = values(ds, "n_failed")
+    if not np.any(failed > 0):
+        return float("nan"), float("nan"), float("nan")
+    i = int(np.argmax(failed > 0))
+    deflection = values(ds, "midspan_deflection")
+    reaction = values(ds, "reaction_force")
+    before = np.isfinite(deflection[:i]) & np.isfinite(reaction[:i])
+    d, r = deflection[:i][before], reaction[:i][before]
+    if d.size < 2 or not np.any(d != 0):
+        raise ValueError(f"static_initiation_load: {d.size} sample(s) with a deflection before the first failure "
+                         f"at {t[i]!r} s; need at least 2 with the beam deflected")
+    k = float(np.dot(r, d) / np.dot(d, d))
+    return float(k * deflection[i]), float(t[i]), k

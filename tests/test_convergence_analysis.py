@@ -259,3 +259,24 @@ def test_initiation_load_reads_the_smoothed_load_at_the_first_failure():
     assert lefm.peak_load(ds)[1] == pytest.approx(2e-3, abs=1e-4)
     none = ds.assign(n_failed=("time", np.zeros_like(failed)))
     assert np.isnan(lefm.initiation_load(none)[0])
+
+
+def test_static_initiation_load_follows_the_bend_not_the_ringing_reaction():
+    # A beam pushed down at 0.1 m/s (mid-span deflection -0.1 t) with a static stiffness of 2e7 N/m,
+    # whose reaction rings with its bending mode (+-30 %, period 1 ms) about the static line, fails
+    # first at 2.75 ms, on a trough: the reaction there is 0.70 of the static 5.5 kN. The fitted
+    # stiffness averages the rings out (a least-squares fit over 2.75 periods keeps 0.5 % of them:
+    # 5,474 N), so k delta is within 1 % of 5.5 kN, the smoothed reaction 25 % or more below it.
+    t = np.arange(0, 5e-3, 1e-5)
+    deflection = -0.1 * t
+    reaction = 2e7 * 0.1 * t * (1 + 0.3 * np.sin(2 * np.pi * t / 1e-3))
+    failed = np.where(t >= 2.75e-3 - 1e-9, 3, 0)
+    ds = xr.Dataset({"reaction_force": ("time", reaction), "midspan_deflection": ("time", deflection),
+                     "n_failed": ("time", failed)}, coords={"time": t})
+    load, when, k = lefm.static_initiation_load(ds)
+    assert when == pytest.approx(2.75e-3, abs=1e-8)
+    assert load == pytest.approx(5500.0, rel=1e-2)
+    assert abs(k) == pytest.approx(2e7, rel=1e-2)
+    assert lefm.initiation_load(ds)[0] < 0.75 * 5500.0
+    none = ds.assign(n_failed=("time", np.zeros_like(failed)))
+    assert np.isnan(lefm.static_initiation_load(none)[0])

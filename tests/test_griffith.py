@@ -29,17 +29,17 @@ def _griffith():
 
 def test_critical_load_of_a_notched_beam_follows_lefm():
     # P_c = K_Ic B W^1.5 / (S f(a/W)), ASTM E399 f(0.5) = 2.663, K_Ic = sqrt(E G_c / (1 - nu^2)):
-    # 3.17 kN. The critical load is the smoothed reaction when the first point fails
-    # (otmfrac.analysis.lefm.initiation_load): at the defaults (gamma 3, tolerance 1e-4, 5 ms)
-    # measured 2.62 kN at h = 12.5 mm (ratio 0.83) and 2.89 kN at 10 mm (0.91). Allowed: 20 %, the
-    # sum of the known errors at this resolution: the calibration of C (+-8 % in G, +-4 % in P), the
-    # beam's vibration under the constant-velocity loading (+-6 % after the 0.1 ms smoothing; the
-    # smoothed peak reached 1.35 P_c on a vibration before any failure), the 2 mm blunt notch and
-    # the eps = 25 mm neighbourhood against a 50 mm ligament (the tip field is resolved by four points).
+    # 3.17 kN. The critical load is the static load of the beam's bend when the first point fails
+    # (otmfrac.analysis.lefm.static_initiation_load: the mid-span deflection there times the stiffness
+    # fitted to the reaction before it): measured 3.65 kN at h = 12.5 mm (ratio 1.15) and 3.20 kN at
+    # 10 mm (1.01); the smoothed reaction at that instant rings with the bending mode (1.30 and 0.70).
+    # Allowed: 20 %, the sum of the known errors at this resolution: the calibration of C (+-8 % in G,
+    # +-4 % in P), the 2 mm blunt notch and the eps = 25 mm neighbourhood against a 50 mm ligament
+    # (the tip field is resolved by four points), and the first failure read at output samples.
     g = _griffith()
     scene = otmfrac.load_scene(g.SCENE, ["bodies.beam.mesh.h=0.0125", "end_time=5e-3"])
     ds = otmfrac.run(scene, progress=False)
     assert int(ds.n_failed.values[-1]) > 0
-    p_init, _ = g.initiation_load(ds)
+    p_init, _, _ = g.static_initiation_load(ds)
     ratio = p_init / g.lefm_critical_load(scene)
     assert abs(ratio - 1) < 0.2, ratio

@@ -6,7 +6,8 @@
 Runs SCENE with `bodies.beam.mesh.spacing` set, with 200 snapshots of `failed` (every end_time / 200)
 so that the first failed points are located, and prints one JSON line: the summary row
 (otmfrac.analysis.summary.summary_row: peak reaction, crack initiation time after contact, crack speed,
-dissipated energy and G_F, energy residual), the Griffith load at the first failure and its LEFM value
+dissipated energy and G_F, energy residual), the Griffith load at the first failure (the static load of
+the bend, lefm.static_initiation_load, and the smoothed reaction then) and its LEFM value
 when the scene is the Griffith beam, where the first failures are (the snapshot time and the x, z of
 the failed points' initial positions), the mean time step and the process CPU seconds per simulated
 millisecond.
@@ -60,9 +61,9 @@ def main() -> None:
     row.update(summary_row(ds))
     row.update(first_failures(ds))
     if scene.name == "griffith-3pb":
-        load, when = lefm.initiation_load(ds)
-        row.update(griffith_load=load, griffith_load_time=when, griffith_lefm=float(lefm.lefm_critical_load(
-            scene)))
+        load, when, _ = lefm.static_initiation_load(ds)
+        row.update(griffith_load=load, griffith_load_time=when, griffith_reaction=lefm.initiation_load(ds)[0],
+                   griffith_lefm=float(lefm.lefm_critical_load(scene)))
     end_time = float(ds["time"].values[-1])
     row.update(cpu_seconds=cpu, cpu_seconds_per_simulated_ms=cpu / (end_time * 1e3),
                dt_mean=end_time / float(row["n_steps"]))
