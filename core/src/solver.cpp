@@ -1142,15 +1142,18 @@ bool Simulation::erode() {
 void Simulation::contact_forces() {
   if (rigid_.empty() && n_bodies_ < 2) return;
   PhaseTimer t{timers_, phase_contact};
-  // Penalty kappa m0_a / dt0^2 (dt0 the first step, m0_a the node's mass at t = 0): the contact spring
-  // has omega dt = sqrt(kappa) dt/dt0 whatever the mesh and material, so the user tunes nothing and
-  // the step stays stable. The stiffness is fixed for the run, so the spring is a potential and stores
-  // only the work done on it: one that followed dt, or the node's mass, would change the energy it
-  // holds at a given depth whenever those change. The mass does once a crack runs under a body (the
-  // supports cut, the stripped nodes' inertia): with k = kappa m_a / dt0^2 a node under the tup whose
-  // mass tripled in one failure step tripled its spring's energy, 0.27 J of the 0.33 J the default
-  // run gained in that step (docs/contact.md "Spring stiffness"). Where the node has less mass than at
-  // t = 0 its spring is stiffer than kappa / dt0^2 per unit mass: contact_mass_ratio_ tells the step.
+  // Penalty kappa m_c / dt0^2 (dt0 the first step): the contact spring has omega dt = sqrt(kappa)
+  // dt/dt0 whatever the mesh and material, so the user tunes nothing and the step stays stable. m_c is
+  // the node's mass when this contact began, at most its mass at t = 0, and it stays until the node
+  // leaves the body: during a contact the spring is a potential and stores only the work done on it.
+  // A spring that followed the node's mass changed the energy it held at a given depth whenever the
+  // mass changed, as it does once a crack runs under a body (supports cut, stripped nodes' inertia):
+  // a node under the tup whose mass tripled in one failure step tripled its spring's energy, 0.27 J
+  // of the 0.33 J the default run gained in that step. Taken at the contact's start (not from the
+  // mass at t = 0 for the whole run), it is never stiffer than the node's mass then allows: a node
+  // stripped to a few per cent of its mass that met the tup again with kappa m0 / dt0^2 oscillated at
+  // omega dt > 2 and gained 1.9 J in four steps (docs/contact.md "Spring stiffness"). A node that
+  // loses mass during a contact has a stiffer spring per unit mass: contact_mass_ratio_ tells the step.
   const double dt = contact_dt_;
   const double kappa = settings_.contact_penalty;
   const double zeta = settings_.contact_damping;
@@ -1162,7 +1165,9 @@ void Simulation::contact_forces() {
   contact_force_.resize(3 * static_cast<std::size_t>(n_nodes_));
   contact_spring_.resize(n_nodes_);
   if (zeta > 0.0) contact_damp_.resize(3 * static_cast<std::size_t>(n_nodes_));
-  double ratio = 1.0;  // the largest m0_a / m_a in contact (a maximum: the same in any order)
+  double ratio = 1.0;  // the largest m_c / m_a in contact (a maximum: the same in any order)
+  contact_mass_.resize(n_nodes_, 0.0);
+  contact_touch_.assign(n_nodes_, 0);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     const RigidBody body = rigid_now(r);
 #ifdef OTM_HAVE_OPENMP
@@ -1177,8 +1182,10 @@ void Simulation::contact_forces() {
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(&nx_[3 * a]), n);
       if (depth <= 0.0) continue;
-      const double k = kappa * m0_[a] / (dt * dt);
-      ratio = std::max(ratio, m0_[a] / nm_[a]);
+      if (!(contact_mass_[a] > 0.0)) contact_mass_[a] = std::min(m0_[a], nm_[a]);  // a contact begins
+      contact_touch_[a] = 1;
+      const double k = kappa * contact_mass_[a] / (dt * dt);
+      ratio = std::max(ratio, contact_mass_[a] / nm_[a]);
       double normal_force = k * depth;
       if (zeta > 0.0) {
         // The node's velocity over the last drift, relative to the body's surface along the normal.
@@ -1210,6 +1217,8 @@ void Simulation::contact_forces() {
     contact_energy_ += energy;
   }
   contact_mass_ratio_ = ratio;
+  for (int a = 0; a < n_nodes_; ++a)
+    if (!contact_touch_[a]) contact_mass_[a] = 0.0;  // off every rigid body: the contact has ended
   if (n_bodies_ > 1) {
     in_contact_.assign(n_nodes_, 0);
     body_contact_forces();
@@ -1426,12 +1435,12 @@ void Simulation::body_contact_forces() {
       const Eigen::Vector3d& w = best_w[body_t];
       const double m_t = w[0] * nm_[v[0]] + w[1] * nm_[v[1]] + w[2] * nm_[v[2]];
       if (!(m_t > mass_floor_)) continue;
-      // The stiffness from the masses at t = 0, as on a rigid body (contact_forces); the reduced mass
-      // still moves with the contact point over the triangle.
-      const double m0_t = w[0] * m0_[v[0]] + w[1] * m0_[v[1]] + w[2] * m0_[v[2]];
-      const double m_r = m0_[a] * m0_t / (m0_[a] + m0_t);
-      if (nm_[a] > mass_floor_)
-        contact_mass_ratio_ = std::max(contact_mass_ratio_, std::max(m0_[a] / nm_[a], m0_t / m_t));
+      // The masses as lumped now, each at most its value at t = 0: the pair's spring never stiffer than
+      // its masses allow. (The contact point moves over the triangle, so m_t moves with it anyway.)
+      const double m_a = std::min(nm_[a], m0_[a]);
+      const double m_tc = w[0] * std::min(nm_[v[0]], m0_[v[0]]) + w[1] * std::min(nm_[v[1]], m0_[v[1]]) +
+                          w[2] * std::min(nm_[v[2]], m0_[v[2]]);
+      const double m_r = m_a * m_tc / (m_a + m_tc);
       const double k = kappa * m_r * inv_dt2;
       double normal_force = -k * g;
       if (settings_.contact_damping > 0.0) {
@@ -1439,7 +1448,7 @@ void Simulation::body_contact_forces() {
         Eigen::Vector3d v_rel = vec3(&nv_[3 * a]);
         for (int j = 0; j < 3; ++j) v_rel -= w[j] * vec3(&nv_[3 * v[j]]);
         const double vn = v_rel.dot(best_n[body_t]);
-        const double fd = damping_force(settings_.contact_damping, k, nm_[a] * m_t / (nm_[a] + m_t), vn, normal_force);
+        const double fd = damping_force(settings_.contact_damping, k, m_r, vn, normal_force);
         normal_force += fd;
         dashpots_.push_back({a, -1, {v[0], v[1], v[2]}, {w[0], w[1], w[2]}, fd * best_n[body_t]});
       }
@@ -1481,9 +1490,9 @@ double Simulation::spacing_step() const {
 }
 
 double Simulation::contact_omega2() const {
-  // A contact spring adds k / m_a = kappa m0_a / (m_a dt_c^2) to its node's row (the reduced mass of a
-  // pair is below either mass): at most kappa / dt_c^2 times the largest m0 / m in contact at the last
-  // contact pass (1 at t = 0 and wherever no crack has moved mass away from a contact node).
+  // A contact spring adds k / m_a = kappa m_c / (m_a dt_c^2) to its node's row (between bodies the
+  // reduced mass is below either mass): at most kappa / dt_c^2 times the largest m_c / m in contact at
+  // the last contact pass (1 wherever no crack has moved mass away from a node during its contact).
   return (!rigid_.empty() || n_bodies_ > 1)
              ? settings_.contact_penalty * contact_mass_ratio_ / (contact_dt_ * contact_dt_)
              : 0.0;
@@ -1849,6 +1858,7 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
     for (const auto& v : pair_impulse_) pi.insert(pi.end(), v.data(), v.data() + 3);
     s.emplace_back("pair_impulse", pi);
   }
+  s.emplace_back("contact_mass", contact_mass_.empty() ? std::vector<double>(n_nodes_, 0.0) : contact_mass_);
   s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
                                                 double(newton_sum_), double(newton_count_), contact_dissipation_,
@@ -1911,6 +1921,8 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
     for (std::size_t k = 0; k < pair_impulse_.size(); ++k)
       for (int d = 0; d < 3; ++d) pair_impulse_[k][d] = (*v)[3 * k + d];
   }
+  if (!(v = find("contact_mass", static_cast<std::size_t>(n_nodes_)))) return false;
+  contact_mass_ = *v;
   if (!(v = find("scalars", 16))) return false;
   const std::vector<double>& c = *v;
   prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);

@@ -358,7 +358,10 @@ class Simulation {
   double dashpot_power() const;
   std::vector<double> contact_force_, contact_spring_, contact_damp_;  // per node, for the body being processed
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
-  double contact_mass_ratio_ = 1.0;  // the largest m0_a / m_a of the nodes in contact at the last contact pass
+  double contact_mass_ratio_ = 1.0;  // the largest m_c / m_a of the nodes in contact at the last contact pass
+  // Per node: the mass its rigid-contact spring was set from when its contact began (0: not in contact).
+  std::vector<double> contact_mass_;
+  std::vector<std::uint8_t> contact_touch_;  // contact_forces scratch: the node is in some rigid body
   // deformable bodies
   int n_bodies_ = 1;
   std::vector<int> nbody_, pbody_;  // body of each node; of each point, then tracer (filled at initialise)
