@@ -49,11 +49,12 @@ def test_energy_balance_closes_with_fracture(coarse_run):
 def test_energy_balance_holds_while_the_crack_runs_under_the_tup(coarse_run):
     # From about 0.13 ms the crack runs up under the tup, where the nodes in contact with the hammer
     # lose mass (supports cut) and take it back (the stripped nodes' inertia) from one step to the
-    # next. The penalty springs' stiffness comes from the nodes' masses at t = 0, so a spring holds
-    # only the work done on it. With springs that followed the current mass, a node whose mass tripled
-    # in one step tripled its spring's energy: the balance gained 0.33 J in that step and stood at
-    # 2.9e-3 at 0.16 ms (docs/contact.md "Spring stiffness"); with fixed springs its largest value to
-    # 0.16 ms is 1.1e-4. 5e-4 separates the two by a factor of four or more either way.
+    # next. A penalty spring's stiffness is fixed for the length of its contact (from the node's mass
+    # when it began), so it holds only the work done on it. With springs that followed the current
+    # mass, a node whose mass tripled in one step tripled its spring's energy: the balance gained
+    # 0.33 J in that step and stood at 2.9e-3 at 0.16 ms (docs/contact.md "Spring stiffness"); with
+    # fixed springs its largest value to 0.16 ms is 1.4e-4. 5e-4 separates the two by a factor of
+    # three or more either way.
     crack_top = coarse_run.crack_tip_height.values
     assert np.nanmax(crack_top) > 0.09  # the crack reached the tup's zone in this run
     assert float(np.abs(coarse_run.energy_error.values).max()) < 5e-4
