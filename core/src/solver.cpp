@@ -1145,8 +1145,8 @@ void Simulation::contact_forces() {
   // Penalty kappa m_c / dt0^2 (dt0 the first step): the contact spring has omega dt = sqrt(kappa)
   // dt/dt0 whatever the mesh and material, so the user tunes nothing and the step stays stable. m_c is
   // the node's mass when this contact began, at most its mass at t = 0, and it stays until the node
-  // leaves the body: during a contact the spring is a potential and stores only the work done on it.
-  // A spring that followed the node's mass changed the energy it held at a given depth whenever the
+  // leaves every rigid body: during a contact the spring is a potential and stores only the work done
+  // on it. A spring that followed the node's mass changed the energy it held at a given depth whenever the
   // mass changed, as it does once a crack runs under a body (supports cut, stripped nodes' inertia):
   // a node under the tup whose mass tripled in one failure step tripled its spring's energy, 0.27 J
   // of the 0.33 J the default run gained in that step. Taken at the contact's start (not from the

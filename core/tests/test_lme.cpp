@@ -175,14 +175,6 @@ TEST(LmeShape, TruncationZeroesFarCandidatesAndIgnoresThem) {
   }
 }
 
-// The solver's own vectorised exp (lme.cpp) must give the closed form of the shape functions:
-// at the returned lambda, N_a = exp(-beta |dx_a|^2 + lambda . dx_a) / sum_b exp(...) with
-// std::exp. Partition of unity and linear reproduction would hold for any self-consistent
-// weights, so only this comparison catches a wrong exp. Tolerance 1e-14 relative: the exp is
-// within 2 ulp (4.4e-16), the exponents are O(10) and rounded differently (lambda . dx summed in
-// another order: ~10 ulp of 10 -> ~2e-14 absolute in the exponent, at most ~1e-14 after the
-// normalisation cancels the common part). Checked: changing the r^7 coefficient of that exp by 1%
-// (1/5040 -> 1/5000) makes this test fail with 5e-10 to 1.3e-9, while every other test passes.
 // Largest relative difference between e.N and the closed form exp(-beta |x - x_a|^2 + lambda . (x - x_a)) / Z
 // with std::exp at e's own lambda (and N = 0 outside the support radius: a nonzero there counts as 1).
 double worst_against_closed_form(const std::vector<double>& nodes, const std::vector<double>& x,
@@ -213,6 +205,14 @@ double worst_against_closed_form(const std::vector<double>& nodes, const std::ve
   return worst;
 }
 
+// The solver's own vectorised exp (lme.cpp) must give the closed form of the shape functions:
+// at the returned lambda, N_a = exp(-beta |dx_a|^2 + lambda . dx_a) / sum_b exp(...) with
+// std::exp. Partition of unity and linear reproduction would hold for any self-consistent
+// weights, so only this comparison catches a wrong exp. Tolerance 1e-14 relative: the exp is
+// within 2 ulp (4.4e-16), the exponents are O(10) and rounded differently (lambda . dx summed in
+// another order: ~10 ulp of 10 -> ~2e-14 absolute in the exponent, at most ~1e-14 after the
+// normalisation cancels the common part). Checked: changing the r^7 coefficient of that exp by 1%
+// (1/5040 -> 1/5000) makes this test fail with 5e-10 to 1.3e-9, while every other test passes.
 TEST(LmeShape, WeightsMatchTheClosedFormWithStdExp) {
   const std::vector<double> nodes = lattice(11, 0.2);
   for (double gamma : {0.8, 1.8, 4.0}) {
