@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <cstring>
 #include <limits>
+#include <type_traits>
 
 #include "four_lanes.hpp"
 
@@ -124,21 +125,22 @@ struct MomentLanes {
 
 inline double combine(const double (&s)[kLanes]) { return (s[0] + s[1]) + (s[2] + s[3]); }
 
-// w[0 .. n) holds the clamped shifted exponents on entry and the weights on return; the Support arrays
-// and w are padded to a multiple of kLanes (pads: y = 0, exponent kExpFloor, so weight 0).
-inline void weights_and_moments(const double* X, const double* Y, const double* Z, double* w, int n,
-                                MomentLanes& m) {
+// The weights and their zeroth, first and second moments in one pass over the support (padded to a
+// multiple of kLanes; the pads have y = 0 and weight 0). weight(i, x, y, z) makes the weights of the
+// entries i .. i + kLanes - 1 (a Lanes) or of entry i (a double), whose offsets are x, y, z; they are
+// stored in w and summed entry i into lane i % kLanes, in the same order on either path.
+template <class Weight>
+inline void moments_of(const double* X, const double* Y, const double* Z, double* w, int n, Weight&& weight,
+                       MomentLanes& m) {
   const int padded = (n + kLanes - 1) / kLanes * kLanes;
 #ifdef OTM_FOUR_LANES
   Lanes s0 = {}, sx = {}, sy = {}, sz = {}, sxx = {}, sxy = {}, sxz = {}, syy = {}, syz = {}, szz = {};
   for (int i = 0; i < padded; i += kLanes) {
-    Lanes d, x, y, z;
-    std::memcpy(&d, w + i, sizeof d);
+    Lanes x, y, z;
     std::memcpy(&x, X + i, sizeof x);
     std::memcpy(&y, Y + i, sizeof y);
     std::memcpy(&z, Z + i, sizeof z);
-    Lanes wi = exp_nonpositive(d);
-    wi = (Lanes)((LaneBits)wi & (d > kExpFloor));  // the floor and the pads: 0
+    const Lanes wi = weight(i, x, y, z);
     std::memcpy(w + i, &wi, sizeof wi);
     const Lanes wx = wi * x, wy = wi * y, wz = wi * z;
     s0 += wi;
@@ -167,7 +169,7 @@ inline void weights_and_moments(const double* X, const double* Y, const double* 
 #else
   for (int i = 0; i < padded; ++i) {
     const int l = i % kLanes;
-    const double wi = w[i] > kExpFloor ? exp_nonpositive(w[i]) : 0.0;  // the floor and the pads: 0
+    const double wi = weight(i, X[i], Y[i], Z[i]);
     w[i] = wi;
     const double wx = wi * X[i], wy = wi * Y[i], wz = wi * Z[i];
     m.s0[l] += wi;
@@ -182,6 +184,25 @@ inline void weights_and_moments(const double* X, const double* Y, const double* 
     m.szz[l] += wz * Z[i];
   }
 #endif
+}
+
+// w[0 .. n) holds the clamped shifted exponents on entry and the weights on return (pads: exponent
+// kExpFloor, so weight 0).
+inline void weights_and_moments(const double* X, const double* Y, const double* Z, double* w, int n,
+                                MomentLanes& m) {
+  moments_of(X, Y, Z, w, n, [w](int i, auto x, auto, auto) {
+    using T = decltype(x);
+    if constexpr (std::is_same_v<T, double>) {
+      return w[i] > kExpFloor ? exp_nonpositive(w[i]) : 0.0;  // the floor and the pads: 0
+    } else {
+#ifdef OTM_FOUR_LANES
+      T d;
+      std::memcpy(&d, w + i, sizeof d);
+      const T wi = exp_nonpositive(d);
+      return (T)((LaneBits)wi & (d > kExpFloor));  // the floor and the pads: 0
+#endif
+    }
+  }, m);
 }
 
 // The State from the moment sums of the weights exp(exponent - shift) at mu.
@@ -260,66 +281,18 @@ OTM_AVX2_CLONES
 void step_state(const Support& sp, const State& from, const double* w_from, const double step[3], double* w,
                 State& st) {
   const int n = sp.n;
-  const int padded = (n + kLanes - 1) / kLanes * kLanes;
   const double* X = sp.yx;
   const double* Y = sp.yy;
   const double* Z = sp.yz;
   const double s0x = step[0], s0y = step[1], s0z = step[2];
   MomentLanes m;
-#ifdef OTM_FOUR_LANES
-  Lanes s0 = {}, sx = {}, sy = {}, sz = {}, sxx = {}, sxy = {}, sxz = {}, syy = {}, syz = {}, szz = {};
-  for (int i = 0; i < padded; i += kLanes) {  // the pads: y = 0 and weight 0, so weight 0
-    Lanes w0, x, y, z;
+  moments_of(X, Y, Z, w, n, [&](int i, auto x, auto y, auto z) {
+    using T = decltype(x);
+    T w0;
     std::memcpy(&w0, w_from + i, sizeof w0);
-    std::memcpy(&x, X + i, sizeof x);
-    std::memcpy(&y, Y + i, sizeof y);
-    std::memcpy(&z, Z + i, sizeof z);
-    const Lanes d = s0x * x + s0y * y + s0z * z;
-    const Lanes wi = w0 * exp_small(d);
-    std::memcpy(w + i, &wi, sizeof wi);
-    const Lanes wx = wi * x, wy = wi * y, wz = wi * z;
-    s0 += wi;
-    sx += wx;
-    sy += wy;
-    sz += wz;
-    sxx += wx * x;
-    sxy += wx * y;
-    sxz += wx * z;
-    syy += wy * y;
-    syz += wy * z;
-    szz += wz * z;
-  }
-  for (int l = 0; l < kLanes; ++l) {
-    m.s0[l] = s0[l];
-    m.sx[l] = sx[l];
-    m.sy[l] = sy[l];
-    m.sz[l] = sz[l];
-    m.sxx[l] = sxx[l];
-    m.sxy[l] = sxy[l];
-    m.sxz[l] = sxz[l];
-    m.syy[l] = syy[l];
-    m.syz[l] = syz[l];
-    m.szz[l] = szz[l];
-  }
-#else
-  for (int i = 0; i < padded; ++i) {
-    const int l = i % kLanes;
-    const double d = s0x * X[i] + s0y * Y[i] + s0z * Z[i];
-    const double wi = w_from[i] * exp_small(d);
-    w[i] = wi;
-    const double wx = wi * X[i], wy = wi * Y[i], wz = wi * Z[i];
-    m.s0[l] += wi;
-    m.sx[l] += wx;
-    m.sy[l] += wy;
-    m.sz[l] += wz;
-    m.sxx[l] += wx * X[i];
-    m.sxy[l] += wx * Y[i];
-    m.sxz[l] += wx * Z[i];
-    m.syy[l] += wy * Y[i];
-    m.syz[l] += wy * Z[i];
-    m.szz[l] += wz * Z[i];
-  }
-#endif
+    const T d = s0x * x + s0y * y + s0z * z;
+    return w0 * exp_small(d);  // the pads: weight 0 stays 0
+  }, m);
   const double mu[3] = {from.mu[0] + s0x, from.mu[1] + s0y, from.mu[2] + s0z};
   finish_state(m, mu, from.shift, st);
 }
