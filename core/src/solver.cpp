@@ -1165,13 +1165,12 @@ void Simulation::contact_forces() {
   contact_force_.resize(3 * static_cast<std::size_t>(n_nodes_));
   contact_spring_.resize(n_nodes_);
   if (zeta > 0.0) contact_damp_.resize(3 * static_cast<std::size_t>(n_nodes_));
-  double ratio = 1.0;  // the largest m_c / m_a in contact (a maximum: the same in any order)
   contact_mass_.resize(n_nodes_, 0.0);
   contact_touch_.assign(n_nodes_, 0);
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     const RigidBody body = rigid_now(r);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : ratio) if (n_nodes_ >= parallel_thresholds.cheap)
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
       contact_spring_[a] = 0.0;
@@ -1185,7 +1184,6 @@ void Simulation::contact_forces() {
       if (!(contact_mass_[a] > 0.0)) contact_mass_[a] = std::min(m0_[a], nm_[a]);  // a contact begins
       contact_touch_[a] = 1;
       const double k = kappa * contact_mass_[a] / (dt * dt);
-      ratio = std::max(ratio, contact_mass_[a] / nm_[a]);
       double normal_force = k * depth;
       if (zeta > 0.0) {
         // The node's velocity over the last drift, relative to the body's surface along the normal.
@@ -1216,9 +1214,9 @@ void Simulation::contact_forces() {
     if (mirror_axis_ >= 0) rigid_force_[r][mirror_axis_] = 0.0;
     contact_energy_ += energy;
   }
-  contact_mass_ratio_ = ratio;
   for (int a = 0; a < n_nodes_; ++a)
     if (!contact_touch_[a]) contact_mass_[a] = 0.0;  // off every rigid body: the contact has ended
+  contact_mass_ratio_ = contact_mass_ratio(nm_);
   if (n_bodies_ > 1) {
     in_contact_.assign(n_nodes_, 0);
     body_contact_forces();
@@ -1487,6 +1485,14 @@ double Simulation::spacing_step() const {
     dt = std::min(dt, ph_[p] * stretch_[p] / c);
   }
   return dt;
+}
+
+double Simulation::contact_mass_ratio(const std::vector<double>& mass) const {
+  // Nodes in contact have contact_mass_ > 0 and more than mass_floor_ (contact_forces).
+  double ratio = 1.0;
+  for (std::size_t a = 0; a < contact_mass_.size(); ++a)
+    if (contact_mass_[a] > 0.0) ratio = std::max(ratio, contact_mass_[a] / mass[a]);
+  return ratio;
 }
 
 double Simulation::contact_omega2() const {
@@ -1862,7 +1868,7 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
                                                 double(newton_sum_), double(newton_count_), contact_dissipation_,
-                                                remap_energy_, contact_mass_ratio_});
+                                                remap_energy_});
   const std::vector<double> mass_before = nm_;
   rederive(error, &mass_before);
   return s;
@@ -1923,13 +1929,15 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
   }
   if (!(v = find("contact_mass", static_cast<std::size_t>(n_nodes_)))) return false;
   contact_mass_ = *v;
-  if (!(v = find("scalars", 16))) return false;
+  if (!(v = find("scalars", 15))) return false;
   const std::vector<double>& c = *v;
   prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);
   time_ = c[4]; dt_prev_ = c[5]; dt_min_ = c[6]; dt_max_ = c[7]; step_ = long(c[8]); energy0_ = c[9];
   energy_scale_ = c[10]; newton_sum_ = long(c[11]); newton_count_ = long(c[12]); contact_dissipation_ = c[13];
   remap_energy_ = c[14];
-  contact_mass_ratio_ = c[15];  // add_crack_mass reads it before the re-derivation's contact pass
+  // add_crack_mass reads it before the re-derivation's contact pass: as that of the last contact
+  // pass, whose masses the state holds.
+  contact_mass_ratio_ = contact_mass_ratio(mass_before);
   // The crack's cuts through the supports: one sphere per failed point, as fail() adds them.
   std::vector<double> centres, radii;
   for (int p = 0; p < n_points_; ++p)

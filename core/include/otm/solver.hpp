@@ -232,6 +232,9 @@ class Simulation {
   void estimate_time_step(double spacing);
   double spacing_step() const;    // min_p h_p lambda_min / c_p (intact points)
   double contact_omega2() const;  // the contact springs' kappa / dt_c^2 (0 without contact)
+  // max(1, the largest contact_mass_ / mass over the nodes in contact): how much stiffer than kappa / dt_c^2
+  // per unit mass the springs are, with the nodal masses given.
+  double contact_mass_ratio(const std::vector<double>& mass) const;
   void add_crack_mass(double spacing);  // inertia for the nodes a crack has stripped (after the first failure)
   double gershgorin_omega2(bool mass_scaled, double* rows = nullptr);
   bool node_moves(int a) const;                // has mass and is not held in all three directions
@@ -358,7 +361,7 @@ class Simulation {
   double dashpot_power() const;
   std::vector<double> contact_force_, contact_spring_, contact_damp_;  // per node, for the body being processed
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
-  double contact_mass_ratio_ = 1.0;  // the largest m_c / m_a of the nodes in contact at the last contact pass
+  double contact_mass_ratio_ = 1.0;  // contact_mass_ratio(nm_) at the last contact pass
   // Per node: the mass its rigid-contact spring was set from when its contact began (0: not in contact).
   std::vector<double> contact_mass_;
   std::vector<std::uint8_t> contact_touch_;  // contact_forces scratch: the node is in some rigid body
