@@ -85,11 +85,16 @@ def initiation_load(ds: xr.Dataset, smoothing: float = PEAK_SMOOTHING) -> tuple[
     3.47 ms, first failure at 3.73 ms), so the peak alone is not the critical load. NaN, NaN when no
     point fails."""
     t, smooth = _smoothed_reaction(ds, smoothing, "initiation_load")
-    failed = values(ds, "n_failed")
-    if not np.any(failed > 0):
+    i = _first_failure(ds)
+    if i is None:
         return float("nan"), float("nan")
-    i = int(np.argmax(failed > 0))
     return float(smooth[i]), float(t[i])
+
+
+def _first_failure(ds: xr.Dataset) -> int | None:
+    """Index of the first sample with a failed point, None when no point fails."""
+    failed = values(ds, "n_failed")
+    return int(np.argmax(failed > 0)) if np.any(failed > 0) else None
 
 
 def static_initiation_load(ds: xr.Dataset) -> tuple[float, float, float]:
@@ -105,10 +110,9 @@ def static_initiation_load(ds: xr.Dataset) -> tuple[float, float, float]:
     the first failure is 1.30 / 0.70 P_c while k delta is 1.15 / 1.01 P_c (docs/performance.md
     "Eleventh part"). The fit needs midspan_deflection, reaction_force and n_failed."""
     t = times(ds)
-    failed = values(ds, "n_failed")
-    if not np.any(failed > 0):
+    i = _first_failure(ds)
+    if i is None:
         return float("nan"), float("nan"), float("nan")
-    i = int(np.argmax(failed > 0))
     deflection = values(ds, "midspan_deflection")
     reaction = values(ds, "reaction_force")
     before = np.isfinite(deflection[:i]) & np.isfinite(reaction[:i])
