@@ -617,13 +617,14 @@ LmeResult solve_support(Support& sp, double y_max2, double h, double radius2, co
 
     bool accepted = false;
     double t = 1.0;
+    const bool small_step = step_norm * y_max <= kSmallStep;  // every exponent moves by at most that
     for (int k = 0; k < kMaxHalvings; ++k, t *= 0.5) {
-      const double mu_t[3] = {cur.mu[0] + t * step[0], cur.mu[1] + t * step[1],
-                              cur.mu[2] + t * step[2]};
-      if (k == 0 && step_norm * y_max <= kSmallStep)
+      if (k == 0 && small_step) {
         step_state(sp, cur, w, step, w_try, trial);
-      else
+      } else {
+        const double mu_t[3] = {cur.mu[0] + t * step[0], cur.mu[1] + t * step[1], cur.mu[2] + t * step[2]};
         evaluate_state(sp, mu_t, w_try, trial);
+      }
       if (trial.log_z <= cur.log_z + kArmijo * t * slope + slack) {
         accepted = true;
         break;
