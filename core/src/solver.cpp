@@ -1165,8 +1165,10 @@ void Simulation::contact_forces() {
   contact_force_.resize(3 * static_cast<std::size_t>(n_nodes_));
   contact_spring_.resize(n_nodes_);
   if (zeta > 0.0) contact_damp_.resize(3 * static_cast<std::size_t>(n_nodes_));
-  contact_mass_.resize(n_nodes_, 0.0);
-  contact_touch_.assign(n_nodes_, 0);
+  if (!rigid_.empty()) {
+    contact_mass_.resize(n_nodes_, 0.0);
+    contact_touch_.assign(n_nodes_, 0);
+  }
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     const RigidBody body = rigid_now(r);
 #ifdef OTM_HAVE_OPENMP
@@ -1214,9 +1216,11 @@ void Simulation::contact_forces() {
     if (mirror_axis_ >= 0) rigid_force_[r][mirror_axis_] = 0.0;
     contact_energy_ += energy;
   }
-  for (int a = 0; a < n_nodes_; ++a)
-    if (!contact_touch_[a]) contact_mass_[a] = 0.0;  // off every rigid body: the contact has ended
-  contact_mass_ratio_ = contact_mass_ratio(nm_);
+  if (!rigid_.empty()) {
+    for (int a = 0; a < n_nodes_; ++a)
+      if (!contact_touch_[a]) contact_mass_[a] = 0.0;  // off every rigid body: the contact has ended
+    contact_mass_ratio_ = contact_mass_ratio(nm_);
+  }
   if (n_bodies_ > 1) {
     in_contact_.assign(n_nodes_, 0);
     body_contact_forces();
