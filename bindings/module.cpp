@@ -165,7 +165,7 @@ PYBIND11_MODULE(_core, m) {
                        CArray<double> point_volume, CArray<double> point_h, CArray<int> point_material,
                        std::vector<otm::Material> materials, double gamma, double support_tolerance, double cfl,
                        double contact_penalty, double energy_tolerance, double skin_fraction,
-                       double contact_damping) {
+                       double contact_damping, double resolve_strain) {
              const py::ssize_t n = node_h.size(), mp = point_volume.size();
              otm::SolverSettings s;
              s.lme.gamma = gamma;
@@ -175,6 +175,7 @@ PYBIND11_MODULE(_core, m) {
              s.contact_damping = contact_damping;
              s.energy_tolerance = energy_tolerance;
              s.skin_fraction = skin_fraction;
+             s.resolve_strain = resolve_strain;
              const int* mat = checked(point_material, mp, 1, "point_material");
              for (py::ssize_t p = 0; p < mp; ++p)
                if (mat[p] < 0 || mat[p] >= static_cast<int>(materials.size()))
@@ -187,7 +188,7 @@ PYBIND11_MODULE(_core, m) {
            py::arg("node_x"), py::arg("node_h"), py::arg("point_x"), py::arg("point_volume"), py::arg("point_h"),
            py::arg("point_material"), py::arg("materials"), py::arg("gamma"), py::arg("support_tolerance"),
            py::arg("cfl"), py::arg("contact_penalty"), py::arg("energy_tolerance"), py::arg("skin_fraction"),
-           py::arg("contact_damping") = 0.0)
+           py::arg("contact_damping") = 0.0, py::arg("resolve_strain") = 0.0)
       .def("set_node_velocity",
            [](Simulation& s, CArray<double> v) { s.set_node_velocity(checked(v, s.n_nodes(), 3, "velocity")); })
       .def("set_fixed", [](Simulation& s, CArray<std::uint8_t> f) { s.set_fixed(checked(f, s.n_nodes(), 1, "fixed")); })
@@ -366,6 +367,7 @@ PYBIND11_MODULE(_core, m) {
       .def("momentum_defect", &Simulation::momentum_defect)
       .def_property_readonly("remap_energy", &Simulation::remap_energy)
       .def_property_readonly("newton_mean", &Simulation::newton_mean)
+      .def_property_readonly("solve_fraction", &Simulation::solve_fraction)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)
       .def_property_readonly("support_fast_node_checks", &Simulation::support_fast_node_checks)
       .def("mean_support_size", &Simulation::mean_support_size)

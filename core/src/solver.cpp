@@ -391,6 +391,11 @@ bool Simulation::initialise(Instability& error) {
   for (int p = 0; p < n_points_; ++p) carry_[carry_stride * static_cast<std::size_t>(p)] = pm_[p];
   grad2_.assign(n_points_, 0.0);
   grad2_0_.clear();
+  if (keeps_shape_functions()) {
+    F_solved_inverse_.assign(9 * static_cast<std::size_t>(n_points_), 0.0);
+    step_dF_.assign(9 * static_cast<std::size_t>(n_points_), 0.0);
+    must_solve_.assign(n_points_, 1);
+  }
   failed_.assign(n_all_, 0);
   radius_.resize(n_all_);
   double h_min = std::numeric_limits<double>::infinity();
@@ -540,7 +545,59 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
   shape_end_[p] = begin + r.written;
   if (point) grad2_[p] = r.grad2_max;
   if (point && keep_norms) gnorm_sum_[p] = r.grad_norm_sum;
+  if (point && !failed_point && keeps_shape_functions()) {
+    mat3(&F_solved_inverse_[9 * static_cast<std::size_t>(p)]) = mat3(&pF_[9 * p]).inverse();
+    must_solve_[p] = 0;
+  }
   return r;
+}
+
+// Between solves a point keeps its N and pushes its gradients forward with the step's increment dF
+// (Eq. (8) made it from these gradients): then sum_a x_a (x) dF^-T grad N_a = dF dF^-1 = I on the new
+// configuration, and sum_a N_a x_a = x_p holds as before, so the functions stay consistent to first
+// order; carried from solve to solve this is the total-Lagrangian form of the same scheme, with the
+// configuration of the last solve as the reference. For a rigid motion it gives the LME functions of
+// the new configuration exactly (they depend only on the distances and directions to the nodes);
+// under a strain e they differ from those by O(e), so the point solves again once its strain since
+// the last solve passes resolve_strain. lambda, a vector with lambda . (x_p - x_a) in the exponent, is
+// pushed by the same dF^-T: the start of its next solve.
+bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result) {
+  if (!keeps_shape_functions() || p >= n_points_ || failed_[p] || must_solve_[p]) return false;
+  const std::size_t q = 9 * static_cast<std::size_t>(p);
+  const Eigen::Matrix3d F_since = mat3(&pF_[q]) * mat3(&F_solved_inverse_[q]);
+  const double strain = 0.5 * (F_since.transpose() * F_since - Eigen::Matrix3d::Identity()).norm();
+  if (!(strain <= settings_.resolve_strain)) return false;
+  const Eigen::Matrix3d push = mat3(&step_dF_[q]).inverse().transpose();
+  const int begin = supports_.offsets()[p], end = shape_end_[p];
+  double grad2_max = 0.0, norm_sum = 0.0;
+  for (int e = begin; e < end; ++e) {
+    double* entry = &nd_[nd_stride * static_cast<std::size_t>(e)];
+    const Eigen::Vector3d g = push * Eigen::Vector3d(entry[1], entry[2], entry[3]);
+    entry[1] = g[0];
+    entry[2] = g[1];
+    entry[3] = g[2];
+    grad2_max = std::max(grad2_max, g.squaredNorm());
+    if (keep_norms) {
+      gnorm_[e] = entry_gradient_norm(entry);
+      norm_sum += gnorm_[e];
+    }
+  }
+  vec3(&lambda_[3 * p]) = push * vec3(&lambda_prev_[3 * p]);
+  grad2_[p] = grad2_max;
+  if (keep_norms) gnorm_sum_[p] = norm_sum;
+  result = LmeResult{};
+  result.converged = true;
+  result.status = LmeStatus::converged;
+  result.support_count = result.written = end - begin;
+  result.grad2_max = grad2_max;
+  result.grad_norm_sum = norm_sum;
+  return true;
+}
+
+LmeResult Simulation::refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, bool& solved) {
+  LmeResult r;
+  solved = !keep_shape_functions(p, keep_norms, r);
+  return solved ? solve_point(p, failed_lme, keep_norms) : r;
 }
 
 bool Simulation::begin_shape_pass() {
@@ -583,7 +640,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
     bad.insert(bad.end(), bad_local.begin(), bad_local.end());
   }
   std::sort(bad.begin(), bad.end());
-  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; }
+  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; solve_sum_ += n_all_; }
   if (keep_norms) gnorm_step_ = step_;
   return bad;
 }
@@ -788,6 +845,7 @@ void Simulation::update_points(double dt) {
         const Eigen::Matrix3d Fn = dF * F;
         F = Fn;
         if (p < n_points_) pV_[p] *= dF.determinant();
+        if (p < n_points_ && !step_dF_.empty()) mat3(&step_dF_[9 * static_cast<std::size_t>(p)]) = dF;
       }
       if (p >= n_points_) continue;  // tracers carry no mass
       const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
@@ -935,7 +993,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     solve_claim_size_ = n_all_;
   }
   for (int p = 0; p < n_all_; ++p) solve_claim_[p].store(claim_free, std::memory_order_relaxed);
-  long newton = 0;
+  long newton = 0, solves = 0;
   std::vector<int> bad, isolated;
   // After p's solve: whether the crack isolated it (solve_verdict), and its crack row.
   auto settle = [&](int p, const LmeResult& r, std::vector<int>& bad_local, std::vector<int>& isolated_local) {
@@ -949,7 +1007,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     c[14] = crack_rows && !cut_off ? crack_point_sum(p) : 0.0;
   };
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel num_threads(R.count) reduction(+ : newton) if (R.count > 1)
+#pragma omp parallel num_threads(R.count) reduction(+ : newton, solves) if (R.count > 1)
 #endif
   {
     std::vector<int> bad_local, isolated_local;
@@ -959,8 +1017,10 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
 #endif
     for (int i = 0; i < n_shared; ++i) {
       const int p = R.shared_points[i];
-      const LmeResult r = solve_point(p, failed_lme, keep_norms);
+      bool solved;
+      const LmeResult r = refresh_point(p, failed_lme, keep_norms, solved);
       newton += r.iterations;
+      solves += solved;
       settle(p, r, bad_local, isolated_local);
     }
     // (The loop's barrier: every shared point is solved before a part adds it.)
@@ -974,8 +1034,10 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
       return solve_claim_[p].compare_exchange_strong(free, claim_solving, std::memory_order_acq_rel);
     };
     auto solve_claimed = [&](int p) {
-      const LmeResult r = solve_point(p, failed_lme, keep_norms);
+      bool solved;
+      const LmeResult r = refresh_point(p, failed_lme, keep_norms, solved);
       newton += r.iterations;
+      solves += solved;
       settle(p, r, bad_local, isolated_local);
       solve_claim_[p].store(claim_done, std::memory_order_release);
     };
@@ -1021,6 +1083,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   }
   newton_sum_ += newton;
   newton_count_ += n_all_;
+  solve_sum_ += solves;
   if (keep_norms) gnorm_step_ = step_;
   if (!bad.empty()) {
     error = shape_function_error(*std::min_element(bad.begin(), bad.end()));
@@ -1136,6 +1199,8 @@ bool Simulation::erode() {
         break;
       }
   }
+  for (int p : changed_)
+    if (!must_solve_.empty()) must_solve_[p] = 1;
   return !changed_.empty();
 }
 
@@ -1872,7 +1937,7 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("scalars", std::vector<double>{prescribed_work_, fracture_energy_, double(n_failed_), double(n_isolated_),
                                                 time_, dt_prev_, dt_min_, dt_max_, double(step_), energy0_, energy_scale_,
                                                 double(newton_sum_), double(newton_count_), contact_dissipation_,
-                                                remap_energy_});
+                                                remap_energy_, double(solve_sum_)});
   const std::vector<double> mass_before = nm_;
   rederive(error, &mass_before);
   return s;
@@ -1933,12 +1998,12 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
   }
   if (!(v = find("contact_mass", static_cast<std::size_t>(n_nodes_)))) return false;
   contact_mass_ = *v;
-  if (!(v = find("scalars", 15))) return false;
+  if (!(v = find("scalars", 16))) return false;
   const std::vector<double>& c = *v;
   prescribed_work_ = c[0]; fracture_energy_ = c[1]; n_failed_ = int(c[2]); n_isolated_ = long(c[3]);
   time_ = c[4]; dt_prev_ = c[5]; dt_min_ = c[6]; dt_max_ = c[7]; step_ = long(c[8]); energy0_ = c[9];
   energy_scale_ = c[10]; newton_sum_ = long(c[11]); newton_count_ = long(c[12]); contact_dissipation_ = c[13];
-  remap_energy_ = c[14];
+  remap_energy_ = c[14]; solve_sum_ = long(c[15]);
   // add_crack_mass reads it before the re-derivation's contact pass: as that of the last contact
   // pass, whose masses the state holds.
   contact_mass_ratio_ = contact_mass_ratio(mass_before);

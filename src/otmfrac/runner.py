@@ -193,7 +193,8 @@ def build_model(scene: Scene) -> Model:
     sim = core.Simulation(disc.node_x, disc.node_h, disc.point_x, disc.point_volume, disc.point_h,
                           point_body, materials, scene.lme.gamma, scene.lme.support_tolerance, scene.cfl,
                           scene.contact.penalty, ENERGY_TOLERANCE, SKIN_FRACTION,
-                          contact_damping=scene.contact.damping_ratio)
+                          contact_damping=scene.contact.damping_ratio,
+                          resolve_strain=scene.lme.resolve_strain)
     sim.set_node_velocity(np.concatenate([np.tile(np.asarray(b.velocity, dtype=float), (d.n_nodes, 1))
                                           for b, d in zip(bodies, discs)]))
     mirror = mirror_axis(scene)
@@ -588,6 +589,7 @@ def run(scene: Scene, *, progress: bool | None = None, threads: int | None = Non
     extra.update(n_nodes=sim.n_nodes, n_points=sim.n_points, n_steps=int(sim.step),
                  time_step_min=float(sim.dt_min), time_step_max=float(sim.dt_max), wall_time=wall,
                  threads=int(used_threads), host=socket.gethostname(), newton_mean=float(sim.newton_mean),
+                 solve_fraction=float(sim.solve_fraction),
                  support_rebuilds=int(sim.support_rebuilds), mean_support_size=float(sim.mean_support_size()),
                  **{f"timer_{k}": float(v) for k, v in timers.items()})
     if checkpoint_every is not None:

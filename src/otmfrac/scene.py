@@ -40,6 +40,9 @@ GRAVITY_ACCELERATION = 9.81          # m/s^2 along -z when `gravity: true`
 # and its duration.
 DEFAULT_GAMMA = 3.0
 DEFAULT_SUPPORT_TOLERANCE = 1.0e-4   # LME shape functions are cut where they fall below this
+# Strain since a point's last shape-function solve past which it solves again (docs/lme.md "Kept
+# shape functions"); 0 solves every point at every step.
+DEFAULT_RESOLVE_STRAIN = 0.0
 DEFAULT_CONTACT_PENALTY = 0.3        # contact spring as a fraction of m_a / dt^2
 DEFAULT_EPSILON_OVER_H = 2.0         # eigen-erosion neighbourhood radius in units of h
 DEFAULT_EROSION_CONSTANT = 5.0       # C of Eq. (9): calibrated against the LEFM near-tip field (otmfrac.calibration)
@@ -98,6 +101,12 @@ class Lme(_Model):
     gamma: Positive = Field(DEFAULT_GAMMA, description="locality parameter; beta = gamma / h^2 (1)")
     support_tolerance: Annotated[Real, Field(gt=0, lt=1)] = Field(
         DEFAULT_SUPPORT_TOLERANCE, description="shape functions smaller than this are dropped (1)")
+    resolve_strain: Annotated[Real, Field(ge=0, lt=0.1)] = Field(
+        DEFAULT_RESOLVE_STRAIN,
+        description="an intact point solves its shape functions again once its support has strained by more "
+                    "than this since its last solve (Green strain, Frobenius norm) or a crack cut it; in between "
+                    "its gradients are pushed forward with the step's deformation (0: solved at every step, "
+                    "as Li, Habbal & Ortiz 2010; extension, not in SPEC) (1)")
 
 
 class Contact(_Model):

@@ -48,6 +48,13 @@ struct SolverSettings {
   // 0.83 at zeta = 1, against omega dt = sqrt(0.3) = 0.55 at the default penalty.
   double contact_damping = 0.0;
   double energy_tolerance = 0.2;  // energy residual beyond which the run is declared unstable
+  // Shape functions kept between solves: an intact material point solves its LME shape functions
+  // again only once its support has strained by more than this (the Green strain's Frobenius norm
+  // of F relative to F at its last solve) or a crack has cut its support; in between its N stay and
+  // its grad N and lambda are pushed forward by the step's increment dF (grad N <- dF^-T grad N),
+  // which keeps sum_a N_a = 1 and sum_a x_a (x) grad N_a = I exact (docs/lme.md "Kept shape
+  // functions"). 0: solved at every step, as Li, Habbal & Ortiz (2010).
+  double resolve_strain = 0.0;
 };
 
 struct Instability {
@@ -180,6 +187,9 @@ class Simulation {
   }
   std::array<double, n_phases> timers() const { return timers_; }
   double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
+  // Shape-function solves per point and tracer per step since t = 0 (1 unless resolve_strain > 0;
+  // the rest were pushed forward).
+  double solve_fraction() const { return newton_count_ ? double(solve_sum_) / double(newton_count_) : 0.0; }
   long support_rebuilds() const { return supports_.rebuilds(); }
   // updates at which the skin bound failed but the fast-node test kept the lists
   long support_fast_node_checks() const { return supports_.fast_node_checks(); }
@@ -210,6 +220,14 @@ class Simulation {
   // Point p's shape functions into its entries (lambda_, shape_end_, grad2_, and gnorm_ / gnorm_sum_
   // when keep_norms); failed_lme: the settings of a failed point. The one solve every pass uses.
   LmeResult solve_point(int p, const LmeSettings& failed_lme, bool keep_norms);
+  // Point p's shape functions for this step: pushed forward from its last ones when it may keep them
+  // (keep_shape_functions), solved otherwise. solved: whether it was solved.
+  LmeResult refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, bool& solved);
+  // With resolve_strain > 0: true (and p's gradients, norms and lambda pushed forward by its dF of
+  // the step) when p is an intact material point whose support no crack cut since its last solve and
+  // strained by at most resolve_strain since then.
+  bool keep_shape_functions(int p, bool keep_norms, LmeResult& result);
+  bool keeps_shape_functions() const { return settings_.resolve_strain > 0.0; }
   // Sizes the shape-function storage for the layout and returns whether the norms are kept.
   bool begin_shape_pass();
   LmeSettings failed_point_settings() const;  // the LME settings of a failed point's solve
@@ -396,7 +414,11 @@ class Simulation {
   double energy0_ = 0.0, energy_scale_ = 0.0;
   bool initialised_ = false;
   std::array<double, n_phases> timers_{};
-  long newton_sum_ = 0, newton_count_ = 0;
+  long newton_sum_ = 0, newton_count_ = 0, solve_sum_ = 0;
+  // Kept shape functions (resolve_strain > 0), per material point: F^-1 at its last solve, the step's
+  // increment dF (update_points), and whether a cut of its support forces the next solve.
+  std::vector<double> F_solved_inverse_, step_dF_;
+  std::vector<std::uint8_t> must_solve_;
   double mass_floor_ = 0.0;
 };
 
