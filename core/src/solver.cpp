@@ -1199,8 +1199,9 @@ bool Simulation::erode() {
         break;
       }
   }
-  for (int p : changed_)
-    if (!must_solve_.empty()) must_solve_[p] = 1;
+  if (!must_solve_.empty())
+    for (int p : changed_)
+      if (p < n_points_) must_solve_[p] = 1;  // (tracers are solved at every step)
   return !changed_.empty();
 }
 
