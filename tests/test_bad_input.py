@@ -73,6 +73,7 @@ CASES = [
     ("fixed component w", None, ["bodies.beam.fixed=[{min: [0, 0, 0], max: [0.1, 0.1, 0.1], components: [w]}]"],
      ["bodies.beam.fixed[0].components[0]", "'w'"]),
     ("zero support tolerance", None, ["lme.support_tolerance=0"], ["lme.support_tolerance", "got 0"]),
+    ("negative re-solve strain", None, ["lme.resolve_strain=-1e-4"], ["lme.resolve_strain", "-1e-4", "greater than or equal to 0"]),
     ("h_far below h", None, ["bodies.beam.mesh.h_far=0.001"], ["bodies.beam.mesh.h_far", "0.001"]),
     ("NaN value", None, ["end_time=.nan"], ["end_time", "nan"]),
 ]

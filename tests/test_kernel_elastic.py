@@ -181,8 +181,10 @@ def test_lambda_predictor_keeps_a_spinning_body_at_one_newton_iteration():
     # solve, held to |r| / h < 1e-12, needs two iterations per point and step from it (measured 2.00
     # with the warm start alone); extrapolated along the last step's change it is off by (omega dt)^2
     # and one iteration is enough (1.005: the first step has no history). Iteration counts do not
-    # depend on the machine, so the bound 1.2 separates the two cleanly.
-    scene = _scene("box_free_flight.yaml", "bodies.cube.velocity=[0,0,0]", "gravity=false")
+    # depend on the machine, so the bound 1.2 separates the two cleanly. The predictor serves the
+    # solves, so every point solves at every step here (resolve_strain 0); with kept shape functions a
+    # rigid spin needs no solve at all (tests/test_kept_shape_functions.py).
+    scene = _scene("box_free_flight.yaml", "bodies.cube.velocity=[0,0,0]", "gravity=false", "lme.resolve_strain=0")
     model = runner.build_model(scene)
     sim = model.sim
     x = model.disc.node_x

@@ -38,9 +38,11 @@ def test_remap_term_removes_the_drift_of_the_drop_weight_balance():
     # h 15 mm (the default study's coarsest beam), 0.9 ms: the crack has run by 0.3 ms; from then on
     # the cracked beam rings under the hammer. Measured (h 15 mm): the balance without the term drifts
     # by 1.0 % of the largest energy from 0.3 to 0.9 ms, with it by 0.02 %; remap_energy 5.9 J, 1.4 %.
+    # With the shape functions solved at every step (resolve_strain 0): the scheme whose every step
+    # re-lumps every point; kept functions re-lump only the points that solve, and lose less.
     scene = otmfrac.load_scene(SCENES / "drop_weight_hsc.yaml", [
         "bodies.beam.mesh.h=0.015", "bodies.beam.mesh.h_far=0.015", "end_time=9e-4", "output.interval=5e-5",
-        "output.snapshots=0", "output.fields=[]"])
+        "output.snapshots=0", "output.fields=[]", "lme.resolve_strain=0"])
     ds = otmfrac.run(scene, progress=False, threads=1)
     t = ds.time.values
     late = t >= 3e-4

@@ -27,7 +27,7 @@ def test_defaults_resolved():
     r = scene_from_mapping(MINIMAL).resolved()
     # each default as documented in the brief/SPEC reference
     assert r["cfl"] == 0.3 and r["gravity"] is False and r["description"] == ""
-    assert r["lme"] == {"gamma": 3.0, "support_tolerance": 1e-4}
+    assert r["lme"] == {"gamma": 3.0, "support_tolerance": 1e-4, "resolve_strain": 1e-4}
     assert r["contact"] == {"penalty": 0.3, "damping_ratio": 0.0}
     assert r["output"] == {"interval": 1.0e-4 / 200, "snapshots": 0, "fields": []}
     body = r["bodies"]["b"]

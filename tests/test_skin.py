@@ -23,10 +23,13 @@ from test_threads import _run  # noqa: E402  (the fracturing, contact-loaded bar
 
 
 def test_the_skin_does_not_change_a_fracturing_run(monkeypatch):
+    # With the shape functions solved at every step (resolve_strain 0). Kept shape functions are
+    # solved again at every rebuild of the lists, whose times the skin sets: there the skin shows in
+    # the results (docs/lme.md "Kept shape functions", open).
     runs = []
     for skin in (runner.SKIN_FRACTION, 4 * runner.SKIN_FRACTION):
         monkeypatch.setattr(runner, "SKIN_FRACTION", skin)
-        runs.append(_run(core.get_max_threads()))
+        runs.append(_run(core.get_max_threads(), resolve_strain=0.0))
     thin, wide = runs
     assert 0 < thin["n_failed"] < thin["failed"].size // 2  # the crack cut supports
     assert thin["step"] == wide["step"]
@@ -40,7 +43,9 @@ def test_the_fused_pass_gives_the_bits_of_the_separate_passes(monkeypatch):
     # were just rebuilt there are no parts yet and the two separate passes run, as at initialise. With
     # no skin the lists are rebuilt at every step, so that run takes only the separate passes; with the
     # default skin nearly every step takes the fused one. Two threads, so that the parts' shared
-    # points and the claims of the other part's solves are exercised.
+    # points and the claims of the other part's solves are exercised. With the shape functions solved
+    # at every step (resolve_strain 0): kept ones are solved again at a rebuild, so the run with a
+    # rebuild at every step would solve where the other keeps.
     # (Thresholds 1, 1: the bar's 8,640 points would otherwise be one part on one thread.)
     before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
     core.set_parallel_thresholds(1, 1)
@@ -48,7 +53,7 @@ def test_the_fused_pass_gives_the_bits_of_the_separate_passes(monkeypatch):
     try:
         for skin in (0.0, runner.SKIN_FRACTION):
             monkeypatch.setattr(runner, "SKIN_FRACTION", skin)
-            runs.append(_run(2))
+            runs.append(_run(2, resolve_strain=0.0))
     finally:
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)

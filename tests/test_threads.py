@@ -20,15 +20,16 @@ if not hasattr(core, "Simulation"):
     pytest.skip("kernel not built", allow_module_level=True)
 
 
-def _run(threads: int):
+def _run(threads: int, resolve_strain: float | None = None):
     # A concrete bar of 8,640 points whose halves move apart at 1 m/s so that eigen-erosion fails points in the
     # fracture region at mid-length (G_c = 100 J/m^2 is low on purpose), pressed onto a fixed floor and
     # hit on its whole top face by a free 0.5 kg plate at 2 m/s: the contact totals decide the plate's
     # motion, and they sum over nodes that lie in both threads' halves of the node order. (With a
     # reduction clause in place of the ordered sum, the impulses differed between 1 and 2 threads.)
     core.set_num_threads(threads)
+    lme = {} if resolve_strain is None else {"lme": {"resolve_strain": resolve_strain}}
     scene = otmfrac.scene.scene_from_mapping({
-        "name": "threads", "end_time": 1.5e-5,
+        "name": "threads", "end_time": 1.5e-5, **lme,
         "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2,
                             "fracture": {"model": "eigenerosion", "energy": 100.0,
                                          "region": {"min": [-0.02, -1, -1], "max": [0.02, 1, 1]}}}},

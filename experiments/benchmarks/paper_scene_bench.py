@@ -111,6 +111,7 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
         reach_start(sim, scene, start, state_file)
     sim.advance(sim.time + sim.dt_next * (warmup - 0.5))
     t0, step0, newton0 = sim.timers(), sim.step, sim.newton_mean
+    solved0 = getattr(sim, "solve_fraction", 1.0)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     # dt changes little from step to step: aim at the middle of the last step.
     target = sim.time + sim.dt_next * (steps - 0.5)
@@ -121,7 +122,9 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
     # newton_mean is over every step since t = 0 (one full shape-function pass per step): the
     # window's own mean from the two running means.
     newton = (sim.newton_mean * sim.step - newton0 * step0) / n
-    return dict(sim=sim, steps=n, wall=wall / n, cpu=cpu / n, newton=newton,
+    # the same for the fraction of shape functions solved (the rest kept, lme.resolve_strain)
+    solved = (getattr(sim, "solve_fraction", 1.0) * sim.step - solved0 * step0) / n
+    return dict(sim=sim, steps=n, wall=wall / n, cpu=cpu / n, newton=newton, solved=solved,
                 phases={k: (t1[k] - t0[k]) / n for k in t1}, ref=reference_kernel(sim.n_points))
 
 
@@ -184,6 +187,7 @@ def main() -> None:
               f"(after {args.warmup}): {ms:.1f} ms/step wall, {cpu_ms:.1f} ms/step CPU, "
               f"{1e3 * ms / sim.n_points:.2f} us/point/step, ratio to reference {r['wall'] / r['ref']:.2f}, "
               f"dt {sim.dt:.4g} s, Newton {r['newton']:.2f}/point/step ({sim.newton_mean:.2f} since t = 0), "
+              f"shape functions solved {r['solved']:.3f}/point/step, "
               f"nonzero N {sim.mean_support_size():.1f}/point, rebuilds {sim.support_rebuilds} (lists kept past the skin bound by fast-node checks at {getattr(sim, 'support_fast_node_checks', 'n/a')} updates), failed {int(np.count_nonzero(sim.point_failed))}, "
               f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB, "
               f"hash {state_hash(sim)}", flush=True)

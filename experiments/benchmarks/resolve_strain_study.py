@@ -1,7 +1,7 @@
 """Kept shape functions: accuracy against cost (docs/lme.md "Kept shape functions").
 
     python experiments/benchmarks/resolve_strain_study.py SCENE --tol 0,1e-4,1e-3 \\
-        [--perturb 0,1e-4,-1e-4] [--set KEY=VALUE ...] [--threads 1] [--csv OUT.csv]
+        [--perturb 0,1e-4,-1e-4] [--set KEY=VALUE ...] [--threads 1] [--csv OUT.csv] [--keep DIR]
 
 Runs SCENE once per pair of `lme.resolve_strain` (--tol) and relative change of the hammer's speed
 (--perturb), and prints one row per run: the summary row (otmfrac.analysis.summary.summary_row), the
@@ -67,6 +67,7 @@ def main() -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--csv", default=None)
+    ap.add_argument("--keep", default=None, metavar="DIR", help="write each run's result file here")
     args = ap.parse_args()
     if 0.0 not in args.tol:
         ap.error("--tol must hold 0 (the reference: shape functions solved at every step)")
@@ -75,6 +76,8 @@ def main() -> None:
     for perturb in args.perturb:
         for tol in sorted(args.tol):  # 0 first: the reference of its perturbation
             ds, cpu = run(args.scene, args.overrides, tol, perturb, args.threads)
+            if args.keep:
+                ds.to_netcdf(f"{args.keep}/resolve_strain_{tol:g}_perturb_{perturb:g}.nc")
             row = {"resolve_strain": tol, "perturb": perturb, **summary_row(ds),
                    "solve_fraction": float(ds.attrs["solve_fraction"]), "cpu": cpu,
                    "shape_functions_s": float(ds.attrs["timer_shape_functions"])}

@@ -40,9 +40,11 @@ GRAVITY_ACCELERATION = 9.81          # m/s^2 along -z when `gravity: true`
 # and its duration.
 DEFAULT_GAMMA = 3.0
 DEFAULT_SUPPORT_TOLERANCE = 1.0e-4   # LME shape functions are cut where they fall below this
-# Strain since a point's last shape-function solve past which it solves again (docs/lme.md "Kept
-# shape functions"); 0 solves every point at every step.
-DEFAULT_RESOLVE_STRAIN = 0.0
+# Strain since a point's last shape-function solve past which it solves again; 0 solves every point
+# at every step. 1e-4 from the accuracy-against-cost study (docs/lme.md "Kept shape functions"): the
+# elastic response within 8e-4 of solving every step, the crack's results within the scatter of
+# runs 1e-4 apart in the hammer's speed, the shape functions a fraction of the cost.
+DEFAULT_RESOLVE_STRAIN = 1.0e-4
 DEFAULT_CONTACT_PENALTY = 0.3        # contact spring as a fraction of m_a / dt^2
 DEFAULT_EPSILON_OVER_H = 2.0         # eigen-erosion neighbourhood radius in units of h
 DEFAULT_EROSION_CONSTANT = 5.0       # C of Eq. (9): calibrated against the LEFM near-tip field (otmfrac.calibration)
@@ -967,7 +969,7 @@ def reference_markdown() -> str:
         out.append("")
     out += ["## Checks beyond types", "",
             "- cfl in (0, 1]; poisson_ratio in (-1, 0.5); density, youngs_modulus, h, end_time, interval > 0;",
-            "  0 < support_tolerance < 1; every number finite and of magnitude at most "
+            "  0 < support_tolerance < 1; 0 <= resolve_strain < 0.1; every number finite and of magnitude at most "
             f"{MAGNITUDE_LIMIT:g}.",
             "- `output.interval` <= `end_time`; `output.fields` only registered snapshot fields, each once, and",
             "  at least one when `snapshots` > 0.",
