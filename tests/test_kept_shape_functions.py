@@ -112,17 +112,15 @@ def _bar_breaking(resolve_strain: float, h: float = 0.01, v: float = 2.0, t_end:
 def test_a_crack_cut_forces_a_solve_and_the_halves_part_as_in_the_solved_run():
     # The bar breaks in its middle band within the first steps (the halves' velocity jump pulls it
     # apart). resolve_strain = 0.05 is far above any strain here, so every solve of the kept run after
-    # t = 0 is one the crack forced (a point that lost a node of its support to the cut) or a
-    # rebuild's. If the cut did not force the solve, the points beside the crack would keep nodes
-    # across it: measured with that solve switched off, the crack runs differently (192 failed points
-    # against the solved run's 376) and the right half's momentum ratio is 1.8e-2 off the solved run's.
-    # With it the kept run fails the same 376 points and its ratio is 2.1e-3 below the solved run's:
-    # the failed points' mass stays with the nodes it was lumped to instead of following the faces
-    # (docs/lme.md "Kept shape functions"). The test allows 10 % in the failed count and 1e-2 in the
-    # ratio.
+    # t = 0 is one the crack forced (a point that lost a node of its support to the cut), a failed
+    # point's or a rebuild's. If the cut did not force the solve, the points beside the crack would
+    # keep nodes across it: measured with that solve switched off, the crack runs differently (192
+    # failed points against the solved run's 376) and the right half's momentum ratio is 4e-4 lower.
+    # With it both runs fail the same 376 points and the ratios agree to 1e-5. The test allows 10 % in
+    # the failed count and 1e-4 in the ratio.
     ratio_kept, kept = _bar_breaking(0.05)
     ratio_solved, solved = _bar_breaking(0.0)
     assert solved.n_failed > 0 and kept.n_failed > 0
     assert abs(kept.n_failed - solved.n_failed) < 0.1 * solved.n_failed
     assert kept.solve_fraction < 0.5
-    assert abs(ratio_kept - ratio_solved) < 1e-2
+    assert abs(ratio_kept - ratio_solved) < 1e-4

@@ -545,7 +545,7 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
   shape_end_[p] = begin + r.written;
   if (point) grad2_[p] = r.grad2_max;
   if (point && keep_norms) gnorm_sum_[p] = r.grad_norm_sum;
-  if (point && keeps_shape_functions()) {
+  if (point && !failed_point && keeps_shape_functions()) {
     mat3(&F_solved_inverse_[9 * static_cast<std::size_t>(p)]) = mat3(&pF_[9 * p]).inverse();
     must_solve_[p] = 0;
   }
@@ -562,23 +562,11 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
 // the last solve passes resolve_strain. lambda, a vector with lambda . (x_p - x_a) in the exponent, is
 // pushed by the same dF^-T: the start of its next solve.
 bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result) {
-  if (!keeps_shape_functions() || p >= n_points_ || must_solve_[p]) return false;
+  // A failed point solves at every step, as in the reference scheme: kept, its mass would stay with
+  // the nodes it was lumped to instead of following the crack faces apart, which changes the crack
+  // (docs/lme.md "Kept shape functions": at 2 mm the dissipated energy rose by 14 %).
+  if (!keeps_shape_functions() || p >= n_points_ || failed_[p] || must_solve_[p]) return false;
   const std::size_t q = 9 * static_cast<std::size_t>(p);
-  if (failed_[p]) {
-    // With kept shape functions (SolverSettings::resolve_strain > 0) a failed point keeps its N, grad N,
-    // F and volume from its failure on; it solves again only when a crack cuts its support or the lists
-    // are rebuilt. It carries only its mass and momentum, which its N lump: solved again at every step,
-    // as the reference scheme does, its N follow the crack faces apart and the re-lumping moves momentum
-    // between the faces through its mass (the paper's 1 ms lost 7.5 J that way, mostly after the break;
-    // docs/lme.md "Kept shape functions"); kept, its mass stays with the nodes it was lumped to. Its
-    // gradients enter only its own F, which no stress reads, so they are not pushed: pushed through
-    // the steps of a support that the opening crack flattens, they overflowed (NaN forces in a study run).
-    result = LmeResult{};
-    result.converged = true;
-    result.status = LmeStatus::converged;
-    result.support_count = result.written = shape_end_[p] - supports_.offsets()[p];
-    return true;
-  }
   const Eigen::Matrix3d F_since = mat3(&pF_[q]) * mat3(&F_solved_inverse_[q]);
   const double strain = 0.5 * (F_since.transpose() * F_since - Eigen::Matrix3d::Identity()).norm();
   if (!(strain <= settings_.resolve_strain)) return false;
@@ -856,13 +844,10 @@ void Simulation::update_points(double dt) {
           c[2] = vy;
           c[3] = vz;
         }
-        // (With kept shape functions a failed point's F and volume stay those of its failure.)
-        if (step_dF_.empty() || p >= n_points_ || !failed_[p]) {
-          auto F = mat3(&pF_[9 * p]);
-          const Eigen::Matrix3d Fn = dF * F;
-          F = Fn;
-          if (p < n_points_) pV_[p] *= dF.determinant();
-        }
+        auto F = mat3(&pF_[9 * p]);
+        const Eigen::Matrix3d Fn = dF * F;
+        F = Fn;
+        if (p < n_points_) pV_[p] *= dF.determinant();
         if (p < n_points_ && !step_dF_.empty()) mat3(&step_dF_[9 * static_cast<std::size_t>(p)]) = dF;
       }
       if (p >= n_points_) continue;  // tracers carry no mass

@@ -2,6 +2,7 @@
 
     python experiments/benchmarks/resolve_strain_study.py SCENE --tol 0,1e-4,1e-3 \\
         [--perturb 0,1e-4,-1e-4] [--set KEY=VALUE ...] [--threads 1] [--csv OUT.csv] [--keep DIR]
+        [--reference DIR]
 
 Runs SCENE once per pair of `lme.resolve_strain` (--tol) and relative change of the hammer's speed
 (--perturb), and prints one row per run: the summary row (otmfrac.analysis.summary.summary_row), the
@@ -68,6 +69,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--csv", default=None)
     ap.add_argument("--keep", default=None, metavar="DIR", help="write each run's result file here")
+    ap.add_argument("--reference", default=None, metavar="DIR",
+                    help="read the resolve_strain = 0 runs from a --keep directory of the same scene and "
+                         "settings instead of running them (resolve_strain 0 is the reference scheme, bit for bit)")
     args = ap.parse_args()
     if 0.0 not in args.tol:
         ap.error("--tol must hold 0 (the reference: shape functions solved at every step)")
@@ -75,7 +79,11 @@ def main() -> None:
     rows, reference = [], {}
     for perturb in args.perturb:
         for tol in sorted(args.tol):  # 0 first: the reference of its perturbation
-            ds, cpu = run(args.scene, args.overrides, tol, perturb, args.threads)
+            if tol == 0.0 and args.reference:
+                import xarray as xr
+                ds, cpu = xr.load_dataset(f"{args.reference}/resolve_strain_0_perturb_{perturb:g}.nc"), float("nan")
+            else:
+                ds, cpu = run(args.scene, args.overrides, tol, perturb, args.threads)
             if args.keep:
                 ds.to_netcdf(f"{args.keep}/resolve_strain_{tol:g}_perturb_{perturb:g}.nc")
             row = {"resolve_strain": tol, "perturb": perturb, **summary_row(ds),
@@ -107,7 +115,7 @@ def main() -> None:
     for tol in sorted(args.tol):
         sel = [r for r in rows if r["resolve_strain"] == tol]
         print(f"tol {tol:g}: solved {np.mean([r['solve_fraction'] for r in sel]):.3f} per step, CPU "
-              f"{np.median([r['cpu'] for r in sel]):.1f} s (median), shape functions "
+              f"{np.nanmedian([r['cpu'] for r in sel]):.1f} s (median), shape functions "
               f"{np.median([r['shape_functions_s'] for r in sel]):.1f} s, elastic force error "
               f"{max(r['elastic_force_error'] for r in sel):.2e}")
     if args.csv:
