@@ -13,34 +13,42 @@ if not hasattr(core, "Simulation"):
     pytest.skip("kernel not built", allow_module_level=True)
 
 
+def pulled_apart_bar(fracture: dict, h: float, v: float, t_end: float, lme: dict | None = None):
+    """A 0.2 m concrete bar along x whose halves start moving apart at +-v: (model, sim), initialised."""
+    scene = otmfrac.scene.scene_from_mapping({
+        "name": "pulled-bar", "end_time": t_end, **({"lme": lme} if lme else {}),
+        "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2, "fracture": fracture}},
+        "bodies": {"bar": {"material": "c", "geometry": {"type": "box", "min": [-0.1, 0, 0], "max": [0.1, 0.04, 0.04]},
+                           "mesh": {"h": h}}}})
+    model = runner.build_model(scene)
+    sim = model.sim
+    velocity = np.zeros_like(model.disc.node_x)
+    velocity[:, 0] = np.where(model.disc.node_x[:, 0] > 0, v, -v)
+    sim.set_node_velocity(velocity)
+    sim.initialise()
+    return model, sim
+
+
+def momentum_ratio(model, sim, right: np.ndarray, v: float) -> float:
+    """Momentum of the points `right` along x now over the momentum they started with (density 2368)."""
+    mass = 2368.0 * model.disc.point_volume
+    return float((mass[right] * sim.point_velocity()[right, 0]).sum() / (mass[right].sum() * v))
+
+
 def _pulled_bar(band_halfwidth_over_h: float, h: float = 0.01, v: float = 1.0, t_end: float = 4e-5):
     """A concrete bar whose halves move apart at +-v, with the points within the band failed.
 
     Returns the momentum of the right half at t_end over its initial momentum: 1 when nothing crosses
     the band, well below 1 (negative here) when the intact bar pulls the halves back.
     """
-    scene = otmfrac.scene.scene_from_mapping({
-        "name": "band", "end_time": t_end,
-        "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2,
-                            # G_c so large that nothing fails by itself: only the band is cut
-                            "fracture": {"model": "eigenerosion", "energy": 1e9}}},
-        "bodies": {"bar": {"material": "c", "geometry": {"type": "box", "min": [-0.1, 0, 0], "max": [0.1, 0.04, 0.04]},
-                           "mesh": {"h": h}}}})
-    model = runner.build_model(scene)
-    sim = model.sim
-    nodes, points = model.disc.node_x, model.disc.point_x
-    velocity = np.zeros_like(nodes)
-    velocity[:, 0] = np.where(nodes[:, 0] > 0, v, -v)
-    sim.set_node_velocity(velocity)
-    sim.initialise()
+    # G_c so large that nothing fails by itself: only the band is cut
+    model, sim = pulled_apart_bar({"model": "eigenerosion", "energy": 1e9}, h, v, t_end)
+    points = model.disc.point_x
     band = np.flatnonzero(np.abs(points[:, 0]) < band_halfwidth_over_h * h)
     if len(band):
         sim.fail_points(band.tolist())
-    right = points[:, 0] > band_halfwidth_over_h * h
-    mass = 2368.0 * model.disc.point_volume
-    p0 = mass[right].sum() * v
     sim.advance(t_end)
-    return float((mass[right] * sim.point_velocity()[right, 0]).sum() / p0)
+    return momentum_ratio(model, sim, points[:, 0] > band_halfwidth_over_h * h, v)
 
 
 def test_failed_band_transmits_no_force_across_it():

@@ -15,6 +15,8 @@ core = pytest.importorskip("otmfrac._core")
 if not hasattr(core, "Simulation"):
     pytest.skip("kernel not built", allow_module_level=True)
 
+from test_fracture import momentum_ratio, pulled_apart_bar  # noqa: E402  (the bar pulled apart)
+
 
 def _scene(name, *overrides):
     from pathlib import Path
@@ -86,27 +88,12 @@ def test_an_elastic_impact_with_kept_shape_functions_matches_the_solved_one():
 def _bar_breaking(resolve_strain: float, h: float = 0.01, v: float = 2.0, t_end: float = 6e-5):
     """A concrete bar whose halves move apart at +-v and break it by eigen-erosion (mid-run).
 
-    Returns the right half's momentum at t_end over its initial one and the number of failed points.
+    Returns the right half's momentum at t_end over its initial one, and the Simulation.
     """
-    scene = otmfrac.scene.scene_from_mapping({
-        "name": "breaking-bar", "end_time": t_end, "lme": {"resolve_strain": resolve_strain},
-        "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2,
-                            "fracture": {"model": "eigenerosion", "energy": 50.0,
-                                         "region": {"min": [-0.012, -1, -1], "max": [0.012, 1, 1]}}}},
-        "bodies": {"bar": {"material": "c", "geometry": {"type": "box", "min": [-0.1, 0, 0], "max": [0.1, 0.04, 0.04]},
-                           "mesh": {"h": h}}}})
-    model = runner.build_model(scene)
-    sim = model.sim
-    nodes, points = model.disc.node_x, model.disc.point_x
-    velocity = np.zeros_like(nodes)
-    velocity[:, 0] = np.where(nodes[:, 0] > 0, v, -v)
-    sim.set_node_velocity(velocity)
-    sim.initialise()
-    right = points[:, 0] > 0.02
-    mass = 2368.0 * model.disc.point_volume
-    p0 = mass[right].sum() * v
+    fracture = {"model": "eigenerosion", "energy": 50.0, "region": {"min": [-0.012, -1, -1], "max": [0.012, 1, 1]}}
+    model, sim = pulled_apart_bar(fracture, h, v, t_end, lme={"resolve_strain": resolve_strain})
     sim.advance(t_end)
-    return float((mass[right] * sim.point_velocity()[right, 0]).sum() / p0), sim
+    return momentum_ratio(model, sim, model.disc.point_x[:, 0] > 0.02, v), sim
 
 
 def test_a_crack_cut_forces_a_solve_and_the_halves_part_as_in_the_solved_run():
