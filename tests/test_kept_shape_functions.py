@@ -43,10 +43,11 @@ def _spinning_cube(resolve_strain: float, turns: float = 0.1):
 def test_a_large_rotation_keeps_the_shape_functions_and_follows_the_solved_run():
     # A free spin of 36 degrees (about 600 steps) at 2000 rad/s. The LME functions depend only on the
     # distances and directions from a point to its nodes, so under a rotation the kept functions, with
-    # gradients pushed by dF^-T, are the solved ones. The kept run must therefore solve only where
-    # every run solves, at the candidate-list rebuilds (the spin moves the points past the skin; the
-    # solve at t = 0 is not counted), since its strain measure does not see the rotation: the strain
-    # here is the spin's centrifugal stretch, rho omega^2 r^2 / E ~ 1e-4, below the tolerance 1e-3. It
+    # gradients pushed by dF^-T, are the solved ones. The kept run must therefore solve nothing after
+    # t = 0, since its strain measure does not see the rotation (the strain here is the spin's
+    # centrifugal stretch, rho omega^2 r^2 / E ~ 1e-4, below the tolerance 1e-3), and its points carry
+    # their functions through the candidate lists' rebuilds (the spin moves them past the skin some
+    # forty times; Simulation::carry_shape_functions). It
     # must follow the solved run: that strain changes the solved functions by O(1e-4) against the kept
     # ones in this nearly rigid motion; measured, the points part by 4e-7 of the 24 mm they moved and
     # F by 1.5e-6; the test allows 1e-5 of each. Without the push (stale gradients) F would lose its
@@ -56,7 +57,7 @@ def test_a_large_rotation_keeps_the_shape_functions_and_follows_the_solved_run()
     solved, _, _, _ = _spinning_cube(0.0)
     assert kept.step == solved.step > 500
     assert solved.solve_fraction == 1.0
-    assert abs(kept.solve_fraction * kept.step - kept.support_rebuilds) < 1.5
+    assert kept.support_rebuilds > 10 and kept.solve_fraction == 0.0
     moved = np.linalg.norm(solved.point_x - model.disc.point_x, axis=1).max()
     assert moved > 0.02
     assert np.linalg.norm(kept.point_x - solved.point_x, axis=1).max() < 1e-5 * moved
@@ -66,6 +67,23 @@ def test_a_large_rotation_keeps_the_shape_functions_and_follows_the_solved_run()
     angle = np.arccos(np.clip((np.trace(F, axis1=1, axis2=2) - 1) / 2, -1, 1))
     assert np.abs(angle - np.linalg.norm(omega) * kept.time).max() < 1e-3 * np.linalg.norm(omega) * kept.time
     assert abs(kept.energy_residual()) < 1e-6  # measured 1e-7, as the solved run
+
+
+def test_kept_shape_functions_do_not_depend_on_the_skin(monkeypatch):
+    # The Verlet skin is a cost parameter: it sets when the candidate lists are rebuilt. Kept shape
+    # functions move into the rebuilt lists with their points (Simulation::carry_shape_functions)
+    # instead of being solved again there, so the spin with a skin four times the default, rebuilt
+    # at other steps, must give the same bits. (Solved again at each rebuild, as in a first version,
+    # the runs would part at the first rebuild of either.)
+    runs = []
+    for skin in (runner.SKIN_FRACTION, 4 * runner.SKIN_FRACTION):
+        monkeypatch.setattr(runner, "SKIN_FRACTION", skin)
+        sim, _, _, _ = _spinning_cube(1e-3)
+        runs.append((sim.support_rebuilds, sim.point_x.copy(), sim.point_F.copy(), sim.node_x.copy()))
+    (thin_rebuilds, *thin), (wide_rebuilds, *wide) = runs
+    assert thin_rebuilds > wide_rebuilds > 1
+    for a, b in zip(thin, wide):
+        assert np.array_equal(a, b)
 
 
 def test_an_elastic_impact_with_kept_shape_functions_matches_the_solved_one():

@@ -22,14 +22,14 @@ if not hasattr(core, "Simulation"):
 from test_threads import _run  # noqa: E402  (the fracturing, contact-loaded bar)
 
 
-def test_the_skin_does_not_change_a_fracturing_run(monkeypatch):
-    # With the shape functions solved at every step (resolve_strain 0). Kept shape functions are
-    # solved again at every rebuild of the lists, whose times the skin sets: there the skin shows in
-    # the results (docs/lme.md "Kept shape functions", open).
+@pytest.mark.parametrize("resolve_strain", [0.0, None])
+def test_the_skin_does_not_change_a_fracturing_run(monkeypatch, resolve_strain):
+    # With the shape functions solved at every step (0) and kept between solves (None: the default;
+    # the skin's other part, rebuilds at other times, is tests/test_kept_shape_functions.py's spin).
     runs = []
     for skin in (runner.SKIN_FRACTION, 4 * runner.SKIN_FRACTION):
         monkeypatch.setattr(runner, "SKIN_FRACTION", skin)
-        runs.append(_run(core.get_max_threads(), resolve_strain=0.0))
+        runs.append(_run(core.get_max_threads(), resolve_strain=resolve_strain))
     thin, wide = runs
     assert 0 < thin["n_failed"] < thin["failed"].size // 2  # the crack cut supports
     assert thin["step"] == wide["step"]

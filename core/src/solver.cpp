@@ -597,6 +597,38 @@ bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result)
   return true;
 }
 
+void Simulation::carry_shape_functions(const std::vector<int>& old_offsets) {
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  const std::uint8_t* blocked = supports_.blocked();
+  const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
+  std::vector<double, CacheAligned<double>> nd(nd_stride * nnz);
+  std::vector<int> node(nnz), end(n_all_);
+  for (int p = 0; p < n_all_; ++p) {
+    end[p] = off[p];
+    if (p >= n_points_ || failed_[p] || must_solve_[p]) continue;
+    // The kept nodes, ascending, against the new candidates, ascending: one merge walk.
+    const int first = old_offsets[p], last = shape_end_[p];
+    int c = off[p];
+    bool all_found = true;
+    for (int e = first; e < last && all_found; ++e) {
+      while (c < off[p + 1] && idx[c] < shape_node_[e]) ++c;
+      all_found = c < off[p + 1] && idx[c] == shape_node_[e] && !(blocked && blocked[c]);
+    }
+    if (!all_found || last - first > off[p + 1] - off[p]) {
+      must_solve_[p] = 1;
+      continue;
+    }
+    std::copy(&nd_[nd_stride * static_cast<std::size_t>(first)], &nd_[nd_stride * static_cast<std::size_t>(last)],
+              &nd[nd_stride * static_cast<std::size_t>(off[p])]);
+    std::copy(&shape_node_[first], &shape_node_[last], &node[off[p]]);
+    end[p] = off[p] + (last - first);
+  }
+  nd_.swap(nd);
+  shape_node_.swap(node);
+  shape_end_.swap(end);
+}
+
 LmeResult Simulation::refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, bool& solved) {
   LmeResult r;
   solved = !keep_shape_functions(p, keep_norms, r);
@@ -620,10 +652,10 @@ bool Simulation::begin_shape_pass() {
 std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
   PhaseTimer t{timers_, phase_shape};
   const bool keep_norms = begin_shape_pass();
-  long newton = 0;
+  long newton = 0, solves = 0;
   std::vector<int> bad;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel reduction(+ : newton) if (n_all_ >= parallel_thresholds.heavy)
+#pragma omp parallel reduction(+ : newton, solves) if (n_all_ >= parallel_thresholds.heavy)
 #endif
   {
     std::vector<int> bad_local;
@@ -632,8 +664,11 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
 #pragma omp for schedule(dynamic, 256) nowait
 #endif
     for (int p = 0; p < n_all_; ++p) {
-      const LmeResult r = solve_point(p, failed_lme, keep_norms);
+      // (the points that kept their entries across a rebuild of the lists push them forward)
+      bool solved;
+      const LmeResult r = refresh_point(p, failed_lme, keep_norms, solved);
       newton += r.iterations;
+      solves += solved;
       // Tracers (gauges on a face) may sit on the hull, where lambda is only approached: not fatal.
       if (!r.converged && p < n_points_ && !failed_[p]) bad_local.push_back(p);
     }
@@ -643,7 +678,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
     bad.insert(bad.end(), bad_local.begin(), bad_local.end());
   }
   std::sort(bad.begin(), bad.end());
-  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; solve_sum_ += n_all_; }
+  if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; solve_sum_ += solves; }
   if (keep_norms) gnorm_step_ = step_;
   return bad;
 }
@@ -1761,7 +1796,11 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     const bool cut = erode();
     {
       PhaseTimer t{timers_, phase_search};
-      if (supports_.update(nx_.data(), px_.data(), radius_.data(), skin_)) ++layout_;
+      if (keeps_shape_functions()) offsets_before_.assign(supports_.offsets(), supports_.offsets() + n_all_ + 1);
+      if (supports_.update(nx_.data(), px_.data(), radius_.data(), skin_)) {
+        ++layout_;
+        if (keeps_shape_functions()) carry_shape_functions(offsets_before_);
+      }
     }
     predict_multipliers(dt);
     if (!shape_functions_and_nodal_sums(error)) return false;
@@ -1877,6 +1916,8 @@ bool Simulation::fail_points(const std::vector<int>& points, Instability& error)
 }
 
 bool Simulation::rederive(Instability& error, const std::vector<double>* mass_before) {
+  // Checkpoints hold no kept shape functions: every point solves, here and in the restarted run.
+  std::fill(must_solve_.begin(), must_solve_.end(), 1);
   {
     PhaseTimer t{timers_, phase_search};
     supports_.update(nx_.data(), px_.data(), radius_.data(), skin_, true);
