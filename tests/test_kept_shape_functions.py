@@ -49,8 +49,8 @@ def test_a_large_rotation_keeps_the_shape_functions_and_follows_the_solved_run()
     # their functions through the candidate lists' rebuilds (the spin moves them past the skin some
     # forty times; Simulation::carry_shape_functions). It
     # must follow the solved run: that strain changes the solved functions by O(1e-4) against the kept
-    # ones in this nearly rigid motion; measured, the points part by 4e-7 of the 24 mm they moved and
-    # F by 1.5e-6; the test allows 1e-5 of each. Without the push (stale gradients) F would lose its
+    # ones in this nearly rigid motion; measured, the points part by 3.6e-6 of the 24 mm they moved and
+    # F by 3.2e-6 (never solved again; 4e-7 and 1.5e-6 when every rebuild solved); the test allows 1e-5 of each. Without the push (stale gradients) F would lose its
     # rotation within a step (F off by O(omega dt) per step, O(1) by the end) and with dF^-1 in place of
     # dF^-T F would stop being a rotation.
     kept, model, omega, _ = _spinning_cube(1e-3)
