@@ -682,6 +682,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
   }
 
   // Concatenate in thread (= point) order.
+  previous_offsets_.swap(offsets_);
   offsets_.assign(n_points_ + 1, 0);
   long total = 0;
   int max_count = 0;

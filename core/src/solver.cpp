@@ -597,7 +597,8 @@ bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result)
   return true;
 }
 
-void Simulation::carry_shape_functions(const std::vector<int>& old_offsets) {
+void Simulation::carry_shape_functions() {
+  const std::vector<int>& old_offsets = supports_.previous_offsets();
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   const std::uint8_t* blocked = supports_.blocked();
@@ -1796,10 +1797,9 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     const bool cut = erode();
     {
       PhaseTimer t{timers_, phase_search};
-      if (keeps_shape_functions()) offsets_before_.assign(supports_.offsets(), supports_.offsets() + n_all_ + 1);
       if (supports_.update(nx_.data(), px_.data(), radius_.data(), skin_)) {
         ++layout_;
-        if (keeps_shape_functions()) carry_shape_functions(offsets_before_);
+        if (keeps_shape_functions()) carry_shape_functions();
       }
     }
     predict_multipliers(dt);

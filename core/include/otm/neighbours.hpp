@@ -152,6 +152,9 @@ class SupportLists {
               bool force = false);
 
   const int* offsets() const { return offsets_.data(); }  // n_points + 1 entries
+  // The offsets the lists had before their last rebuild (empty before the second): for callers that
+  // move per-pair data of their own into the rebuilt lists.
+  const std::vector<int>& previous_offsets() const { return previous_offsets_; }
   const int* indices() const { return indices_.data(); }
   int count(int p) const { return offsets_[p + 1] - offsets_[p]; }  // masked pairs included
   int max_count() const { return max_count_; }
@@ -193,6 +196,7 @@ class SupportLists {
   CellGrid node_grid_;
   std::vector<double> node_x_build_, point_x_build_, radius_build_;
   std::vector<int> offsets_{0};
+  std::vector<int> previous_offsets_;
   std::vector<int> indices_;
   std::vector<std::uint8_t> blocked_;  // per entry, see blocked()
   bool any_blocked_ = false;

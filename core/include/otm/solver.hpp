@@ -228,10 +228,10 @@ class Simulation {
   // strained by at most resolve_strain since then.
   bool keep_shape_functions(int p, bool keep_norms, LmeResult& result);
   bool keeps_shape_functions() const { return settings_.resolve_strain > 0.0; }
-  // After a rebuild of the candidate lists (old_offsets: the lists' offsets before it): the entries of
-  // every point that may keep its shape functions moved to its range in the new lists, when all its
-  // support nodes are among its new candidates and none is blocked; the others solve (must_solve_).
-  void carry_shape_functions(const std::vector<int>& old_offsets);
+  // After a rebuild of the candidate lists: the entries of every point that may keep its shape
+  // functions moved to its range in the new lists, when all its support nodes are among its new
+  // candidates and none is blocked; the others solve (must_solve_).
+  void carry_shape_functions();
   // Sizes the shape-function storage for the layout and returns whether the norms are kept.
   bool begin_shape_pass();
   LmeSettings failed_point_settings() const;  // the LME settings of a failed point's solve
@@ -423,7 +423,6 @@ class Simulation {
   // increment dF (update_points), and whether a cut of its support forces the next solve.
   std::vector<double> F_solved_inverse_, step_dF_;
   std::vector<std::uint8_t> must_solve_;
-  std::vector<int> offsets_before_;  // the candidate lists' offsets before this step's update
   double mass_floor_ = 0.0;
 };
 
