@@ -608,7 +608,8 @@ void Simulation::carry_shape_functions() {
   for (int p = 0; p < n_all_; ++p) {
     end[p] = off[p];
     if (p >= n_points_ || failed_[p] || must_solve_[p]) continue;
-    // The kept nodes, ascending, against the new candidates, ascending: one merge walk.
+    // The kept nodes, ascending, against the new candidates, ascending: one merge walk (each kept node
+    // found takes a candidate of its own, so the entries fit the new range).
     const int first = old_offsets[p], last = shape_end_[p];
     int c = off[p];
     bool all_found = true;
@@ -616,7 +617,7 @@ void Simulation::carry_shape_functions() {
       while (c < off[p + 1] && idx[c] < shape_node_[e]) ++c;
       all_found = c < off[p + 1] && idx[c] == shape_node_[e] && !(blocked && blocked[c]);
     }
-    if (!all_found || last - first > off[p + 1] - off[p]) {
+    if (!all_found) {
       must_solve_[p] = 1;
       continue;
     }
@@ -630,10 +631,15 @@ void Simulation::carry_shape_functions() {
   shape_end_.swap(end);
 }
 
-LmeResult Simulation::refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, bool& solved) {
+LmeResult Simulation::refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, long& newton,
+                                     long& solves) {
   LmeResult r;
-  solved = !keep_shape_functions(p, keep_norms, r);
-  return solved ? solve_point(p, failed_lme, keep_norms) : r;
+  if (!keep_shape_functions(p, keep_norms, r)) {
+    r = solve_point(p, failed_lme, keep_norms);
+    ++solves;
+  }
+  newton += r.iterations;
+  return r;
 }
 
 bool Simulation::begin_shape_pass() {
@@ -666,10 +672,7 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
 #endif
     for (int p = 0; p < n_all_; ++p) {
       // (the points that kept their entries across a rebuild of the lists push them forward)
-      bool solved;
-      const LmeResult r = refresh_point(p, failed_lme, keep_norms, solved);
-      newton += r.iterations;
-      solves += solved;
+      const LmeResult r = refresh_point(p, failed_lme, keep_norms, newton, solves);
       // Tracers (gauges on a face) may sit on the hull, where lambda is only approached: not fatal.
       if (!r.converged && p < n_points_ && !failed_[p]) bad_local.push_back(p);
     }
@@ -1056,10 +1059,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
 #endif
     for (int i = 0; i < n_shared; ++i) {
       const int p = R.shared_points[i];
-      bool solved;
-      const LmeResult r = refresh_point(p, failed_lme, keep_norms, solved);
-      newton += r.iterations;
-      solves += solved;
+      const LmeResult r = refresh_point(p, failed_lme, keep_norms, newton, solves);
       settle(p, r, bad_local, isolated_local);
     }
     // (The loop's barrier: every shared point is solved before a part adds it.)
@@ -1073,10 +1073,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
       return solve_claim_[p].compare_exchange_strong(free, claim_solving, std::memory_order_acq_rel);
     };
     auto solve_claimed = [&](int p) {
-      bool solved;
-      const LmeResult r = refresh_point(p, failed_lme, keep_norms, solved);
-      newton += r.iterations;
-      solves += solved;
+      const LmeResult r = refresh_point(p, failed_lme, keep_norms, newton, solves);
       settle(p, r, bad_local, isolated_local);
       solve_claim_[p].store(claim_done, std::memory_order_release);
     };

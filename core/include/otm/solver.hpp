@@ -221,8 +221,9 @@ class Simulation {
   // when keep_norms); failed_lme: the settings of a failed point. The one solve every pass uses.
   LmeResult solve_point(int p, const LmeSettings& failed_lme, bool keep_norms);
   // Point p's shape functions for this step: pushed forward from its last ones when it may keep them
-  // (keep_shape_functions), solved otherwise. solved: whether it was solved.
-  LmeResult refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, bool& solved);
+  // (keep_shape_functions), solved otherwise; its Newton iterations and solve (0 or 1) added to the
+  // pass's counts.
+  LmeResult refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, long& newton, long& solves);
   // With resolve_strain > 0: true (and p's gradients, norms and lambda pushed forward by its dF of
   // the step) when p is an intact material point whose support no crack cut since its last solve and
   // strained by at most resolve_strain since then.
