@@ -26,8 +26,10 @@ import sys
 import time
 
 import numpy as np
+import xarray as xr
 
 import otmfrac
+from otmfrac.analysis.crack import initiation_time
 from otmfrac.analysis.summary import summary_row
 
 HAMMER = "hammer"
@@ -39,20 +41,8 @@ def floats(text: str) -> list[float]:
     return [float(v) for v in text.split(",") if v.strip()]
 
 
-def first_failure_time(ds) -> float:
-    n = ds["n_failed"].values
-    hit = np.flatnonzero(n > 0)
-    return float(ds["time"].values[hit[0]]) if hit.size else float(ds["time"].values[-1])
-
-
-def hammer_force(ds) -> np.ndarray:
-    return ds["contact_force"].sel(rigid=HAMMER, xyz="z").values
-
-
-def run(scene_path: str, overrides: list[str], tol: float, perturb: float, threads: int):
-    scene = otmfrac.load_scene(scene_path, overrides + [f"lme.resolve_strain={tol}"])
-    hammer = scene.rigid[HAMMER]
-    speed = [v * (1.0 + perturb) for v in hammer.velocity]
+def run(scene_path: str, overrides: list[str], velocity: list[float], tol: float, perturb: float, threads: int):
+    speed = [v * (1.0 + perturb) for v in velocity]
     scene = otmfrac.load_scene(scene_path, overrides + [f"lme.resolve_strain={tol}",
                                                         f"rigid.{HAMMER}.velocity=[{','.join(map(repr, speed))}]"])
     cpu0 = time.process_time()
@@ -76,22 +66,23 @@ def main() -> None:
     if 0.0 not in args.tol:
         ap.error("--tol must hold 0 (the reference: shape functions solved at every step)")
 
+    velocity = list(otmfrac.load_scene(args.scene, args.overrides).rigid[HAMMER].velocity)
     rows, reference = [], {}
     for perturb in args.perturb:
         for tol in sorted(args.tol):  # 0 first: the reference of its perturbation
             if tol == 0.0 and args.reference:
-                import xarray as xr
                 ds, cpu = xr.load_dataset(f"{args.reference}/resolve_strain_0_perturb_{perturb:g}.nc"), float("nan")
             else:
-                ds, cpu = run(args.scene, args.overrides, tol, perturb, args.threads)
+                ds, cpu = run(args.scene, args.overrides, velocity, tol, perturb, args.threads)
             if args.keep:
                 ds.to_netcdf(f"{args.keep}/resolve_strain_{tol:g}_perturb_{perturb:g}.nc")
             row = {"resolve_strain": tol, "perturb": perturb, **summary_row(ds),
                    "solve_fraction": float(ds.attrs["solve_fraction"]), "cpu": cpu,
                    "shape_functions_s": float(ds.attrs["timer_shape_functions"])}
-            force = hammer_force(ds)
+            force = ds["impact_force"].values
             if tol == 0.0:
-                reference[perturb] = (force, first_failure_time(ds))
+                t_fail = initiation_time(ds, relative=False)  # NaN when nothing fails: every sample
+                reference[perturb] = (force, t_fail if np.isfinite(t_fail) else np.inf)
                 row["elastic_force_error"] = 0.0
             else:
                 ref, t_fail = reference[perturb]
