@@ -75,6 +75,9 @@ constexpr double contact_exempt_spacings = 1.0;
 // A point counts as supported by a node in contact with another deformable body when that node's
 // shape function there exceeds this (the whole support).
 constexpr double body_contact_exempt_weight = 1e-9;
+// Absolute slack in a kept point's bound 1 / (1 - 2 strain) on |F_since^-T|^2 (keep_shape_functions):
+// C = F^T F is rounded by a few ulp of 1, far below this.
+constexpr double gradient_bound_margin = 1e-12;
 // Power iterations for omega_max in the time-step check (check_time_step): within 0.3 % of the
 // converged value on the drop-weight beam, 0.5 s at 3,800 points on one thread.
 constexpr int stability_iterations = 100;
@@ -122,10 +125,11 @@ inline double entry_gradient_norm(const double* entry) {
 static_assert(Simulation::nd_stride == 4, "displacement_rows reads an entry (N, grad N) as four doubles");
 
 OTM_AVX2_CLONES
-void displacement_rows(const double* nd, const int* node, int begin, int end, const double* ndx, double rows[12]) {
+void displacement_rows(const double* nd, const int* node, int begin, int end, const double* ndx, double diagonal,
+                       double rows[12]) {
 #ifdef OTM_FOUR_LANES
   using Row = lanes::Four;
-  Row r0 = {0.0, 1.0, 0.0, 0.0}, r1 = {0.0, 0.0, 1.0, 0.0}, r2 = {0.0, 0.0, 0.0, 1.0};
+  Row r0 = {0.0, diagonal, 0.0, 0.0}, r1 = {0.0, 0.0, diagonal, 0.0}, r2 = {0.0, 0.0, 0.0, diagonal};
   for (int e = begin; e < end; ++e) {
     prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
     Row w;
@@ -140,7 +144,7 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
   std::memcpy(rows + 8, &r2, sizeof r2);
 #else
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 4; ++j) rows[4 * i + j] = j == i + 1 ? 1.0 : 0.0;
+    for (int j = 0; j < 4; ++j) rows[4 * i + j] = j == i + 1 ? diagonal : 0.0;
   for (int e = begin; e < end; ++e) {
     const double* w = &nd[4 * static_cast<std::size_t>(e)];
     const double* u = &ndx[3 * node[e]];
@@ -394,7 +398,12 @@ bool Simulation::initialise(Instability& error) {
   if (keeps_shape_functions()) {
     F_solved_inverse_.assign(9 * static_cast<std::size_t>(n_points_), 0.0);
     step_dF_.assign(9 * static_cast<std::size_t>(n_points_), 0.0);
+    gradient_map_.assign(9 * static_cast<std::size_t>(n_points_), 0.0);
+    gradient_bound2_.assign(n_points_, 1.0);
+    grad2_solved_.assign(n_points_, 0.0);
     must_solve_.assign(n_points_, 1);
+    kept_.assign(n_points_, 0);
+    norms_current_.assign(n_points_, 0);
   }
   failed_.assign(n_all_, 0);
   radius_.resize(n_all_);
@@ -545,22 +554,30 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
   shape_end_[p] = begin + r.written;
   if (point) grad2_[p] = r.grad2_max;
   if (point && keep_norms) gnorm_sum_[p] = r.grad_norm_sum;
-  if (point && !failed_point && keeps_shape_functions()) {
-    mat3(&F_solved_inverse_[9 * static_cast<std::size_t>(p)]) = mat3(&pF_[9 * p]).inverse();
-    must_solve_[p] = 0;
+  if (point && keeps_shape_functions()) {
+    kept_[p] = 0;
+    grad2_solved_[p] = r.grad2_max;
+    norms_current_[p] = keep_norms;
+    if (!failed_point) {
+      mat3(&F_solved_inverse_[9 * static_cast<std::size_t>(p)]) = mat3(&pF_[9 * p]).inverse();
+      must_solve_[p] = 0;
+    }
   }
   return r;
 }
 
-// Between solves a point keeps its N and pushes its gradients forward with the step's increment dF
-// (Eq. (8) made it from these gradients): then sum_a x_a (x) dF^-T grad N_a = dF dF^-1 = I on the new
+// Between solves a point keeps its N, and its gradients are those of its last solve pushed forward by
+// the deformation since: grad N_a = F_since^-T g_a, F_since = F F_solve^-1 (Eq. (8) made F from these
+// gradients step by step). Then sum_a x_a (x) grad N_a = F_since F_since^-1 = I on the new
 // configuration, and sum_a N_a x_a = x_p holds as before, so the functions stay consistent to first
-// order; carried from solve to solve this is the total-Lagrangian form of the same scheme, with the
-// configuration of the last solve as the reference. For a rigid motion it gives the LME functions of
-// the new configuration exactly (they depend only on the distances and directions to the nodes);
-// under a strain e they differ from those by O(e), so the point solves again once its strain since
-// the last solve passes resolve_strain. lambda, a vector with lambda . (x_p - x_a) in the exponent, is
-// pushed by the same dF^-T: the start of its next solve.
+// order: the total-Lagrangian form of the same scheme, with the configuration of the last solve as the
+// reference. For a rigid motion they are the LME functions of the new configuration exactly (these
+// depend only on the distances and directions to the nodes); under a strain e they differ from those
+// by O(e), so the point solves again once its strain since the last solve passes resolve_strain. The
+// entries keep g_a; the push Q^T = F_since^-T is applied once per point by the passes that read the
+// gradients (as the step's dF^-T applied to every entry at every step, it had cost a seventh of the
+// paper run). lambda, a vector with lambda . (x_p - x_a) in the exponent, is pushed by the step's dF^-T:
+// the start of its next solve.
 bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result) {
   // A failed point solves at every step, as in the reference scheme: kept, its mass would stay with
   // the nodes it was lumped to instead of following the crack faces apart, which changes the crack
@@ -570,31 +587,38 @@ bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result)
   const Eigen::Matrix3d F_since = mat3(&pF_[q]) * mat3(&F_solved_inverse_[q]);
   const double strain = 0.5 * (F_since.transpose() * F_since - Eigen::Matrix3d::Identity()).norm();
   if (!(strain <= settings_.resolve_strain)) return false;
-  const Eigen::Matrix3d push = mat3(&step_dF_[q]).inverse().transpose();
-  const int begin = supports_.offsets()[p], end = shape_end_[p];
-  double grad2_max = 0.0, norm_sum = 0.0;
-  for (int e = begin; e < end; ++e) {
-    double* entry = &nd_[nd_stride * static_cast<std::size_t>(e)];
-    const Eigen::Vector3d g = push * Eigen::Vector3d(entry[1], entry[2], entry[3]);
-    entry[1] = g[0];
-    entry[2] = g[1];
-    entry[3] = g[2];
-    grad2_max = std::max(grad2_max, g.squaredNorm());
-    if (keep_norms) {
-      gnorm_[e] = entry_gradient_norm(entry);
+  mat3(&gradient_map_[q]) = F_since.inverse();
+  // |F_since^-T|_2^2 = 1 / lambda_min(C), C = F_since^T F_since, and lambda_min(C) >= 1 - |C - I|_2
+  // >= 1 - |C - I|_F = 1 - 2 strain; the margin covers the rounding of C (a few ulp).
+  gradient_bound2_[p] = 1.0 / (1.0 - 2.0 * strain - gradient_bound_margin);
+  kept_[p] = 1;
+  if (keep_norms && !norms_current_[p]) {
+    double norm_sum = 0.0;
+    for (int e = supports_.offsets()[p]; e < shape_end_[p]; ++e) {
+      gnorm_[e] = entry_gradient_norm(&nd_[nd_stride * static_cast<std::size_t>(e)]);
       norm_sum += gnorm_[e];
     }
+    gnorm_sum_[p] = norm_sum;
+    norms_current_[p] = 1;
   }
-  vec3(&lambda_[3 * p]) = push * vec3(&lambda_prev_[3 * p]);
-  grad2_[p] = grad2_max;
-  if (keep_norms) gnorm_sum_[p] = norm_sum;
+  vec3(&lambda_[3 * p]) = mat3(&step_dF_[q]).inverse().transpose() * vec3(&lambda_prev_[3 * p]);
+  grad2_[p] = gradient_bound2_[p] * grad2_solved_[p];
   result = LmeResult{};
   result.converged = true;
   result.status = LmeStatus::converged;
-  result.support_count = result.written = end - begin;
-  result.grad2_max = grad2_max;
-  result.grad_norm_sum = norm_sum;
+  result.support_count = result.written = shape_end_[p] - supports_.offsets()[p];
+  result.grad2_max = grad2_[p];
+  result.grad_norm_sum = keep_norms ? gnorm_sum_[p] : 0.0;
   return true;
+}
+
+void Simulation::carry_stress(int p, double* c) const {
+  const double* sigma = &sigma_[9 * static_cast<std::size_t>(p)];
+  if (!maps_gradients(p)) {
+    std::copy(sigma, sigma + 9, c + 5);
+    return;
+  }
+  mat3(c + 5) = mat3(sigma) * mat3(&gradient_map_[9 * static_cast<std::size_t>(p)]).transpose();
 }
 
 void Simulation::carry_shape_functions() {
@@ -629,6 +653,8 @@ void Simulation::carry_shape_functions() {
   nd_.swap(nd);
   shape_node_.swap(node);
   shape_end_.swap(end);
+  // gnorm_ follows the layout: the kept points take their norms from their moved entries again.
+  std::fill(norms_current_.begin(), norms_current_.end(), 0);
 }
 
 LmeResult Simulation::refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, long& newton,
@@ -867,11 +893,14 @@ void Simulation::update_points(double dt) {
       const int p = R.slot_point[s];
       const bool owns = R.slot_owns[s] != 0;
       double rows[12];  // a visitor needs only the point's velocity, but the rows come at one price
-      displacement_rows(nd_.data(), node, off[p], end[p], ndx_.data(), rows);
+      const bool mapped = maps_gradients(p);
+      // A kept point's rows sum u_a (x) g_a from zero: dF = I + (sum u_a (x) g_a) Q.
+      displacement_rows(nd_.data(), node, off[p], end[p], ndx_.data(), mapped ? 0.0 : 1.0, rows);
       const double ux = rows[0], uy = rows[4], uz = rows[8];
       Eigen::Matrix3d dF;
       for (int i = 0; i < 3; ++i)
         for (int j = 0; j < 3; ++j) dF(i, j) = rows[4 * i + 1 + j];
+      if (mapped) dF = Eigen::Matrix3d::Identity() + dF * mat3(&gradient_map_[9 * static_cast<std::size_t>(p)]);
       const double vx = ux * inv_dt, vy = uy * inv_dt, vz = uz * inv_dt;
       if (owns) {
         px_[3 * p] += ux;
@@ -962,13 +991,13 @@ void Simulation::fill_carry(bool with_crack_row) {
   for (int p = 0; p < n_points_; ++p) {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
     c[4] = failed_[p] ? 0.0 : pV_[p];
-    for (int i = 0; i < 9; ++i) c[5 + i] = sigma_[9 * p + i];
+    carry_stress(p, c);
     if (with_crack_row) c[14] = !crack_rows ? 0.0 : !cached ? gershgorin_point_sum(p, false) : crack_point_sum(p);
   }
 }
 
 double Simulation::crack_point_sum(int p) const {
-  return failed_[p] ? 0.0 : gnorm_sum_[p] * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
+  return failed_[p] ? 0.0 : gnorm_sum_[p] * pV_[p] * materials_[pmat_[p]].p_wave_modulus() * gradient_bound2(p);
 }
 
 void Simulation::begin_node_sums(bool crack_rows) {
@@ -1045,7 +1074,10 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     const bool cut_off = verdict == SolveVerdict::isolated;
     if (cut_off) isolated_local.push_back(p);
     if (verdict == SolveVerdict::unstable) bad_local.push_back(p);
-    if (cut_off) std::fill(c + 4, c + 14, 0.0);  // no volume, no stress: as once it has failed
+    if (cut_off)
+      std::fill(c + 4, c + 14, 0.0);  // no volume, no stress: as once it has failed
+    else
+      carry_stress(p, c);  // (fill_carry ran before the point chose to keep or solve)
     c[14] = crack_rows && !cut_off ? crack_point_sum(p) : 0.0;
   };
 #ifdef OTM_HAVE_OPENMP
@@ -1435,7 +1467,8 @@ double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
     const double gn = gradient_norm(e, cached);
     sum += mass_scaled ? gn * inv_root_mass_[shape_node_[e]] : gn;  // 1 / sqrt(m) = 0: the node does not move
   }
-  return sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus();
+  // A kept point's |grad N_a| <= sqrt(gradient_bound2) |g_a| for its stored g_a, here and in its row.
+  return sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus() * gradient_bound2(p);
 }
 
 double Simulation::gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const {

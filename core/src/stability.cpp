@@ -46,10 +46,17 @@ double Simulation::highest_frequency2(int iterations) const {
         for (int i = 0; i < 3; ++i)
           for (int j = 0; j < 3; ++j) grad(i, j) += v[i] * g[j];
       }
+      // A kept point's gradients are Q^T g_a for its stored g_a (keep_shape_functions).
+      const bool mapped = maps_gradients(p);
+      Eigen::Matrix3d Q = Eigen::Matrix3d::Identity();
+      if (mapped)
+        for (int i = 0; i < 9; ++i) Q(i / 3, i % 3) = gradient_map_[9 * static_cast<std::size_t>(p) + i];
+      if (mapped) grad = grad * Q;
       const Material& m = materials_[pmat_[p]];
       const Eigen::Matrix3d eps = 0.5 * (grad + grad.transpose());
-      const Eigen::Matrix3d sigma =
+      Eigen::Matrix3d sigma =
           m.lame_lambda() * eps.trace() * Eigen::Matrix3d::Identity() + 2.0 * m.shear_modulus() * eps;
+      if (mapped) sigma = sigma * Q.transpose();
       for (int e = off[p]; e < end[p]; ++e) {
         if (shape_value(e) == 0.0) continue;
         const Eigen::Vector3d f = pV_[p] * (sigma * Eigen::Map<const Eigen::Vector3d>(&nd_[nd_stride * static_cast<std::size_t>(e) + 1]));

@@ -224,11 +224,18 @@ class Simulation {
   // (keep_shape_functions), solved otherwise; its Newton iterations and solve (0 or 1) added to the
   // pass's counts.
   LmeResult refresh_point(int p, const LmeSettings& failed_lme, bool keep_norms, long& newton, long& solves);
-  // With resolve_strain > 0: true (and p's gradients, norms and lambda pushed forward by its dF of
-  // the step) when p is an intact material point whose support no crack cut since its last solve and
-  // strained by at most resolve_strain since then.
+  // With resolve_strain > 0: true (and p's gradient map and lambda pushed forward to this step) when p
+  // is an intact material point whose support no crack cut since its last solve and strained by at
+  // most resolve_strain since then.
   bool keep_shape_functions(int p, bool keep_norms, LmeResult& result);
   bool keeps_shape_functions() const { return settings_.resolve_strain > 0.0; }
+  // Whether point p's entries hold the gradients of its last solve, to be mapped by gradient_map_.
+  bool maps_gradients(int p) const { return !kept_.empty() && p < n_points_ && kept_[p]; }
+  // The stress row of p's carry: sigma, or sigma Q^T when p maps its gradients (the force
+  // -V sigma grad N_a = -V sigma Q^T g_a from the stored g_a).
+  void carry_stress(int p, double* c) const;
+  // Upper bound on |grad N_a|^2 / |g_a|^2 for p's stored g_a: 1, or 1 / sigma_min(F_since)^2 when kept.
+  double gradient_bound2(int p) const { return maps_gradients(p) ? gradient_bound2_[p] : 1.0; }
   // After a rebuild of the candidate lists: the entries of every point that may keep its shape
   // functions moved to its range in the new lists, when all its support nodes are among its new
   // candidates and none is blocked; the others solve (must_solve_).
@@ -421,9 +428,14 @@ class Simulation {
   std::array<double, n_phases> timers_{};
   long newton_sum_ = 0, newton_count_ = 0, solve_sum_ = 0;
   // Kept shape functions (resolve_strain > 0), per material point: F^-1 at its last solve, the step's
-  // increment dF (update_points), and whether a cut of its support forces the next solve.
-  std::vector<double> F_solved_inverse_, step_dF_;
-  std::vector<std::uint8_t> must_solve_;
+  // increment dF (update_points), and whether a cut of its support forces the next solve. A kept
+  // point's entries hold N and grad N of its last solve, g_a; its gradients now are Q^T g_a with
+  // Q = F_solve F^-1 (gradient_map_, row-major), applied per point by the passes that read them
+  // (update_points, carry_stress, highest_frequency2) instead of rewriting every entry at every step;
+  // gradient_bound2_ bounds |Q^T|^2 for the passes that read only norms (the time step, isolation).
+  // grad2_solved_: max |g_a|^2 at the last solve; norms_current_: gnorm_ holds |g_a| of the entries.
+  std::vector<double> F_solved_inverse_, step_dF_, gradient_map_, gradient_bound2_, grad2_solved_;
+  std::vector<std::uint8_t> must_solve_, kept_, norms_current_;
   double mass_floor_ = 0.0;
 };
 
