@@ -58,7 +58,7 @@ void EigenErosion::build_list(int i) {
 }
 
 void EigenErosion::evaluate(const double* point_x, const double* point_mass, const double* tensile_energy,
-                            const std::int8_t* failed, const std::uint8_t* exempt,
+                            const std::int8_t* failed, const std::function<bool(int)>& exempt,
                             std::vector<int>& newly_failed) {
   const int n = static_cast<int>(candidates_.size());
   if (n == 0) return;
@@ -170,7 +170,7 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   for (int i = 0; i < n; ++i) {
     decide_[i] = 0;
     const int p = candidates_[i];
-    if (failed[p] || (exempt && exempt[p])) continue;
+    if (failed[p]) continue;
     const double eps = epsilon_[i];
     double w_near = 0.0;
     int lo[3], hi[3], centre[3];
@@ -190,10 +190,12 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     const double bound = constant_[i] * eps * w_near / critical_[i];
     // The mass-weighted mean can round a few ulp above the largest w it averages: the margin keeps
     // every point that the exact sum could put at 1 (the decisions are those of the full sum).
+    // An exempt point counts nowhere; only a bound that would raise the maximum needs the test.
     if (bound < 1.0 - bound_margin) {
-      max_ratio = std::max(max_ratio, bound);
+      if (bound > max_ratio && !(exempt && exempt(p))) max_ratio = bound;
       continue;
     }
+    if (exempt && exempt(p)) continue;
     std::vector<int>& near = near_[i];
     if (near_epoch_[i] != epoch_) build_list(i);
     // The neighbours in ascending candidate order, so that the sums are Eq. (9)'s plain sums in index

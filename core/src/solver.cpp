@@ -1222,32 +1222,34 @@ bool Simulation::erode() {
   // eigen-erosion's tensile energy would spall although a continuum under a line load is in
   // compression there. That zone is not resolved, so it does not erode (docs/fracture.md); it moves
   // with the bodies and scales with h, so that at the paper's 2 mm it is a 2 mm layer.
-  exempt_.assign(n_all_, 0);
-  for (std::size_t r = 0; r < rigid_.size(); ++r) {
-    const RigidBody body = rigid_now(r);
-    const std::vector<int>& candidates = erosion_.candidates();
-    const int n_candidates = static_cast<int>(candidates.size());
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_candidates >= parallel_thresholds.heavy)
-#endif
-    for (int i = 0; i < n_candidates; ++i) {
-      const int p = candidates[i];
-      if (body.clearance(vec3(&px_[3 * p])) < contact_exempt_spacings * ph_[p]) exempt_[p] = 1;
-    }
-  }
+  // Asked only of the points that eigen-erosion cannot clear by its bound (a few thousand of the
+  // paper run's 30k candidates per step): testing every candidate against every body had taken a third
+  // of the erosion phase.
+  std::vector<RigidBody> bodies;
+  for (std::size_t r = 0; r < rigid_.size(); ++r) bodies.push_back(rigid_now(r));
   // Between deformable bodies the contact surface is a mesh face, not a shape: points supported by a
   // node in contact with another body are its contact zone (by the last step's shape functions and
   // contact pass: erosion comes before this step's).
-  if (!in_contact_.empty()) ensure_transpose();
-  for (int a = 0; a < n_nodes_ && !in_contact_.empty(); ++a) {
-    if (!in_contact_[a]) continue;
-    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-      const int p = t_points_[j];
-      const int e = shape_entry(p, a);
-      if (e >= 0 && shape_value(e) > body_contact_exempt_weight) exempt_[p] = 1;
+  exempt_.clear();
+  if (!in_contact_.empty()) {
+    ensure_transpose();
+    exempt_.assign(n_all_, 0);
+    for (int a = 0; a < n_nodes_; ++a) {
+      if (!in_contact_[a]) continue;
+      for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+        const int p = t_points_[j];
+        const int e = shape_entry(p, a);
+        if (e >= 0 && shape_value(e) > body_contact_exempt_weight) exempt_[p] = 1;
+      }
     }
   }
-  erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), exempt_.data(), newly_failed_);
+  const auto in_contact_zone = [&](int p) {
+    if (!exempt_.empty() && exempt_[p]) return true;
+    for (const RigidBody& body : bodies)
+      if (body.clearance(vec3(&px_[3 * p])) < contact_exempt_spacings * ph_[p]) return true;
+    return false;
+  };
+  erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), in_contact_zone, newly_failed_);
   if (newly_failed_.empty()) return false;
   fail(newly_failed_);
   // Only the points next to the new cut lost pairs, and of those only the ones that lost a node of

@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <string>
@@ -119,4 +120,41 @@ TEST(EigenErosion, DecidesAsThePlainSumsInIndexOrder) {
   for (int k = 0; k < 3 * n; ++k) x[k] += 0.5 * eps * (2.0 * uniform() - 1.0);
   check("large move", false);
   }
+}
+
+TEST(EigenErosion, AsksTheContactZoneOnlyOfPointsTheBoundCannotClear) {
+  // A row of 200 candidates 1 mm apart, eps 1.5 mm (a neighbourhood: the point and its two
+  // neighbours), equal masses; only 101-103 carry energy, so that G / G_c is 1.5 at 102, 1.2 at 101
+  // and 103, 0.3 at 100 and 104 and 0 elsewhere. An exempt point (in a contact zone) may not fail and
+  // counts nowhere, not even in the largest ratio: with 102 exempt, 101 and 103 fail and the largest
+  // ratio is 1.2. The test of the zone (a geometric test against every rigid body) is asked only of
+  // the points the bound cannot clear, the few near the energy, and of bound-cleared points only when
+  // their bound would raise the largest ratio: far fewer than the candidates.
+  const int n = 200;
+  const double eps = 0.0015, c = 1.0, gc = 100.0, unit = gc / (c * eps);
+  std::vector<double> x(3 * n, 0.0), mass(n, 1.0), w(n, 0.0);
+  for (int i = 0; i < n; ++i) x[3 * i] = 0.001 * i;
+  w[101] = w[103] = 0.9 * unit;
+  w[102] = 2.7 * unit;
+  const std::vector<std::int8_t> failed(n, 0);
+  std::vector<int> all(n);
+  for (int i = 0; i < n; ++i) all[i] = i;
+  otm::EigenErosion free_run, exempt_run;
+  free_run.configure(all, std::vector<double>(n, eps), std::vector<double>(n, c), std::vector<double>(n, gc));
+  exempt_run.configure(all, std::vector<double>(n, eps), std::vector<double>(n, c), std::vector<double>(n, gc));
+  std::vector<int> out_free, out_exempt;
+  free_run.evaluate(x.data(), mass.data(), w.data(), failed.data(), nullptr, out_free);
+  EXPECT_EQ(out_free, (std::vector<int>{101, 102, 103}));
+  EXPECT_NEAR(free_run.last_max_release_rate(), 1.5, 1e-12);
+  std::atomic<int> asked{0};
+  exempt_run.evaluate(x.data(), mass.data(), w.data(), failed.data(),
+                      [&](int p) {
+                        ++asked;
+                        return p == 102;
+                      },
+                      out_exempt);
+  EXPECT_EQ(out_exempt, (std::vector<int>{101, 103}));
+  EXPECT_NEAR(exempt_run.last_max_release_rate(), 1.2, 1e-12);
+  EXPECT_GT(asked.load(), 0);
+  EXPECT_LT(asked.load(), n / 10);
 }

@@ -5,6 +5,7 @@
 // G_p = C eps <w>_p has units of J/m^2 (the paper's "per unit mass" W needs a density factor for the
 // printed formula to be an energy per area; the mass-weighted mean of w carries it).
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include "otm/neighbours.hpp"
@@ -22,9 +23,10 @@ class EigenErosion {
   const std::vector<int>& candidates() const { return candidates_; }
   // Decides, from the state given (all points judged on the same state, so the outcome does not
   // depend on their order), which intact candidates fail now. Appends their indices to newly_failed.
-  // exempt (may be null): points that may not fail this step (in a contact zone).
+  // exempt (may be empty): whether point p may not fail this step (in a contact zone); asked only of
+  // the points the bound does not clear, from several threads at once.
   void evaluate(const double* point_x, const double* point_mass, const double* tensile_energy,
-                const std::int8_t* failed, const std::uint8_t* exempt, std::vector<int>& newly_failed);
+                const std::int8_t* failed, const std::function<bool(int)>& exempt, std::vector<int>& newly_failed);
   // The largest G_p / G_c of the last evaluate: exact when some point reached G_c (every point
   // that can is summed exactly), else an upper bound below 1 (points that cannot fail are only
   // bounded, by the largest w near them).
