@@ -397,7 +397,7 @@ bool Simulation::initialise(Instability& error) {
   grad2_0_.clear();
   if (keeps_shape_functions()) {
     F_solved_inverse_.assign(9 * static_cast<std::size_t>(n_points_), 0.0);
-    step_dF_.assign(9 * static_cast<std::size_t>(n_points_), 0.0);
+    lambda_solved_.assign(3 * static_cast<std::size_t>(n_points_), 0.0);
     gradient_map_.assign(9 * static_cast<std::size_t>(n_points_), 0.0);
     gradient_bound2_.assign(n_points_, 1.0);
     grad2_solved_.assign(n_points_, 0.0);
@@ -560,6 +560,7 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
     norms_current_[p] = keep_norms;
     if (!failed_point) {
       mat3(&F_solved_inverse_[9 * static_cast<std::size_t>(p)]) = mat3(&pF_[9 * p]).inverse();
+      for (int d = 0; d < 3; ++d) lambda_solved_[3 * static_cast<std::size_t>(p) + d] = lambda_[3 * p + d];
       must_solve_[p] = 0;
     }
   }
@@ -576,8 +577,8 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
 // by O(e), so the point solves again once its strain since the last solve passes resolve_strain. The
 // entries keep g_a; the push Q^T = F_since^-T is applied once per point by the passes that read the
 // gradients (as the step's dF^-T applied to every entry at every step, it had cost a seventh of the
-// paper run). lambda, a vector with lambda . (x_p - x_a) in the exponent, is pushed by the step's dF^-T:
-// the start of its next solve.
+// paper run). lambda, a vector with lambda . (x_p - x_a) in the exponent, is pushed by the same Q^T
+// from its solved value: the start of its next solve.
 bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result) {
   // A failed point solves at every step, as in the reference scheme: kept, its mass would stay with
   // the nodes it was lumped to instead of following the crack faces apart, which changes the crack
@@ -601,7 +602,7 @@ bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result)
     gnorm_sum_[p] = norm_sum;
     norms_current_[p] = 1;
   }
-  vec3(&lambda_[3 * p]) = mat3(&step_dF_[q]).inverse().transpose() * vec3(&lambda_prev_[3 * p]);
+  vec3(&lambda_[3 * p]) = mat3(&gradient_map_[q]).transpose() * vec3(&lambda_solved_[3 * p]);
   grad2_[p] = gradient_bound2_[p] * grad2_solved_[p];
   result = LmeResult{};
   result.converged = true;
@@ -916,7 +917,6 @@ void Simulation::update_points(double dt) {
         const Eigen::Matrix3d Fn = dF * F;
         F = Fn;
         if (p < n_points_) pV_[p] *= dF.determinant();
-        if (p < n_points_ && !step_dF_.empty()) mat3(&step_dF_[9 * static_cast<std::size_t>(p)]) = dF;
       }
       if (p >= n_points_) continue;  // tracers carry no mass
       const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};

@@ -427,14 +427,14 @@ class Simulation {
   bool initialised_ = false;
   std::array<double, n_phases> timers_{};
   long newton_sum_ = 0, newton_count_ = 0, solve_sum_ = 0;
-  // Kept shape functions (resolve_strain > 0), per material point: F^-1 at its last solve, the step's
-  // increment dF (update_points), and whether a cut of its support forces the next solve. A kept
+  // Kept shape functions (resolve_strain > 0), per material point: F^-1 and lambda at its last solve,
+  // and whether a cut of its support forces the next solve. A kept
   // point's entries hold N and grad N of its last solve, g_a; its gradients now are Q^T g_a with
   // Q = F_solve F^-1 (gradient_map_, row-major), applied per point by the passes that read them
   // (update_points, carry_stress, highest_frequency2) instead of rewriting every entry at every step;
   // gradient_bound2_ bounds |Q^T|^2 for the passes that read only norms (the time step, isolation).
   // grad2_solved_: max |g_a|^2 at the last solve; norms_current_: gnorm_ holds |g_a| of the entries.
-  std::vector<double> F_solved_inverse_, step_dF_, gradient_map_, gradient_bound2_, grad2_solved_;
+  std::vector<double> F_solved_inverse_, lambda_solved_, gradient_map_, gradient_bound2_, grad2_solved_;
   std::vector<std::uint8_t> must_solve_, kept_, norms_current_;
   double mass_floor_ = 0.0;
 };
