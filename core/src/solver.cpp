@@ -168,6 +168,32 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
                    const double* gnorm, bool crack_rows, double* acc) {
   const double* sg = c + 5;
   const double v = c[4];
+  if (v == 0.0 && c[14] == 0.0) {
+    // A failed point (no volume, no stress, no crack row): its force and row terms are zeros, so
+    // only its mass and momentum are added, and the force half of each node's sums is not touched
+    // (half of the paper run's points once the beam has broken).
+    for (int e = begin; e < end; ++e) {
+      prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
+      const int a = node[e];
+      if (part[a] != k) continue;
+      const double w = c[0] * nd[4 * static_cast<std::size_t>(e)];
+      double* sum = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
+#ifdef OTM_FOUR_LANES
+      using Row = lanes::Four;
+      const Row mv = {1.0, c[1], c[2], c[3]};
+      Row m;
+      std::memcpy(&m, sum, sizeof m);
+      m += w * mv;
+      std::memcpy(sum, &m, sizeof m);
+#else
+      sum[0] += w;
+      sum[1] += w * c[1];
+      sum[2] += w * c[2];
+      sum[3] += w * c[3];
+#endif
+    }
+    return;
+  }
 #ifdef OTM_FOUR_LANES
   using Row = lanes::Four;
   const Row mv = {1.0, c[1], c[2], c[3]};
