@@ -1,6 +1,9 @@
 // Hencky elasticity against linear elasticity (small strain) and the tensile split's limits.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdint>
+
 #include "otm/material.hpp"
 
 using otm::Material;
@@ -66,4 +69,67 @@ TEST(Hencky, InvertedGradientIsRejected) {
   const Material m = concrete();
   StressState s;
   EXPECT_FALSE(otm::hencky_stress(Eigen::Vector3d(1, 1, -0.1).asDiagonal() * Eigen::Matrix3d::Identity(), m, s));
+}
+
+TEST(Hencky, SeriesFormIsTheLogarithmOfAStretch) {
+  // A pure stretch F = diag(1 + a_i): b = diag((1 + a_i)^2) and eps_i = ln(1 + a_i) exactly, so the
+  // stress, W and the tensile part follow in closed form from std::log1p, independently of both
+  // forms of hencky_stress. Strains 1e-6 to 2e-2 (|b - I| up to 0.04, the series' side of its
+  // limit). eps is found to a few ulp of b - I's entries (~1e-16 absolute), so the stress to
+  // 50 ulp of E, the energy to 50 ulp of E |eps|.
+  const Material m = concrete();
+  const double mu = m.shear_modulus(), lam = m.lame_lambda(), ulp = 2.2e-16;
+  for (const double scale : {1e-6, 1e-4, 1e-3, 2e-2}) {
+    const Eigen::Vector3d a = scale * Eigen::Vector3d(1.0, -0.35, 0.6);
+    StressState s;
+    ASSERT_TRUE(otm::hencky_stress(Eigen::Matrix3d(a.array().matrix().asDiagonal()) + Eigen::Matrix3d::Identity(), m, s));
+    const Eigen::Vector3d eps(std::log1p(a[0]), std::log1p(a[1]), std::log1p(a[2]));
+    const double tr = eps.sum(), J = (1 + a[0]) * (1 + a[1]) * (1 + a[2]);
+    double tensile = 0.0;
+    for (int i = 0; i < 3; ++i) {
+      const double tau = 2 * mu * eps[i] + lam * tr;
+      EXPECT_NEAR(s.cauchy(i, i), tau / J, 50 * ulp * m.youngs_modulus);
+      if (tr > 0 && tau > 0 && eps[i] > 0) tensile += 0.5 * tau * eps[i];
+    }
+    EXPECT_NEAR(s.cauchy(0, 1), 0.0, 50 * ulp * m.youngs_modulus);
+    const double w = mu * eps.squaredNorm() + 0.5 * lam * tr * tr;
+    EXPECT_NEAR(s.energy, w, 50 * ulp * m.youngs_modulus * eps.norm());
+    EXPECT_NEAR(s.tensile_energy, tensile, 50 * ulp * m.youngs_modulus * eps.norm());
+    EXPECT_NEAR(s.min_stretch, 1 + a.minCoeff(), 4 * ulp);
+  }
+}
+
+TEST(Hencky, SeriesAndSpectralFormsAgree) {
+  // Below |b - I| = 0.05 hencky_stress takes eps from the power series and the eigenvalues of the
+  // cubic, beyond it from the decomposition (hencky_stress_spectral). On 2,000 random gradients
+  // (rotation by up to about a radian times a stretch of 1e-6 to 2e-2) both must give the same state
+  // to the rounding of b - I (~1e-16 absolute in eps, which neither form can beat): stress within
+  // 100 ulp of E, energies within 100 ulp of E |eps|, smallest stretch within 10 ulp. (An error in
+  // a series term or an eigenvalue branch moves them by orders of magnitude more.)
+  const Material m = concrete();
+  const double ulp = 2.2e-16;
+  std::uint64_t state = 7;
+  auto uniform = [&state]() {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * (1.0 / 9007199254740992.0) * 2.0 - 1.0;
+  };
+  int series_side = 0;
+  for (int k = 0; k < 2000; ++k) {
+    const double scale = std::pow(10.0, -6.0 + 4.3 * (0.5 + 0.5 * uniform()));
+    Eigen::Matrix3d E;
+    for (int i = 0; i < 9; ++i) E.data()[i] = scale * uniform();
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(uniform(), Eigen::Vector3d(uniform(), uniform(), uniform() + 2.0).normalized()).toRotationMatrix();
+    const Eigen::Matrix3d F = R * (Eigen::Matrix3d::Identity() + E);
+    StressState a, b;
+    ASSERT_TRUE(otm::hencky_stress(F, m, a));
+    ASSERT_TRUE(otm::hencky_stress_spectral(F, m, b));
+    if ((F * F.transpose() - Eigen::Matrix3d::Identity()).norm() <= 0.05) ++series_side;
+    const double eps_scale = std::sqrt(b.energy / m.shear_modulus()) + 1e-300;
+    EXPECT_LT((a.cauchy - b.cauchy).norm(), 100 * ulp * m.youngs_modulus);
+    EXPECT_NEAR(a.energy, b.energy, 100 * ulp * m.youngs_modulus * eps_scale);
+    EXPECT_NEAR(a.tensile_energy, b.tensile_energy, 100 * ulp * m.youngs_modulus * eps_scale);
+    EXPECT_NEAR(a.min_stretch, b.min_stretch, 10 * ulp);
+  }
+  EXPECT_GT(series_side, 1500);  // the series' side is what is compared
 }

@@ -30,7 +30,11 @@ struct StressState {
   double min_stretch;         // smallest principal stretch, for the time-step estimate
 };
 
-// Returns false when det F <= 0 (no meaningful state).
+// Returns false when det F <= 0 (no meaningful state). Where |F F^T - I|_F <= 0.05 (everywhere in
+// concrete short of failure) eps comes from the power series of the matrix logarithm and only its
+// eigenvalues from the characteristic cubic; beyond, from the spectral decomposition.
 bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out);
+// The same state from the spectral decomposition of F F^T at any strain (the reference form).
+bool hencky_stress_spectral(const Eigen::Matrix3d& F, const Material& m, StressState& out);
 
 }  // namespace otm
