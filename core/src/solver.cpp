@@ -165,7 +165,7 @@ static_assert(Simulation::node_acc_stride == 8, "scatter_point adds a node's sum
 
 OTM_AVX2_CLONES
 void scatter_point(const double* nd, const int* node, const int* part, int k, int begin, int end, const double* c,
-                   const double* gnorm, bool crack_rows, double* acc) {
+                   const double* gnorm, bool crack_rows, bool momentum, double* acc) {
   const double* sg = c + 5;
   const double v = c[4];
   if (v == 0.0 && c[14] == 0.0) {
@@ -180,7 +180,7 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
       double* sum = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
 #ifdef OTM_FOUR_LANES
       using Row = lanes::Four;
-      const Row mv = {1.0, c[1], c[2], c[3]};
+      const Row mv = {1.0, c[1], c[2], c[3]};  // (a failed point's momentum is never left out)
       Row m;
       std::memcpy(&m, sum, sizeof m);
       m += w * mv;
@@ -194,9 +194,10 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
     }
     return;
   }
+  const double v0 = momentum ? c[1] : 0.0, v1 = momentum ? c[2] : 0.0, v2 = momentum ? c[3] : 0.0;
 #ifdef OTM_FOUR_LANES
   using Row = lanes::Four;
-  const Row mv = {1.0, c[1], c[2], c[3]};
+  const Row mv = {1.0, v0, v1, v2};
   const Row s0 = {sg[0], sg[3], sg[6], 0.0}, s1 = {sg[1], sg[4], sg[7], 0.0}, s2 = {sg[2], sg[5], sg[8], 0.0};
 #endif
   for (int e = begin; e < end; ++e) {
@@ -216,9 +217,9 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
     std::memcpy(sum + 4, &f, sizeof f);
 #else
     sum[0] += w;
-    sum[1] += w * c[1];
-    sum[2] += w * c[2];
-    sum[3] += w * c[3];
+    sum[1] += w * v0;
+    sum[2] += w * v1;
+    sum[3] += w * v2;
     const double* dn = ne + 1;
     sum[4] -= v * (sg[0] * dn[0] + sg[1] * dn[1] + sg[2] * dn[2]);
     sum[5] -= v * (sg[3] * dn[0] + sg[4] * dn[1] + sg[5] * dn[2]);
@@ -430,6 +431,8 @@ bool Simulation::initialise(Instability& error) {
     must_solve_.assign(n_points_, 1);
     kept_.assign(n_points_, 0);
     norms_current_.assign(n_points_, 0);
+    keep_predicted_.assign(n_points_, 0);
+    momentum_left_out_.assign(n_points_, 0);
   }
   failed_.assign(n_all_, 0);
   radius_.resize(n_all_);
@@ -584,6 +587,7 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
     kept_[p] = 0;
     grad2_solved_[p] = r.grad2_max;
     norms_current_[p] = keep_norms;
+    keep_predicted_[p] = !failed_point;  // (no strain since this solve)
     if (!failed_point) {
       mat3(&F_solved_inverse_[9 * static_cast<std::size_t>(p)]) = mat3(&pF_[9 * p]).inverse();
       for (int d = 0; d < 3; ++d) lambda_solved_[3 * static_cast<std::size_t>(p) + d] = lambda_[3 * p + d];
@@ -609,11 +613,14 @@ bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result)
   // A failed point solves at every step, as in the reference scheme: kept, its mass would stay with
   // the nodes it was lumped to instead of following the crack faces apart, which changes the crack
   // (docs/lme.md "Kept shape functions": at 2 mm the dissipated energy rose by 14 %).
-  if (!keeps_shape_functions() || p >= n_points_ || failed_[p] || must_solve_[p]) return false;
+  // The strain test of the step before decides (keep_predicted_): the gather had to know which
+  // points keep before any part added their momentum (restore_old_momentum). A point thus solves
+  // one step after its strain passed resolve_strain, at most one step's strain (~1e-6) later.
+  if (!keeps_shape_functions() || p >= n_points_ || !keep_predicted_[p] || failed_[p] || must_solve_[p]) return false;
   const std::size_t q = 9 * static_cast<std::size_t>(p);
   const Eigen::Matrix3d F_since = mat3(&pF_[q]) * mat3(&F_solved_inverse_[q]);
   const double strain = 0.5 * (F_since.transpose() * F_since - Eigen::Matrix3d::Identity()).norm();
-  if (!(strain <= settings_.resolve_strain)) return false;
+  keep_predicted_[p] = strain <= settings_.resolve_strain;
   mat3(&gradient_map_[q]) = F_since.inverse();
   // |F_since^-T|_2^2 = 1 / lambda_min(C), C = F_since^T F_since, and lambda_min(C) >= 1 - |C - I|_2
   // >= 1 - |C - I|_F = 1 - 2 strain; the margin covers the rounding of C (a few ulp).
@@ -670,6 +677,7 @@ void Simulation::carry_shape_functions() {
     }
     if (!all_found) {
       must_solve_[p] = 1;
+      restore_old_momentum(p, first);
       continue;
     }
     std::copy(&nd_[nd_stride * static_cast<std::size_t>(first)], &nd_[nd_stride * static_cast<std::size_t>(last)],
@@ -909,6 +917,8 @@ void Simulation::update_points(double dt) {
   const double inv_dt = 1.0 / dt;
   q_old_.resize(3 * n_nodes_);
   node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
+  if (!momentum_left_out_.empty())
+    for (int p = 0; p < n_points_; ++p) momentum_left_out_[p] = keep_predicted_[p] && !failed_[p] && !must_solve_[p];
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
 #endif
@@ -945,6 +955,7 @@ void Simulation::update_points(double dt) {
         if (p < n_points_) pV_[p] *= dF.determinant();
       }
       if (p >= n_points_) continue;  // tracers carry no mass
+      if (!momentum_left_out_.empty() && momentum_left_out_[p]) continue;
       const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
       scatter_momentum(nd_.data(), node, part, k, off[p], end[p], mv, node_acc_.data());
     }
@@ -1001,7 +1012,8 @@ void Simulation::assemble_nodal() {
 #endif
   for (int k = 0; k < R.count; ++k) {
     clear_node_sums(R, k);
-    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) sum_point_into_part(R, k, R.slot_point[s], cached, crack_rows);
+    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s)
+      sum_point_into_part(R, k, R.slot_point[s], cached, crack_rows, !leaves_out_momentum(R.slot_point[s]));
     finish_node_sums(R, k, crack_rows);
   }
 }
@@ -1039,11 +1051,38 @@ void Simulation::clear_node_sums(const NodeParts& R, int k) {
   }
 }
 
-void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cached, bool crack_rows) {
+void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cached, bool crack_rows, bool momentum) {
   if (p >= n_points_) return;  // tracers carry no mass and no stress
   scatter_point(nd_.data(), shape_node_.data(), R.node_part.data(), k, supports_.offsets()[p], shape_end_[p],
                 &carry_[carry_stride * static_cast<std::size_t>(p)], cached ? gnorm_.data() : nullptr, crack_rows,
-                node_acc_.data());
+                momentum, node_acc_.data());
+}
+
+void Simulation::restore_old_momentum(int p, int first_entry) {
+  if (momentum_left_out_.empty() || !momentum_left_out_[p]) return;
+  momentum_left_out_[p] = 0;
+  const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+  for (int e = first_entry; e < shape_end_[p]; ++e) {
+    const int a = shape_node_[e];
+    const double w = c[0] * nd_[nd_stride * static_cast<std::size_t>(e)];
+    for (int d = 0; d < 3; ++d)
+      if (!(fixed_[a] & (1u << d))) q_old_[3 * a + d] += w * c[1 + d];
+  }
+}
+
+void Simulation::left_out_momentum(int a, double out[3]) {
+  out[0] = out[1] = out[2] = 0.0;
+  ensure_transpose();
+  for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+    const int p = t_points_[j];
+    if (p >= n_points_ || !momentum_left_out_[p]) continue;
+    const int e = shape_entry(p, a);
+    if (e < 0) continue;
+    const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+    const double w = c[0] * shape_value(e);
+    for (int d = 0; d < 3; ++d)
+      if (!(fixed_[a] & (1u << d))) out[d] += w * c[1 + d];  // (as q_old_ and q_new_: 0 where held)
+  }
 }
 
 void Simulation::finish_node_sums(const NodeParts& R, int k, bool crack_rows) {
@@ -1149,7 +1188,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
             while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
             }
         }
-        sum_point_into_part(R, k, p, keep_norms, crack_rows);
+        sum_point_into_part(R, k, p, keep_norms, crack_rows, !leaves_out_momentum(p));
       }
       finish_node_sums(R, k, crack_rows);
     }
@@ -1277,6 +1316,7 @@ bool Simulation::erode() {
   };
   erosion_.evaluate(px_.data(), pm_.data(), wt_.data(), failed_.data(), in_contact_zone, newly_failed_);
   if (newly_failed_.empty()) return false;
+  for (int p : newly_failed_) restore_old_momentum(p, supports_.offsets()[p]);  // (a failed point solves)
   fail(newly_failed_);
   // Only the points next to the new cut lost pairs, and of those only the ones that lost a node of
   // their support (inside its radius; the lists also hold the skin) see their shape functions jump:
@@ -1297,7 +1337,10 @@ bool Simulation::erode() {
   }
   if (!must_solve_.empty())
     for (int p : changed_)
-      if (p < n_points_) must_solve_[p] = 1;  // (tracers are solved at every step)
+      if (p < n_points_) {  // (tracers are solved at every step)
+        must_solve_[p] = 1;
+        restore_old_momentum(p, supports_.offsets()[p]);
+      }
   return !changed_.empty();
 }
 
@@ -1889,10 +1932,14 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       for (int a = 0; a < N; ++a) {
         const double ratio = m_old_[a] > 0.0 ? nm_[a] / m_old_[a] : 1.0;
         const double keep = ratio < abrupt_mass_loss ? ratio : 1.0;
+        // The momenta the kept points carry, left out of both sums, cancel in l + q_new - q_old; where
+        // the node keeps only a fraction of its own momentum they count (as they do in the mass).
+        double left_out[3] = {0.0, 0.0, 0.0};
+        if (keep < 1.0 && keeps_shape_functions()) left_out_momentum(a, left_out);
         for (int d = 0; d < 3; ++d) {
           const int i = 3 * a + d;
-          const double own = nl_[i] - q_old_[i];
-          const double l_new = q_new_[i] + keep * own;
+          const double own = nl_[i] - (q_old_[i] + left_out[d]);
+          const double l_new = (q_new_[i] + left_out[d]) + keep * own;
           momentum_defect_[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
           if (!(fixed_[a] & (1u << d))) {
             if (m_old_[a] > mass_floor_) remap_before += 0.5 * nl_[i] * nl_[i] / m_old_[a];
@@ -1903,6 +1950,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       }
     }
     remap_energy_ += remap_before - remap_after;
+    std::fill(momentum_left_out_.begin(), momentum_left_out_.end(), 0);
     contact_forces();  // first: estimate_time_step reads the springs' mass ratio it finds
     estimate_time_step(spacing);
     for (std::size_t r = 0; r < rigid_.size(); ++r)

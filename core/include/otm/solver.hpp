@@ -312,7 +312,19 @@ class Simulation {
   };
   const NodeParts& node_parts();
   void clear_node_sums(const NodeParts& parts, int k);
-  void sum_point_into_part(const NodeParts& parts, int k, int p, bool cached, bool crack_rows);
+  // momentum: whether p's momentum counts at part k's nodes (leave_out_momentum).
+  void sum_point_into_part(const NodeParts& parts, int k, int p, bool cached, bool crack_rows, bool momentum = true);
+  // A point that keeps its N carries the same momentum to its nodes under the old and the new N, so
+  // the re-lumping l += q_new - q_old (advance) needs neither term: both sums leave it out (the
+  // gather, before the shape functions, by the decision keep_shape_functions made a step before).
+  // When a cut or a failed carry makes it solve after all, restore_old_momentum adds its old term to
+  // q_old_ while its old entries (from first_entry) are there.
+  bool leaves_out_momentum(int p) const {
+    return p < n_points_ && !momentum_left_out_.empty() && momentum_left_out_[p];
+  }
+  void restore_old_momentum(int p, int first_entry);
+  // sum over p left out at node a of m_p N_ap v_p (the remap of a node that lost most of its mass).
+  void left_out_momentum(int a, double out[3]);
   void finish_node_sums(const NodeParts& parts, int k, bool crack_rows);
   void ensure_transpose() { if (transpose_built_for_ != layout_) build_transpose(); }
 
@@ -436,6 +448,10 @@ class Simulation {
   // grad2_solved_: max |g_a|^2 at the last solve; norms_current_: gnorm_ holds |g_a| of the entries.
   std::vector<double> F_solved_inverse_, lambda_solved_, gradient_map_, gradient_bound2_, grad2_solved_;
   std::vector<std::uint8_t> must_solve_, kept_, norms_current_;
+  // Per point: whether it may keep its shape functions at the next step (its strain test, made when
+  // it kept or solved them), and whether its momentum is left out of q_old_ and q_new_ this step
+  // (leaves_out_momentum).
+  std::vector<std::uint8_t> keep_predicted_, momentum_left_out_;
   double mass_floor_ = 0.0;
 };
 
