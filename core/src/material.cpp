@@ -78,6 +78,21 @@ void principal_state(const Eigen::Vector3d& eps, const Material& m, StressState&
   out.min_stretch = std::exp(eps.minCoeff());
 }
 
+// The state from the spectral decomposition of b = F F^T (J = det F > 0), at any strain.
+void spectral_state(const Eigen::Matrix3d& b, double J, const Material& m, StressState& out) {
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+  eig.computeDirect(b);
+  const Eigen::Vector3d b_i = eig.eigenvalues().cwiseMax(1e-300);
+  const Eigen::Vector3d eps = 0.5 * b_i.array().log().matrix();
+  const double mu = m.shear_modulus(), lam = m.lame_lambda();
+  const double tr = eps.sum();
+  // Kirchhoff stress is coaxial with b for isotropic elasticity: tau_i = 2 mu eps_i + lambda tr eps.
+  const Eigen::Vector3d tau = 2.0 * mu * eps + Eigen::Vector3d::Constant(lam * tr);
+  out.cauchy = eig.eigenvectors() * (tau / J).asDiagonal() * eig.eigenvectors().transpose();
+  out.energy = mu * eps.squaredNorm() + 0.5 * lam * tr * tr;
+  principal_state(eps, m, out);
+}
+
 }  // namespace
 
 bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out) {
@@ -107,25 +122,14 @@ bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out
     principal_state(symmetric_eigenvalues(e), m, out);
     return true;
   }
-  return hencky_stress_spectral(F, m, out);
+  spectral_state(b, J, m, out);
+  return true;
 }
 
 bool hencky_stress_spectral(const Eigen::Matrix3d& F, const Material& m, StressState& out) {
   const double J = F.determinant();
   if (!(J > 0.0)) return false;
-  const Eigen::Matrix3d b = F * F.transpose();
-  const double mu = m.shear_modulus();
-  const double lam = m.lame_lambda();
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
-  eig.computeDirect(b);
-  const Eigen::Vector3d b_i = eig.eigenvalues().cwiseMax(1e-300);
-  const Eigen::Vector3d eps = 0.5 * b_i.array().log().matrix();
-  const double tr = eps.sum();
-  // Kirchhoff stress is coaxial with b for isotropic elasticity: tau_i = 2 mu eps_i + lambda tr eps.
-  const Eigen::Vector3d tau = 2.0 * mu * eps + Eigen::Vector3d::Constant(lam * tr);
-  out.cauchy = eig.eigenvectors() * (tau / J).asDiagonal() * eig.eigenvectors().transpose();
-  out.energy = mu * eps.squaredNorm() + 0.5 * lam * tr * tr;
-  principal_state(eps, m, out);
+  spectral_state(F * F.transpose(), J, m, out);
   return true;
 }
 
