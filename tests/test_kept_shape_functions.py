@@ -122,7 +122,9 @@ def test_a_crack_cut_forces_a_solve_and_the_halves_part_as_in_the_solved_run():
     # keep nodes across it: measured with that solve switched off, the crack runs differently (192
     # failed points against the solved run's 376) and the right half's momentum ratio is 4e-4 lower.
     # With it both runs fail the same 376 points and the ratios agree to 1e-5. The test allows 10 % in
-    # the failed count and 1e-4 in the ratio.
+    # the failed count and 1e-4 in the ratio. It also guards the re-lumping of the points the cut
+    # makes solve: kept, their momentum was left out of the step's sums, and without its old term put
+    # back (Simulation::restore_old_momentum; measured with that switched off) the ratio fails.
     ratio_kept, kept = _bar_breaking(0.05)
     ratio_solved, solved = _bar_breaking(0.0)
     assert solved.n_failed > 0 and kept.n_failed > 0
