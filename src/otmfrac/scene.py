@@ -106,9 +106,10 @@ class Lme(_Model):
     resolve_strain: Annotated[Real, Field(ge=0, lt=0.1)] = Field(
         DEFAULT_RESOLVE_STRAIN,
         description="an intact point solves its shape functions again once its support has strained by more "
-                    "than this since its last solve (Green strain, Frobenius norm) or a crack cut it; in between "
-                    "its gradients are pushed forward with the step's deformation (0: solved at every step, "
-                    "as Li, Habbal & Ortiz 2010; extension, not in SPEC) (1)")
+                    "than this since its last solve (Green strain, Frobenius norm; tested at each step, the solve "
+                    "at the next) or a crack cut it; in between it keeps N and its gradients follow the "
+                    "deformation since that solve (0: solved at every step, as Li, Habbal & Ortiz 2010; "
+                    "extension, not in SPEC) (1)")
 
 
 class Contact(_Model):
