@@ -91,8 +91,9 @@ def test_an_elastic_impact_with_kept_shape_functions_matches_the_solved_one():
     # compression wave the strain is v / c = 1e-3. At resolve_strain = 1e-4 the points there solve
     # again a few times as the front passes, the rest keep their functions. The kept functions differ
     # from the solved ones by O(the strain since the last solve) relatively, so the wall force differs
-    # by about that fraction of its peak: measured 2.7e-4 at 1e-4, 1.0e-3 at 1e-3 and 2.4e-3 with the
-    # functions never solved again (1e-2, above the bar's strain). The test allows 1e-3.
+    # by about that fraction of its peak: measured 3.5e-4 at 1e-4 (session 19's code, whose strain test
+    # was not a step behind: 2.7e-4 at 1e-4, 1.0e-3 at 1e-3 and 2.4e-3 with the functions never solved
+    # again, at 1e-2, above the bar's strain). The test allows 1e-3.
     overrides = ("bodies.bar.mesh.h=0.01", "end_time=6e-5", "output.snapshots=0")
     kept = otmfrac.run(_scene("bar_impact.yaml", *overrides, "lme.resolve_strain=1e-4"), progress=False)
     solved = otmfrac.run(_scene("bar_impact.yaml", *overrides, "lme.resolve_strain=0"), progress=False)

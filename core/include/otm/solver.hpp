@@ -50,10 +50,10 @@ struct SolverSettings {
   double energy_tolerance = 0.2;  // energy residual beyond which the run is declared unstable
   // Shape functions kept between solves: an intact material point solves its LME shape functions
   // again only once its support has strained by more than this (the Green strain's Frobenius norm
-  // of F relative to F at its last solve) or a crack has cut its support; in between its N stay and
-  // its grad N and lambda are pushed forward by the step's increment dF (grad N <- dF^-T grad N),
-  // which keeps sum_a N_a = 1 and sum_a x_a (x) grad N_a = I exact (docs/lme.md "Kept shape
-  // functions"). 0: solved at every step, as Li, Habbal & Ortiz (2010).
+  // of F relative to F at its last solve, tested at each step for the next) or a crack has cut its
+  // support; in between its N stay and its grad N and lambda follow the deformation since that solve
+  // (grad N = F_rel^-T grad N_solve), which keeps sum_a N_a = 1 and sum_a x_a (x) grad N_a = I exact
+  // (docs/lme.md "Kept shape functions"). 0: solved at every step, as Li, Habbal & Ortiz (2010).
   double resolve_strain = 0.0;
 };
 
@@ -188,7 +188,7 @@ class Simulation {
   std::array<double, n_phases> timers() const { return timers_; }
   double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
   // Shape-function solves per point and tracer per step since t = 0 (1 unless resolve_strain > 0;
-  // the rest were pushed forward).
+  // the rest kept theirs).
   double solve_fraction() const { return newton_count_ ? double(solve_sum_) / double(newton_count_) : 0.0; }
   long support_rebuilds() const { return supports_.rebuilds(); }
   // updates at which the skin bound failed but the fast-node test kept the lists
