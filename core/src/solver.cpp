@@ -168,32 +168,10 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
                    const double* gnorm, bool crack_rows, bool momentum, double* acc) {
   const double* sg = c + 5;
   const double v = c[4];
-  if (v == 0.0 && c[14] == 0.0) {
-    // A failed point (no volume, no stress, no crack row): its force and row terms are zeros, so
-    // only its mass and momentum are added, and the force half of each node's sums is not touched
-    // (half of the paper run's points once the beam has broken).
-    for (int e = begin; e < end; ++e) {
-      prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
-      const int a = node[e];
-      if (part[a] != k) continue;
-      const double w = c[0] * nd[4 * static_cast<std::size_t>(e)];
-      double* sum = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
-#ifdef OTM_FOUR_LANES
-      using Row = lanes::Four;
-      const Row mv = {1.0, c[1], c[2], c[3]};  // (a failed point's momentum is never left out)
-      Row m;
-      std::memcpy(&m, sum, sizeof m);
-      m += w * mv;
-      std::memcpy(sum, &m, sizeof m);
-#else
-      sum[0] += w;
-      sum[1] += w * c[1];
-      sum[2] += w * c[2];
-      sum[3] += w * c[3];
-#endif
-    }
-    return;
-  }
+  // A failed point (no volume, no stress, no crack row) adds only its mass and momentum: its force
+  // and row terms are zeros, so the force half of each node's sums is not touched (half of the paper
+  // run's points once the beam has broken).
+  const bool forces = v != 0.0 || c[14] != 0.0;
   const double v0 = momentum ? c[1] : 0.0, v1 = momentum ? c[2] : 0.0, v2 = momentum ? c[3] : 0.0;
 #ifdef OTM_FOUR_LANES
   using Row = lanes::Four;
@@ -208,18 +186,21 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
     const double w = c[0] * ne[0];
     double* sum = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
 #ifdef OTM_FOUR_LANES
-    Row m, f;
+    Row m;
     std::memcpy(&m, sum, sizeof m);
-    std::memcpy(&f, sum + 4, sizeof f);
     m += w * mv;
-    f -= v * (s0 * ne[1] + s1 * ne[2] + s2 * ne[3]);
     std::memcpy(sum, &m, sizeof m);
+    if (!forces) continue;
+    Row f;
+    std::memcpy(&f, sum + 4, sizeof f);
+    f -= v * (s0 * ne[1] + s1 * ne[2] + s2 * ne[3]);
     std::memcpy(sum + 4, &f, sizeof f);
 #else
     sum[0] += w;
     sum[1] += w * v0;
     sum[2] += w * v1;
     sum[3] += w * v2;
+    if (!forces) continue;
     const double* dn = ne + 1;
     sum[4] -= v * (sg[0] * dn[0] + sg[1] * dn[1] + sg[2] * dn[2]);
     sum[5] -= v * (sg[3] * dn[0] + sg[4] * dn[1] + sg[5] * dn[2]);
@@ -955,7 +936,7 @@ void Simulation::update_points(double dt) {
         if (p < n_points_) pV_[p] *= dF.determinant();
       }
       if (p >= n_points_) continue;  // tracers carry no mass
-      if (!momentum_left_out_.empty() && momentum_left_out_[p]) continue;
+      if (leaves_out_momentum(p)) continue;
       const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
       scatter_momentum(nd_.data(), node, part, k, off[p], end[p], mv, node_acc_.data());
     }
@@ -1059,7 +1040,7 @@ void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cach
 }
 
 void Simulation::restore_old_momentum(int p, int first_entry) {
-  if (momentum_left_out_.empty() || !momentum_left_out_[p]) return;
+  if (!leaves_out_momentum(p)) return;
   momentum_left_out_[p] = 0;
   const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
   for (int e = first_entry; e < shape_end_[p]; ++e) {
@@ -1075,7 +1056,7 @@ void Simulation::left_out_momentum(int a, double out[3]) {
   ensure_transpose();
   for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
     const int p = t_points_[j];
-    if (p >= n_points_ || !momentum_left_out_[p]) continue;
+    if (!leaves_out_momentum(p)) continue;
     const int e = shape_entry(p, a);
     if (e < 0) continue;
     const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];

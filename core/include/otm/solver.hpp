@@ -312,7 +312,7 @@ class Simulation {
   };
   const NodeParts& node_parts();
   void clear_node_sums(const NodeParts& parts, int k);
-  // momentum: whether p's momentum counts at part k's nodes (leave_out_momentum).
+  // momentum: whether p's momentum counts (false when it leaves_out_momentum).
   void sum_point_into_part(const NodeParts& parts, int k, int p, bool cached, bool crack_rows, bool momentum = true);
   // A point that keeps its N carries the same momentum to its nodes under the old and the new N, so
   // the re-lumping l += q_new - q_old (advance) needs neither term: both sums leave it out (the
