@@ -333,6 +333,9 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("n_tracers", &Simulation::n_tracers)
       .def_property_readonly("n_failed", &Simulation::n_failed)
       .def_property_readonly("n_isolated", &Simulation::n_isolated)
+      .def_property_readonly("n_debris", &Simulation::n_debris)
+      .def_property_readonly("debris_mass", &Simulation::debris_mass)
+      .def("debris_momentum", &Simulation::debris_momentum)
       .def_property_readonly("added_mass", &Simulation::added_mass)
       .def("n_fragments",
            [](const Simulation& s) {

@@ -13,8 +13,10 @@ if not hasattr(core, "Simulation"):
     pytest.skip("kernel not built", allow_module_level=True)
 
 
-def pulled_apart_bar(fracture: dict, h: float, v: float, t_end: float, lme: dict | None = None):
-    """A 0.2 m concrete bar along x whose halves start moving apart at +-v: (model, sim), initialised."""
+def pulled_apart_bar(fracture: dict, h: float, v: float, t_end: float, lme: dict | None = None,
+                     drift=(0.0, 0.0, 0.0)):
+    """A 0.2 m concrete bar along x whose halves start moving apart at +-v (plus a uniform drift
+    velocity): (model, sim), initialised."""
     scene = otmfrac.scene.scene_from_mapping({
         "name": "pulled-bar", "end_time": t_end, **({"lme": lme} if lme else {}),
         "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2, "fracture": fracture}},
@@ -24,6 +26,7 @@ def pulled_apart_bar(fracture: dict, h: float, v: float, t_end: float, lme: dict
     sim = model.sim
     velocity = np.zeros_like(model.disc.node_x)
     velocity[:, 0] = np.where(model.disc.node_x[:, 0] > 0, v, -v)
+    velocity += np.asarray(drift, dtype=float)
     sim.set_node_velocity(velocity)
     sim.initialise()
     return model, sim

@@ -416,6 +416,8 @@ bool Simulation::initialise(Instability& error) {
     momentum_left_out_.assign(n_points_, 0);
   }
   failed_.assign(n_all_, 0);
+  debris_.assign(n_points_, 0);
+  debris_points_.clear();
   radius_.resize(n_all_);
   double h_min = std::numeric_limits<double>::infinity();
   for (int p = 0; p < n_all_; ++p) {
@@ -562,7 +564,16 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
                                          &nd_[nd_stride * static_cast<std::size_t>(begin)], nd_stride,
                                          &shape_node_[begin], point && keep_norms ? &gnorm_[begin] : nullptr);
   shape_end_[p] = begin + r.written;
-  if (point) grad2_[p] = r.grad2_max;
+  if (point) {
+    // No visible node left: the crack has cut it off (a point inside a cluster of failed ones). Any
+    // other failure to solve is judged by solve_verdict.
+    const std::uint8_t cut_off = r.status == LmeStatus::no_support;
+    if (debris_[p] != cut_off) {
+      debris_[p] = cut_off;
+      debris_changed_.store(true, std::memory_order_relaxed);
+    }
+    grad2_[p] = r.grad2_max;
+  }
   if (point && keep_norms) gnorm_sum_[p] = r.grad_norm_sum;
   if (point && keeps_shape_functions()) {
     kept_[p] = 0;
@@ -726,7 +737,37 @@ std::vector<int> Simulation::evaluate_shape_functions(bool count_newton) {
   std::sort(bad.begin(), bad.end());
   if (count_newton) { newton_sum_ += newton; newton_count_ += n_all_; solve_sum_ += solves; }
   if (keep_norms) gnorm_step_ = step_;
+  collect_debris();
   return bad;
+}
+
+void Simulation::collect_debris() {
+  if (!debris_changed_.exchange(false, std::memory_order_relaxed)) return;
+  debris_points_.clear();
+  for (int p = 0; p < n_points_; ++p)
+    if (debris_[p]) debris_points_.push_back(p);
+}
+
+Eigen::Vector3d Simulation::debris_momentum() const {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (int p : debris_points_) sum += pm_[p] * vec3(&carry_[carry_stride * static_cast<std::size_t>(p) + 1]);
+  return sum;
+}
+
+double Simulation::debris_mass() const {
+  double sum = 0.0;
+  for (int p : debris_points_) sum += pm_[p];
+  return sum;
+}
+
+double Simulation::debris_kinetic_energy(double half_step) const {
+  double sum = 0.0;
+  for (int p : debris_points_) {
+    Eigen::Vector3d v = vec3(&carry_[carry_stride * static_cast<std::size_t>(p) + 1]);
+    if (has_gravity_) v += half_step * gravity_;
+    sum += 0.5 * pm_[p] * v.squaredNorm();
+  }
+  return sum;
 }
 
 void Simulation::build_transpose() {
@@ -909,6 +950,7 @@ void Simulation::update_points(double dt) {
       for (int d = 0; d < 3; ++d) node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j]) + d] = 0.0;
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
       const int p = R.slot_point[s];
+      if (is_debris(p)) continue;  // (no node moves it: below)
       const bool owns = R.slot_owns[s] != 0;
       double rows[12];  // a visitor needs only the point's velocity, but the rows come at one price
       const bool mapped = maps_gradients(p);
@@ -944,6 +986,16 @@ void Simulation::update_points(double dt) {
       const int a = R.part_nodes[j];
       const double* q = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
       for (int d = 0; d < 3; ++d) q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
+    }
+  }
+  // Debris moves as the nodes do, with gravity its only force: the kick over dtbar, the drift over dt.
+  // Its F and volume stay (it has failed: no stress).
+  const double dtbar = 0.5 * (dt_prev_ + dt);
+  for (int p : debris_points_) {
+    double* v = &carry_[carry_stride * static_cast<std::size_t>(p) + 1];
+    for (int d = 0; d < 3; ++d) {
+      if (has_gravity_) v[d] += dtbar * gravity_[d];
+      px_[3 * p + d] += dt * v[d];
     }
   }
 }
@@ -1199,6 +1251,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   newton_count_ += n_all_;
   solve_sum_ += solves;
   if (keep_norms) gnorm_step_ = step_;
+  collect_debris();
   if (!bad.empty()) {
     error = shape_function_error(*std::min_element(bad.begin(), bad.end()));
     return false;
@@ -1885,6 +1938,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       }
     }
     predict_multipliers(dt);
+    const double debris_kinetic_energy_before = debris_kinetic_energy(0.0);
     if (!shape_functions_and_nodal_sums(error)) return false;
     // The points next to the new cut see only the nodes on their own side now: their change of
     // lambda over this step is the cut's jump, not a trend to extrapolate.
@@ -1907,7 +1961,8 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     // small loss where the velocity varies across a support, like the grid transfer of PIC/FLIP
     // schemes (docs/stability.md "Energy drift": 5 % of the largest energy over 2 ms of the
     // drop-weight beam, the drift that the balance otherwise showed as missing).
-    double remap_before = 0.0, remap_after = 0.0;
+    // Debris leaving or joining the nodes takes its kinetic energy with it: counted on both sides.
+    double remap_before = debris_kinetic_energy_before, remap_after = debris_kinetic_energy(0.0);
     {
       PhaseTimer t{timers_, phase_scatter};
       for (int a = 0; a < N; ++a) {
@@ -2049,6 +2104,13 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("tensile_energy_density", wt_);
   s.emplace_back("stretch", stretch_);
   s.emplace_back("failed", as_doubles(failed_));
+  {
+    // Debris velocities: no node holds them (every other point's comes from the nodes at each step).
+    std::vector<double> v(3 * static_cast<std::size_t>(n_points_), 0.0);
+    for (int p : debris_points_)
+      for (int d = 0; d < 3; ++d) v[3 * p + d] = carry_[carry_stride * static_cast<std::size_t>(p) + 1 + d];
+    s.emplace_back("debris_velocity", v);
+  }
   s.emplace_back("grad2_initial", grad2_0_);
   std::vector<double> rx, rv, ri;
   for (std::size_t r = 0; r < rigid_.size(); ++r)
@@ -2112,6 +2174,9 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
 #undef OTM_LOAD
   if (!(v = find("failed", P))) return false;
   from_doubles(*v, failed_);
+  if (!(v = find("debris_velocity", 3 * M))) return false;
+  for (int p = 0; p < n_points_; ++p)
+    for (int d = 0; d < 3; ++d) carry_[carry_stride * static_cast<std::size_t>(p) + 1 + d] = (*v)[3 * p + d];
 
   const std::vector<double>* rx = find("rigid_x", 3 * R);
   const std::vector<double>* rv = rx ? find("rigid_v", 3 * R) : nullptr;
@@ -2163,7 +2228,7 @@ Energies Simulation::energies() const {
       ke += 0.5 * l * l / nm_[a];
     }
   }
-  e.kinetic = ke;
+  e.kinetic = ke + debris_kinetic_energy(half);
   double strain = 0.0;
   for (int p = 0; p < n_points_; ++p)
     if (!failed_[p]) strain += pV0_[p] * w_[p];
@@ -2210,6 +2275,8 @@ void Simulation::point_velocity(double* out) const {
   const int* off = supports_.offsets();
   for (int p = 0; p < n_all_; ++p) {
     double v[3] = {0, 0, 0};
+    if (is_debris(p))
+      for (int d = 0; d < 3; ++d) v[d] = carry_[carry_stride * static_cast<std::size_t>(p) + 1 + d];
     for (int e = off[p]; e < shape_end_[p]; ++e)
       for (int d = 0; d < 3; ++d) v[d] += shape_value(e) * nv_[3 * shape_node_[e] + d];
     for (int d = 0; d < 3; ++d) out[3 * p + d] = v[d];

@@ -33,7 +33,7 @@ from .io import atomic_write
 #: Appended to the result path to name its restart file.
 RESTART_SUFFIX = ".restart.npz"
 #: Format of the archive; bumped when the layout changes so old files are refused by name.
-FORMAT_VERSION = 8  # 4: the lambda predictor's history (lambda_previous, lambda_previous_dt); 5: contact_mass_ratio in scalars; 6: contact_mass too; 7: contact_mass only (the ratio derived from it); 8: the shape-function solve count (16th scalar)
+FORMAT_VERSION = 9  # 4: the lambda predictor's history (lambda_previous, lambda_previous_dt); 5: contact_mass_ratio in scalars; 6: contact_mass too; 7: contact_mass only (the ratio derived from it); 8: the shape-function solve count (16th scalar); 9: debris_velocity (points a crack cut off from every node)
 
 
 class RestartError(ResultFileError):

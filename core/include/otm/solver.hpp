@@ -151,6 +151,13 @@ class Simulation {
   int n_rigid() const { return static_cast<int>(rigid_.size()); }
   int n_failed() const { return n_failed_; }
   long n_isolated() const { return n_isolated_; }
+  // Debris: points that a crack has cut off from every node (all their pairs blocked, so their
+  // shape functions have no node). They fly on as free particles under gravity, keeping their mass
+  // and momentum out of the nodes' until a node becomes visible again (update_points). The total
+  // momentum is the nodes' plus the debris', and their kinetic energy counts in energies().
+  int n_debris() const { return static_cast<int>(debris_points_.size()); }
+  Eigen::Vector3d debris_momentum() const;  // sum of m v (half-step velocities, as node_momentum)
+  double debris_mass() const;
   // Mass added this step to nodes a crack has stripped (add_crack_mass), kg; 0 before the first failure.
   double added_mass() const { return added_mass_; }
   // Pieces the deformable bodies are in now (connected components of the intact points through
@@ -452,6 +459,14 @@ class Simulation {
   // it kept or solved them), and whether its momentum is left out of q_old_ and q_new_ this step
   // (leaves_out_momentum).
   std::vector<std::uint8_t> keep_predicted_, momentum_left_out_;
+  // Per material point, 1 for debris (its last solve found no visible node); debris_points_ lists
+  // them ascending, remade after a shape-function pass in which a flag changed.
+  std::vector<std::uint8_t> debris_;
+  std::vector<int> debris_points_;
+  std::atomic<bool> debris_changed_{false};
+  bool is_debris(int p) const { return p < n_points_ && debris_[p]; }
+  void collect_debris();
+  double debris_kinetic_energy(double half_step) const;  // at the half-step velocities moved on by half_step of g
   double mass_floor_ = 0.0;
 };
 
