@@ -310,6 +310,7 @@ Simulation::Simulation(const double* node_x, const double* node_h, int n_nodes, 
   pV0_.assign(point_volume, point_volume + n_points);
   ph_.assign(point_h, point_h + n_points);
   pmat_.assign(point_material, point_material + n_points);
+  for (const Material& m : materials_) p_wave_moduli_.push_back(m.p_wave_modulus());
   nv_.assign(3 * n_nodes, 0.0);
   fixed_.assign(n_nodes, 0);
 }
@@ -1068,7 +1069,7 @@ void Simulation::fill_carry(bool with_crack_row) {
 }
 
 double Simulation::crack_point_sum(int p) const {
-  return failed_[p] ? 0.0 : gnorm_sum_[p] * pV_[p] * materials_[pmat_[p]].p_wave_modulus() * gradient_bound2(p);
+  return failed_[p] ? 0.0 : gnorm_sum_[p] * pV_[p] * p_wave_modulus(p) * gradient_bound2(p);
 }
 
 void Simulation::begin_node_sums(bool crack_rows) {
@@ -1573,7 +1574,7 @@ double Simulation::gershgorin_point_sum(int p, bool mass_scaled) const {
     sum += mass_scaled ? gn * inv_root_mass_[shape_node_[e]] : gn;  // 1 / sqrt(m) = 0: the node does not move
   }
   // A kept point's |grad N_a| <= sqrt(gradient_bound2) |g_a| for its stored g_a, here and in its row.
-  return sum * pV_[p] * materials_[pmat_[p]].p_wave_modulus() * gradient_bound2(p);
+  return sum * pV_[p] * p_wave_modulus(p) * gradient_bound2(p);
 }
 
 double Simulation::gershgorin_row_from_sum(int a, double sum, bool mass_scaled) const {
@@ -1723,9 +1724,8 @@ double Simulation::spacing_step() const {
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
-    const Material& m = materials_[pmat_[p]];
     const double rho = pm_[p] / pV_[p];
-    const double c = std::sqrt(m.p_wave_modulus() / rho);
+    const double c = std::sqrt(p_wave_modulus(p) / rho);
     dt = std::min(dt, ph_[p] * stretch_[p] / c);
   }
   return dt;

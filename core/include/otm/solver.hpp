@@ -337,6 +337,10 @@ class Simulation {
 
   int n_nodes_, n_points_, n_all_ = 0;
   std::vector<Material> materials_;
+  // Each material's P-wave modulus, computed once (the per-point passes of the time step and the
+  // Gershgorin bound had divided it out again for every point).
+  std::vector<double> p_wave_moduli_;
+  double p_wave_modulus(int p) const { return p_wave_moduli_[pmat_[p]]; }
   SolverSettings settings_;
   // nodes
   std::vector<double> nX0_, nx_, nh_, nv_, nl_, nm_, nf_, ndx_;
