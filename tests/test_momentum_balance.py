@@ -58,6 +58,26 @@ def test_a_breaking_bar_in_free_flight_keeps_its_mass_and_momentum(resolve_strai
     assert debris_seen > 10 and sim.n_failed > 100
 
 
+def test_the_result_file_records_the_debris():
+    # The recorder's n_debris and debris_mass samples are the kernel's at the sample times, with the
+    # registry's units, and the debris are failed points whose mass is a part of the bar's (so the
+    # count cannot exceed n_failed, nor the mass the bar's); the breaking bar makes debris at once.
+    fracture = {"model": "eigenerosion", "energy": 50.0, "region": {"min": [-0.03, -1, -1], "max": [0.03, 1, 1]}}
+    model, sim = pulled_apart_bar(fracture, h=0.01, v=2.0, t_end=2e-5)
+    recorder = runner._Recorder(model)
+    kernel = []
+    for t in (1e-5, 2e-5):
+        sim.advance(t)
+        recorder.sample()
+        kernel.append((sim.n_debris, sim.debris_mass))
+    ds = recorder.dataset()
+    assert ds.debris_mass.attrs["units"] == "kg" and ds.n_debris.attrs["units"] == "1"
+    assert ds.n_debris.values.tolist() == [n for n, _ in kernel]
+    assert ds.debris_mass.values.tolist() == [m for _, m in kernel]
+    assert (ds.n_debris.values > 0).all() and (ds.n_debris.values <= ds.n_failed.values).all()
+    assert (ds.debris_mass.values < DENSITY * model.disc.point_volume.sum()).all()
+
+
 def test_the_drop_weight_beam_momentum_balance_closes_through_its_fracture():
     # The 12 mm beam of the default study at 1.76 m/s, step by step to step 600, through initiation
     # (step ~190) and the first 400 failures. The beam's momentum (nodes + debris + defect) changes by

@@ -212,6 +212,8 @@ def _summary(scene, ds, output: Path) -> str:
     failed = f"{int(_last(ds, 'n_failed'))} failed points" if "n_failed" in ds else "no fracture model"
     if "n_fragments" in ds:
         failed += f" ({int(_last(ds, 'n_fragments'))} pieces)"
+    if "n_debris" in ds and int(_last(ds, "n_debris")):
+        failed += f", {int(_last(ds, 'n_debris'))} of them debris ({float(_last(ds, 'debris_mass')):.3g} kg)"
     energy_error = float(_last(ds, "energy_error"))
     return (f"{scene.name}: {steps} steps, {t_end:.4g} s simulated, {wall:.1f} s wall, {failed}, "
             f"final energy error {energy_error:.2e}, written to {output}")

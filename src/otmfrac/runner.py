@@ -310,6 +310,9 @@ class _Recorder:
         self.has_fracture = any(m.fracture is not None for m in model.scene.materials.values())
         # The half model's count is not the full beam's (variables.py): not recorded there.
         self.counts_fragments = self.has_fracture and not model.scene.symmetry
+        if self.has_fracture:
+            self.rows["n_debris"] = []
+            self.rows["debris_mass"] = []
         if self.counts_fragments:
             # one union-find pass over the support lists per sample (docs/stability.md: ~10 ms at 80k points)
             self.rows["n_fragments"] = []
@@ -368,6 +371,8 @@ class _Recorder:
         if self.has_fracture:
             failed = sim.point_failed[self.crack_points] != 0
             r["crack_tip_height"].append(float(self.x0[self.crack_points[failed], 2].max()) if failed.any() else np.nan)
+            r["n_debris"].append(sim.n_debris)
+            r["debris_mass"].append(sim.debris_mass)
         if self.counts_fragments:
             r["n_fragments"].append(sim.n_fragments())
         if sim.n_tracers:
@@ -434,6 +439,8 @@ class _Recorder:
         if self.has_fracture:
             put("n_failed", ("time",), np.asarray(r["n_failed"], dtype=np.int32))
             put("crack_tip_height", ("time",), r["crack_tip_height"])
+            put("n_debris", ("time",), np.asarray(r["n_debris"], dtype=np.int32))
+            put("debris_mass", ("time",), r["debris_mass"])
         if self.counts_fragments:
             put("n_fragments", ("time",), np.asarray(r["n_fragments"], dtype=np.int32))
         if m.gauge_names:

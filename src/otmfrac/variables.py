@@ -70,6 +70,12 @@ TIME_SERIES: dict[str, Variable] = {
     "external_work": Variable(("time",), "J", "work of gravity and of prescribed motions", mirror=SUM),
     "energy_error": Variable(("time",), "1", "energy-balance residual over the largest energy in play", mirror=SAME),
     "n_failed": Variable(("time",), "1", "number of failed material points", mirror=SUM),
+    # Points a crack cut off from every node leave the nodal sums and fly on as free particles
+    # (docs/fracture.md "Debris"): how many, and how much of the body's mass, says whether that matters.
+    "n_debris": Variable(("time",), "1",
+        "failed material points a crack cut off from every node, moving as free particles under gravity; "
+        "scenes with fracture", True, mirror=SUM),
+    "debris_mass": Variable(("time",), "kg", "mass of the debris points; scenes with fracture", True, mirror=SUM),
     # Not stored for half models (symmetry): a piece that crosses the plane is one piece of the full
     # beam and a piece beside it two, which the half's count cannot tell apart.
     "n_fragments": Variable(("time",), "1",
