@@ -58,6 +58,27 @@ def test_a_breaking_bar_in_free_flight_keeps_its_mass_and_momentum(resolve_strai
     assert debris_seen > 10 and sim.n_failed > 100
 
 
+@pytest.mark.parametrize("resolve_strain", [0.0, 0.05])
+def test_a_restart_with_debris_continues_bit_for_bit(resolve_strain):
+    # No node holds a debris point's velocity, so the saved state must (debris_velocity): the breaking
+    # bar saved with 60 debris points and loaded into a fresh simulation goes on exactly as the one that
+    # never stopped (without the velocities the debris would stand still after the restart).
+    fracture = {"model": "eigenerosion", "energy": 50.0, "region": {"min": [-0.03, -1, -1], "max": [0.03, 1, 1]}}
+    settings = dict(h=0.01, v=2.0, t_end=4e-5, lme={"resolve_strain": resolve_strain}, drift=(1.0, 0.3, 0.0))
+    _, going_on = pulled_apart_bar(fracture, **settings)
+    going_on.advance(1.5e-5)
+    assert going_on.n_debris > 10
+    _, restarted = pulled_apart_bar(fracture, **settings)
+    restarted.load_state(going_on.save_state())
+    going_on.advance(4e-5)
+    restarted.advance(4e-5)
+    assert restarted.n_debris == going_on.n_debris
+    assert np.array_equal(restarted.point_x, going_on.point_x)
+    assert np.array_equal(restarted.point_velocity(), going_on.point_velocity())
+    assert np.array_equal(restarted.debris_momentum(), going_on.debris_momentum())
+    assert restarted.energies() == going_on.energies()
+
+
 def test_the_result_file_records_the_debris():
     # The recorder's n_debris and debris_mass samples are the kernel's at the sample times, with the
     # registry's units, and the debris are failed points whose mass is a part of the bar's (so the
