@@ -14,11 +14,11 @@ if not hasattr(core, "Simulation"):
 
 
 def pulled_apart_bar(fracture: dict, h: float, v: float, t_end: float, lme: dict | None = None,
-                     drift=(0.0, 0.0, 0.0)):
+                     drift=(0.0, 0.0, 0.0), gravity: bool = False):
     """A 0.2 m concrete bar along x whose halves start moving apart at +-v (plus a uniform drift
     velocity): (model, sim), initialised."""
     scene = otmfrac.scene.scene_from_mapping({
-        "name": "pulled-bar", "end_time": t_end, **({"lme": lme} if lme else {}),
+        "name": "pulled-bar", "end_time": t_end, "gravity": gravity, **({"lme": lme} if lme else {}),
         "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2, "fracture": fracture}},
         "bodies": {"bar": {"material": "c", "geometry": {"type": "box", "min": [-0.1, 0, 0], "max": [0.1, 0.04, 0.04]},
                            "mesh": {"h": h}}}})

@@ -58,6 +58,34 @@ def test_a_breaking_bar_in_free_flight_keeps_its_mass_and_momentum(resolve_strai
     assert debris_seen > 10 and sim.n_failed > 100
 
 
+def test_debris_fall_with_the_rest_under_gravity():
+    # The breaking bar under gravity, step by step: the nodes' weight (their points' mass, not the
+    # inertia added to stripped nodes) and the debris' kick each step by m g dtbar, so nodes + debris
+    # + defect gain M g sum(dtbar) in all, to round-off (1e-12 of the momentum). Without the debris'
+    # kick the sum falls short by m_debris g t (a scratch build without it: 1.8e-7 N s off, 2.5e-7 of
+    # the momentum, at the second step already).
+    # The first step's dtbar starts from the initial state's step: left out, as in the beam's test.
+    fracture = {"model": "eigenerosion", "energy": 50.0, "region": {"min": [-0.03, -1, -1], "max": [0.03, 1, 1]}}
+    model, sim = pulled_apart_bar(fracture, h=0.01, v=2.0, t_end=4e-5, drift=(1.0, 0.3, 0.0), gravity=True)
+    mass = DENSITY * model.disc.point_volume.sum()
+    g = np.array([0.0, 0.0, -9.81])
+    gravity_impulse = np.zeros(3)
+    dt_before = None
+    start = None
+    while sim.time < 4e-5:
+        sim.advance(sim.time + 1e-12)  # one step
+        if dt_before is not None:
+            gravity_impulse += mass * g * 0.5 * (dt_before + sim.dt)
+        dt_before = sim.dt
+        balance = _nodes_and_debris(sim) - gravity_impulse
+        if start is None:
+            start = balance
+            continue
+        assert np.abs(balance - start).max() < 1e-12 * np.linalg.norm(start), sim.step
+    assert sim.n_debris > 10
+    assert gravity_impulse[2] < -1e-4  # gravity's impulse (3e-4 N s) is far above the tolerance
+
+
 @pytest.mark.parametrize("resolve_strain", [0.0, 0.05])
 def test_a_restart_with_debris_continues_bit_for_bit(resolve_strain):
     # No node holds a debris point's velocity, so the saved state must (debris_velocity): the breaking
