@@ -333,6 +333,8 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("n_tracers", &Simulation::n_tracers)
       .def_property_readonly("n_failed", &Simulation::n_failed)
       .def_property_readonly("n_isolated", &Simulation::n_isolated)
+      .def_property_readonly("gershgorin_skips", &Simulation::gershgorin_skips)
+      .def_property_readonly("lagged_omega2_last", &Simulation::lagged_omega2_last)
       .def_property_readonly("n_debris", &Simulation::n_debris)
       .def_property_readonly("debris_mass", &Simulation::debris_mass)
       .def("debris_momentum", &Simulation::debris_momentum)

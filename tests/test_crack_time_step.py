@@ -66,3 +66,35 @@ def test_added_inertia_is_negligible_and_the_energy_balance_holds(coarse_beam_ru
     assert added.max() > 0.0  # the mechanism was used (else the first test proves nothing about it)
     assert added.max() < 1e-3 * beam_mass
     assert sim.energy_residual() < 5e-3
+
+
+@requires_kernel
+def test_lagged_bound_is_above_the_exact_one_and_spares_its_passes():
+    # After the first failure the step is also held below 2 / omega_S, omega_S^2 the mass-scaled
+    # Gershgorin bound, two passes over the entries. The shape pass sums the same rows with the nodal
+    # masses of the step before; scaled for the masses that changed by up to 5 % and summed exactly for
+    # the points at nodes that lost more, they bound the exact rows from above, and where that bound
+    # already allows the spacing's step the exact rows are not summed (the step is the same to the bit:
+    # the default run and the paper's 1 ms compared on all variables with the build before). Here, at
+    # every step of the coarse beam from its first failure to 0.3 ms at which the lagged bound was
+    # made, it is compared with the exact bound of the same state: never below it (it would be if a
+    # mass-changed node's points were left out: 0.986 at its lowest, checked with a scratch change),
+    # and at most twice it (measured 1.0003-1.13, median 1.05), so that most steps skip (236 of 236).
+    core = pytest.importorskip("otmfrac._core")
+    core.set_num_threads(1)
+    model = runner.build_model(otmfrac.load_scene(BEAM, COARSE_BEAM))
+    sim = model.sim
+    sim.initialise()
+    ratios = []
+    while sim.time < 3e-4:
+        sim.advance(sim.time + 1e-12)  # one step
+        lagged = sim.lagged_omega2_last
+        if np.isnan(lagged):
+            continue
+        exact = float(np.max(sim.gershgorin_rows(mass_scaled=True)))
+        ratios.append(lagged / exact)
+    ratios = np.array(ratios)
+    assert len(ratios) > 100 and sim.n_failed > 300
+    assert ratios.min() >= 1.0
+    assert ratios.max() < 2.0
+    assert sim.gershgorin_skips > 0.5 * len(ratios)

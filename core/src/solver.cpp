@@ -78,6 +78,13 @@ constexpr double body_contact_exempt_weight = 1e-9;
 // Absolute slack in a kept point's bound 1 / (1 - 2 strain) on |F_since^-T|^2 (keep_shape_functions):
 // C = F^T F is rounded by a few ulp of 1, far below this.
 constexpr double gradient_bound_margin = 1e-12;
+// Relative margin on the lagged bound of the post-failure step (estimate_time_step): far above the
+// rounding of its sums (about 1e-14), far below anything that would make it skip less.
+constexpr double lagged_bound_margin = 1e-12;
+// A node whose 1 / sqrt(m) grew by more than this since the step before has its points' rows summed
+// exactly in the lagged bound; the others' are scaled by it (the bound is then at most this much
+// looser than the exact one, where the post-failure step has a margin of 20-30 % after the crack).
+constexpr double lagged_mass_ratio_allowance = 1.05;
 // Power iterations for omega_max in the time-step check (check_time_step): within 0.3 % of the
 // converged value on the drop-weight beam, 0.5 s at 3,800 points on one thread.
 constexpr int stability_iterations = 100;
@@ -165,7 +172,7 @@ static_assert(Simulation::node_acc_stride == 8, "scatter_point adds a node's sum
 
 OTM_AVX2_CLONES
 void scatter_point(const double* nd, const int* node, const int* part, int k, int begin, int end, const double* c,
-                   const double* gnorm, bool crack_rows, bool momentum, double* acc) {
+                   const double* gnorm, bool crack_rows, bool momentum, double* acc, double* lagged_row) {
   const double* sg = c + 5;
   const double v = c[4];
   // A failed point (no volume, no stress, no crack row) adds only its mass and momentum: its force
@@ -207,6 +214,7 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
     sum[6] -= v * (sg[6] * dn[0] + sg[7] * dn[1] + sg[8] * dn[2]);
 #endif
     if (crack_rows) sum[7] += (gnorm ? gnorm[e] : entry_gradient_norm(ne)) * c[14];
+    if (lagged_row) lagged_row[a] += gnorm[e] * c[15];  // (only with the norms cached)
   }
 }
 
@@ -1085,11 +1093,12 @@ void Simulation::clear_node_sums(const NodeParts& R, int k) {
   }
 }
 
-void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cached, bool crack_rows, bool momentum) {
+void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cached, bool crack_rows, bool momentum,
+                                     bool lagged_rows) {
   if (p >= n_points_) return;  // tracers carry no mass and no stress
   scatter_point(nd_.data(), shape_node_.data(), R.node_part.data(), k, supports_.offsets()[p], shape_end_[p],
                 &carry_[carry_stride * static_cast<std::size_t>(p)], cached ? gnorm_.data() : nullptr, crack_rows,
-                momentum, node_acc_.data());
+                momentum, node_acc_.data(), lagged_rows && cached ? lagged_row_.data() : nullptr);
 }
 
 void Simulation::restore_old_momentum(int p, int first_entry) {
@@ -1155,8 +1164,10 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   PhaseTimer t{timers_, phase_shape};
   const bool keep_norms = begin_shape_pass();
   const bool crack_rows = crack_mass_active();  // implies keep_norms
+  const bool lagged_rows = crack_rows && keep_norms && lagged_rows_wanted();
   fill_carry(false);  // the crack rows come with each solve (settle)
   begin_node_sums(crack_rows);
+  if (lagged_rows) lagged_row_.assign(n_nodes_, 0.0);  // each part then adds into its own nodes only
   const LmeSettings failed_lme = failed_point_settings();
   if (solve_claim_size_ != n_all_) {
     solve_claim_.reset(new std::atomic<std::uint8_t>[n_all_]);
@@ -1178,6 +1189,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     else
       carry_stress(p, c);  // (fill_carry ran before the point chose to keep or solve)
     c[14] = crack_rows && !cut_off ? crack_point_sum(p) : 0.0;
+    c[15] = lagged_rows && !cut_off ? lagged_point_sum(p) : 0.0;
   };
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(R.count) reduction(+ : newton, solves) if (R.count > 1)
@@ -1222,7 +1234,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
             while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
             }
         }
-        sum_point_into_part(R, k, p, keep_norms, crack_rows, !leaves_out_momentum(p));
+        sum_point_into_part(R, k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows);
       }
       finish_node_sums(R, k, crack_rows);
     }
@@ -1252,6 +1264,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   newton_count_ += n_all_;
   solve_sum_ += solves;
   if (keep_norms) gnorm_step_ = step_;
+  if (lagged_rows) lagged_row_step_ = step_;
   collect_debris();
   if (!bad.empty()) {
     error = shape_function_error(*std::min_element(bad.begin(), bad.end()));
@@ -1498,14 +1511,7 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
   // coupling to heavy neighbours only weighs 1 / sqrt(m_a m_b) in the symmetric form. Nodes that do
   // not move (no mass, or held in all three directions) have no row or column in the scaled form.
   // rows (n_nodes, may be null): each node's row (0 where the node is skipped), for diagnostics.
-  if (mass_scaled) {
-    // Each node's 1 / sqrt(m) once: the entries multiply by it instead of dividing by sqrt(m).
-    inv_root_mass_.resize(n_nodes_);
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
-#endif
-    for (int a = 0; a < n_nodes_; ++a) inv_root_mass_[a] = node_moves(a) ? 1.0 / std::sqrt(nm_[a]) : 0.0;
-  }
+  if (mass_scaled) update_inv_root_mass();
   gershgorin_row_sums(mass_scaled);
   double omega2 = 0.0;
 #ifdef OTM_HAVE_OPENMP
@@ -1517,6 +1523,69 @@ double Simulation::gershgorin_omega2(bool mass_scaled, double* rows) {
     if (rows) rows[a] = row;
   }
   return omega2;
+}
+
+void Simulation::update_inv_root_mass() {
+  // Each node's 1 / sqrt(m) once: the entries multiply by it instead of dividing by sqrt(m).
+  inv_root_mass_.resize(n_nodes_);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) inv_root_mass_[a] = node_moves(a) ? 1.0 / std::sqrt(nm_[a]) : 0.0;
+}
+
+double Simulation::lagged_point_sum(int p) const {
+  if (failed_[p]) return 0.0;
+  double sum = 0.0;
+  for (int e = supports_.offsets()[p]; e < shape_end_[p]; ++e) sum += gnorm_[e] * lagged_inv_root_mass_[shape_node_[e]];
+  return sum * pV_[p] * p_wave_modulus(p) * gradient_bound2(p);
+}
+
+double Simulation::lagged_omega2_bound() {
+  // Node a's mass-scaled row is w_a sum_p |grad N_ap| P_p, P_p = V_p M_p gb2_p sum_b |grad N_bp| w_b
+  // (w = 1 / sqrt(m) now, 0 where a node does not move); the shape pass summed the same with w of the
+  // step before, Q_p and lagged_row_[a] = sum_p |grad N_ap| Q_p. At a node whose w grew by at most r,
+  // each point whose nodes are all such has P_p <= r Q_p. The few points at a node whose mass fell by
+  // more (a crack face, a node at the mass floor) take their excess P_p - r Q_p, summed exactly, so
+  //   row_a <= w_a (r lagged_row_[a] + sum_p |grad N_ap| max(0, P_p - r Q_p)),
+  // and the largest of that bounds the exact bound from above.
+  const double r = lagged_mass_ratio_allowance;
+  lagged_fast_nodes_.clear();
+  for (int a = 0; a < n_nodes_; ++a) {
+    const double w = inv_root_mass_[a];
+    if (w != 0.0 && !(w <= r * lagged_inv_root_mass_[a])) lagged_fast_nodes_.push_back(a);
+  }
+  lagged_excess_.assign(n_nodes_, 0.0);
+  if (!lagged_fast_nodes_.empty()) {
+    ensure_transpose();
+    lagged_point_flag_.resize(n_points_, 0);
+    lagged_points_.clear();
+    for (int a : lagged_fast_nodes_)
+      for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+        const int p = t_points_[j];
+        if (lagged_point_flag_[p] || failed_[p]) continue;
+        lagged_point_flag_[p] = 1;
+        lagged_points_.push_back(p);
+      }
+    std::sort(lagged_points_.begin(), lagged_points_.end());  // (a fixed order of the sums)
+    const int* off = supports_.offsets();
+    for (int p : lagged_points_) {
+      lagged_point_flag_[p] = 0;
+      const double excess = gershgorin_point_sum(p, true) - r * carry_[carry_stride * static_cast<std::size_t>(p) + 15];
+      if (!(excess > 0.0)) continue;
+      for (int e = off[p]; e < shape_end_[p]; ++e) lagged_excess_[shape_node_[e]] += gnorm_[e] * excess;
+    }
+  }
+  double row = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : row) if (n_nodes_ >= parallel_thresholds.cheap)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    const double w = inv_root_mass_[a];
+    if (w != 0.0) row = std::max(row, w * (r * lagged_row_[a] + lagged_excess_[a]));
+  }
+  // The margin covers the rounding of the sums (tens of terms, each a few ulp).
+  return row * (1.0 + lagged_bound_margin);
 }
 
 void Simulation::gershgorin_row_sums(bool mass_scaled) {
@@ -1814,8 +1883,32 @@ void Simulation::estimate_time_step(double spacing) {
   // little mass beside heavy neighbours (docs/stability.md "After the first failure").
   if (n_failed_ > 0 && erosion_.active()) {
     // The contact springs' share, added to the largest row: a bound still.
-    const double omega2 = gershgorin_omega2(true) + contact_omega2();
-    if (omega2 > 0.0) dt = std::min(dt, crack_step_fraction * 2.0 / std::sqrt(omega2) / settings_.cfl);
+    const double contact2 = contact_omega2();
+    update_inv_root_mass();
+    // Where the lagged bound (above the exact one) already allows dt, the exact one allows it too
+    // (sqrt and division are monotone in IEEE arithmetic): the step is dt either way, to the bit.
+    // After the crack has run, the spacing sets the step at nearly every step, and this saves the two
+    // passes over the entries that the exact rows take.
+    bool allowed = false;
+    lagged_omega2_last_ = std::numeric_limits<double>::quiet_NaN();
+    if (lagged_row_step_ == step_) {
+      lagged_omega2_last_ = lagged_omega2_bound();
+      const double bound2 = lagged_omega2_last_ + contact2;
+      allowed = bound2 == 0.0 || crack_step_fraction * 2.0 / std::sqrt(bound2) / settings_.cfl >= dt;  // (NaN: no)
+    }
+    if (allowed) {
+      ++gershgorin_skips_;
+    } else {
+      gershgorin_row_sums(true);
+      double rows = 0.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : rows) if (n_nodes_ >= parallel_thresholds.cheap)
+#endif
+      for (int a = 0; a < n_nodes_; ++a) rows = std::max(rows, gershgorin_row_from_sum(a, row_acc_[a], true));
+      const double omega2 = rows + contact2;
+      if (omega2 > 0.0) dt = std::min(dt, crack_step_fraction * 2.0 / std::sqrt(omega2) / settings_.cfl);
+    }
+    lagged_inv_root_mass_ = inv_root_mass_;
   }
   if (!std::isfinite(dt)) {
     // Everything has failed: keep the last step.

@@ -7,6 +7,7 @@
 #include <Eigen/Dense>
 #include <array>
 #include <atomic>
+#include <limits>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -151,6 +152,12 @@ class Simulation {
   int n_rigid() const { return static_cast<int>(rigid_.size()); }
   int n_failed() const { return n_failed_; }
   long n_isolated() const { return n_isolated_; }
+  // Post-failure steps at which the lagged bound showed the exact Gershgorin rows could not bind
+  // (estimate_time_step), so they were not summed.
+  long gershgorin_skips() const { return gershgorin_skips_; }
+  // The lagged bound on omega^2 (without the contact springs' share) of the last step's estimate, NaN
+  // when that step had none (tests compare it with gershgorin_rows(true)).
+  double lagged_omega2_last() const { return lagged_omega2_last_; }
   // Debris: points that a crack has cut off from every node (all their pairs blocked, so their
   // shape functions have no node). They fly on as free particles under gravity, keeping their mass
   // and momentum out of the nodes' until a node becomes visible again (update_points). The total
@@ -274,6 +281,11 @@ class Simulation {
   double contact_mass_ratio(const std::vector<double>& mass) const;
   void add_crack_mass(double spacing);  // inertia for the nodes a crack has stripped (after the first failure)
   double gershgorin_omega2(bool mass_scaled, double* rows = nullptr);
+  void update_inv_root_mass();  // inv_root_mass_[a] = 1 / sqrt(m_a) for the nodes that move, else 0
+  // The lagged bound's omega^2 (>= the exact mass-scaled Gershgorin bound), from lagged_row_, the
+  // points' lagged sums (carry column 15) and inv_root_mass_ of now.
+  double lagged_omega2_bound();
+  double lagged_point_sum(int p) const;  // V_p M_p gb2_p sum_b |grad N_bp| w_b,before (0 when failed)
   bool node_moves(int a) const;                // has mass and is not held in all three directions
   double gradient_norm(int e, bool cached) const;  // |grad N| of entry e (cached: from gnorm_)
   double gershgorin_point_sum(int p, bool mass_scaled) const;
@@ -320,7 +332,8 @@ class Simulation {
   const NodeParts& node_parts();
   void clear_node_sums(const NodeParts& parts, int k);
   // momentum: whether p's momentum counts (false when it leaves_out_momentum).
-  void sum_point_into_part(const NodeParts& parts, int k, int p, bool cached, bool crack_rows, bool momentum = true);
+  void sum_point_into_part(const NodeParts& parts, int k, int p, bool cached, bool crack_rows, bool momentum = true,
+                           bool lagged_rows = false);
   // A point that keeps its N carries the same momentum to its nodes under the old and the new N, so
   // the re-lumping l += q_new - q_old (advance) needs neither term: both sums leave it out (the
   // gather, before the shape functions, by the decision keep_shape_functions made a step before).
@@ -353,6 +366,20 @@ class Simulation {
   // add_crack_mass's rows sum_p |grad N_ap| gsum_p (plain), summed by assemble_nodal when
   // crack_mass_active() (add_crack_mass always follows it, with the same answer)
   std::vector<double> crack_row_;
+  // The post-failure bound, lagged (estimate_time_step): the step's shape pass also sums
+  // lagged_row_[a] = sum_p |grad N_ap| lagged_point_sum(p), with w_b = 1 / sqrt(m_b) of the step
+  // before (lagged_inv_root_mass_). With r >= w_b,now / w_b,before at every node that moves, the mass-
+  // scaled row of node a is at most r lagged_row_[a] w_a,now; where that bound already allows the
+  // spacing's step, the exact rows (two more passes over the entries) change nothing.
+  std::vector<double> lagged_inv_root_mass_, lagged_row_, lagged_excess_;
+  std::vector<int> lagged_fast_nodes_, lagged_points_;
+  std::vector<std::uint8_t> lagged_point_flag_;
+  long lagged_row_step_ = -1;  // the step whose shape pass summed lagged_row_
+  long gershgorin_skips_ = 0;
+  double lagged_omega2_last_ = std::numeric_limits<double>::quiet_NaN();
+  bool lagged_rows_wanted() const {
+    return crack_mass_active() && lagged_inv_root_mass_.size() == static_cast<std::size_t>(n_nodes_);
+  }
   bool crack_mass_active() const {
     return n_failed_ > 0 && erosion_.active() && m0_.size() == static_cast<std::size_t>(n_nodes_);
   }
