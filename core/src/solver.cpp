@@ -1536,9 +1536,18 @@ void Simulation::update_inv_root_mass() {
 
 double Simulation::lagged_point_sum(int p) const {
   if (failed_[p]) return 0.0;
-  double sum = 0.0;
-  for (int e = supports_.offsets()[p]; e < shape_end_[p]; ++e) sum += gnorm_[e] * lagged_inv_root_mass_[shape_node_[e]];
-  return sum * pV_[p] * p_wave_modulus(p) * gradient_bound2(p);
+  // Four partial sums: a bound needs no particular order (lagged_bound_margin covers any rounding),
+  // and one chain of dependent additions would cost its latency at every entry of every point.
+  const int begin = supports_.offsets()[p], end = shape_end_[p];
+  const double* gn = gnorm_.data();
+  const double* w = lagged_inv_root_mass_.data();
+  const int* node = shape_node_.data();
+  double s[4] = {0.0, 0.0, 0.0, 0.0};
+  int e = begin;
+  for (; e + 4 <= end; e += 4)
+    for (int j = 0; j < 4; ++j) s[j] += gn[e + j] * w[node[e + j]];
+  for (; e < end; ++e) s[0] += gn[e] * w[node[e]];
+  return ((s[0] + s[1]) + (s[2] + s[3])) * pV_[p] * p_wave_modulus(p) * gradient_bound2(p);
 }
 
 double Simulation::lagged_omega2_bound() {
