@@ -32,7 +32,10 @@ def coarse_beam_run():
     rows = []
 
     def record():
-        rows.append((sim.time, sim.dt, sim.n_failed, sim.added_mass))
+        # the lagged bound of the step over the exact one of the same state (NaN where none was made)
+        lagged = sim.lagged_omega2_last
+        ratio = lagged / float(np.max(sim.gershgorin_rows(mass_scaled=True))) if np.isfinite(lagged) else np.nan
+        rows.append((sim.time, sim.dt, sim.n_failed, sim.added_mass, ratio))
         return True
 
     sim.advance(3e-4, record, 1)
@@ -69,7 +72,7 @@ def test_added_inertia_is_negligible_and_the_energy_balance_holds(coarse_beam_ru
 
 
 @requires_kernel
-def test_lagged_bound_is_above_the_exact_one_and_spares_its_passes():
+def test_lagged_bound_is_above_the_exact_one_and_spares_its_passes(coarse_beam_run):
     # After the first failure the step is also held below 2 / omega_S, omega_S^2 the mass-scaled
     # Gershgorin bound, two passes over the entries. The shape pass sums the same rows with the nodal
     # masses of the step before; scaled for the masses that changed by up to 5 % and summed exactly for
@@ -80,20 +83,8 @@ def test_lagged_bound_is_above_the_exact_one_and_spares_its_passes():
     # made, it is compared with the exact bound of the same state: never below it (it would be if a
     # mass-changed node's points were left out: 0.986 at its lowest, checked with a scratch change),
     # and at most twice it (measured 1.0003-1.13, median 1.05), so that most steps skip (236 of 236).
-    core = pytest.importorskip("otmfrac._core")
-    core.set_num_threads(1)
-    model = runner.build_model(otmfrac.load_scene(BEAM, COARSE_BEAM))
-    sim = model.sim
-    sim.initialise()
-    ratios = []
-    while sim.time < 3e-4:
-        sim.advance(sim.time + 1e-12)  # one step
-        lagged = sim.lagged_omega2_last
-        if np.isnan(lagged):
-            continue
-        exact = float(np.max(sim.gershgorin_rows(mass_scaled=True)))
-        ratios.append(lagged / exact)
-    ratios = np.array(ratios)
+    sim, _, rows = coarse_beam_run
+    ratios = rows[:, 4][np.isfinite(rows[:, 4])]
     assert len(ratios) > 100 and sim.n_failed > 300
     assert ratios.min() >= 1.0
     assert ratios.max() < 2.0
