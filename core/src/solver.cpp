@@ -1908,13 +1908,7 @@ void Simulation::estimate_time_step(double spacing) {
     if (allowed) {
       ++gershgorin_skips_;
     } else {
-      gershgorin_row_sums(true);
-      double rows = 0.0;
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(max : rows) if (n_nodes_ >= parallel_thresholds.cheap)
-#endif
-      for (int a = 0; a < n_nodes_; ++a) rows = std::max(rows, gershgorin_row_from_sum(a, row_acc_[a], true));
-      const double omega2 = rows + contact2;
+      const double omega2 = gershgorin_omega2(true) + contact2;
       if (omega2 > 0.0) dt = std::min(dt, crack_step_fraction * 2.0 / std::sqrt(omega2) / settings_.cfl);
     }
     lagged_inv_root_mass_ = inv_root_mass_;
