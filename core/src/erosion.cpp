@@ -95,17 +95,16 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     ++epoch_;
   }
   bound_grid_.assign_cells(xc_.data(), n, min_epsilon_);
-  // Each candidate's position, mass and m w (0 when failed), read by the sums through the lists.
-  records_.resize(static_cast<std::size_t>(record_stride) * n);
+  // Each candidate's mass and m w (0 when failed), read by the sums through the lists.
+  cand_mass_.resize(n);
+  cand_weighted_.resize(n);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n >= parallel_thresholds.cheap)
 #endif
   for (int i = 0; i < n; ++i) {
     const int q = candidates_[i];
-    double* r = &records_[static_cast<std::size_t>(record_stride) * i];
-    for (int d = 0; d < 3; ++d) r[d] = xc_[3 * i + d];
-    r[3] = point_mass[q];
-    r[4] = failed[q] ? 0.0 : point_mass[q] * tensile_energy[q];
+    cand_mass_[i] = point_mass[q];
+    cand_weighted_[i] = failed[q] ? 0.0 : point_mass[q] * tensile_energy[q];
   }
   // The same bound per point: G_p <= C eps max w over the cells its neighbourhood touches. Once a
   // crack runs, the energy is high only about its tip, and most points are cleared by a few cell
@@ -211,7 +210,7 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
       const int* js = near.data() + chunk;
       double dist2[kListChunk];
       for (int t = 0; t < m; ++t) {
-        const double* xj = &records_[static_cast<std::size_t>(record_stride) * js[t]];
+        const double* xj = &xc_[3 * static_cast<std::size_t>(js[t])];
         const double d0 = xj[0] - q0, d1 = xj[1] - q1, d2 = xj[2] - q2;
         dist2[t] = d0 * d0 + d1 * d1 + d2 * d2;
       }
@@ -222,9 +221,8 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
         n_hits += dist2[t] <= r2;
       }
       for (int h = 0; h < n_hits; ++h) {
-        const double* r = &records_[static_cast<std::size_t>(record_stride) * hits[h]];
-        mass += r[3];
-        weighted += r[4];  // + 0 for a failed neighbour: the sum of the intact ones exactly
+        mass += cand_mass_[hits[h]];
+        weighted += cand_weighted_[hits[h]];  // + 0 for a failed neighbour: the sum of the intact ones exactly
       }
     }
     const double release_rate = constant_[i] * eps * weighted / mass;

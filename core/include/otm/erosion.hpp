@@ -52,10 +52,7 @@ class EigenErosion {
   CellGrid bound_grid_;  // the per-point bound (cells of the smallest epsilon)
   std::vector<double> cell_max_;  // largest intact w per cell of bound_grid_
   std::vector<double> block_max_;  // cell_max_'s largest over each cell and its (up to) 26 neighbours
-  // Per candidate (x, y, z, m, m w) with m w = 0 when failed: what a neighbourhood sum reads of each
-  // neighbour, in one record (one or two cache lines instead of three arrays' lines).
-  static constexpr int record_stride = 5;
-  std::vector<double> records_;
+  std::vector<double> cand_mass_, cand_weighted_;  // m and m w (0 failed) per candidate
   std::vector<std::uint8_t> decide_;
   double max_epsilon_ = 0.0, min_epsilon_ = 0.0;
   double max_ratio_ = 0.0;
