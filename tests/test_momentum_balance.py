@@ -7,7 +7,7 @@ the nodes by design and are counted: the momentum of a node that a crack strips 
 mass in one step (Simulation.momentum_defect) and the debris, points the crack has cut off from every
 node, which fly on as free particles (Simulation.debris_momentum). Before debris existed, such a point
 dropped out of the sums with its mass and momentum: 3 % of the breaking bar's mass below, 0.09 % of
-the 12 mm beam's, whose momentum balance was then 0.35 % of the hammer's impulse off.
+the 12 mm beam's, whose momentum balance was then 0.31 % of the hammer's impulse off by step 600.
 """
 from __future__ import annotations
 
@@ -135,7 +135,7 @@ def test_the_drop_weight_beam_momentum_balance_closes_through_its_fracture():
     # summed as the kernel kicks, M g dtbar per step, dtbar the mean of the step before and this one;
     # the first step, whose dtbar starts from the initial state's step, is left out of the comparison.
     # Measured: the balance closes to 1e-13 of the hammer's impulse (~3 N s by step 600). Before debris
-    # existed it was 0.35 % off once the crack ran; with a kept point that the crack isolated adding its
+    # existed it was 0.31 % off by step 600; with a kept point that the crack isolated adding its
     # momentum to q_new only (the bug fixed in 4847817; this run isolates a kept point at step 526) it
     # is off by that point's m v, 1e-4 of the impulse. The test allows 1e-9.
     scene = otmfrac.load_scene(
