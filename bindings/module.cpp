@@ -421,6 +421,15 @@ PYBIND11_MODULE(_core, m) {
              for (int i = 0; i < otm::n_phases; ++i) d[otm::phase_names[i]] = t[i];
              return d;
            })
+      .def("part_seconds",
+           [](const Simulation& s) {
+             const std::vector<double>& t = s.part_seconds();
+             py::array_t<double> out({py::ssize_t(2), static_cast<py::ssize_t>(t.size() / 2)});
+             for (std::size_t i = 0; i < t.size(); ++i) out.mutable_data()[i] = t[i];
+             return out;
+           },
+           "(2, parts) seconds each node part's thread was busy since the parts were cut: row 0 the point "
+           "update (gather), row 1 the shape functions with the nodal sums")
       .def_property_readonly("node_x", [](py::object o) {
         auto& s = o.cast<Simulation&>();
         return view(o, s.node_x(), {s.n_nodes(), 3});

@@ -904,6 +904,7 @@ const Simulation::NodeParts& Simulation::node_parts() {
     std::vector<int> fill(parts_.part_begin.begin(), parts_.part_begin.end() - 1);
     for (int a = 0; a < n_nodes_; ++a) parts_.part_nodes[fill[parts_.node_part[a]]++] = a;
     parts_.count = count;
+    part_seconds_.assign(2 * static_cast<std::size_t>(count), 0.0);
   }
   const std::vector<int>& node_part = parts_.node_part;
   std::vector<std::vector<int>> lists(count);
@@ -954,6 +955,7 @@ void Simulation::update_points(double dt) {
 #pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
 #endif
   for (int k = 0; k < R.count; ++k) {
+    const Clock::time_point part_start = Clock::now();
     const int* part = R.node_part.data();
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j)
       for (int d = 0; d < 3; ++d) node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j]) + d] = 0.0;
@@ -996,6 +998,7 @@ void Simulation::update_points(double dt) {
       const double* q = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
       for (int d = 0; d < 3; ++d) q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
     }
+    part_seconds_[k] += std::chrono::duration<double>(Clock::now() - part_start).count();
   }
   // Debris moves as the nodes do, with gravity its only force: the kick over dtbar, the drift over dt.
   // Its F and volume stay (it has failed: no stress).
@@ -1046,7 +1049,7 @@ void Simulation::assemble_nodal() {
   // same bits), instead of two more passes; when the norms are not cached they come from the entries.
   const bool crack_rows = crack_mass_active();
   const bool cached = gnorm_step_ == step_;
-  fill_carry(true);
+  fill_carry();
   const NodeParts& R = node_parts();
   begin_node_sums(crack_rows);
 #ifdef OTM_HAVE_OPENMP
@@ -1060,10 +1063,10 @@ void Simulation::assemble_nodal() {
   }
 }
 
-void Simulation::fill_carry(bool with_crack_row) {
+void Simulation::fill_carry() {
   // Volume (0 for a failed point, whose stress is zero anyway) and stress beside mass and velocity,
   // so that a point's data for the sums are two cache lines.
-  const bool crack_rows = with_crack_row && crack_mass_active();
+  const bool crack_rows = crack_mass_active();
   const bool cached = gnorm_step_ == step_;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_points_ >= parallel_thresholds.heavy)
@@ -1072,7 +1075,7 @@ void Simulation::fill_carry(bool with_crack_row) {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
     c[4] = failed_[p] ? 0.0 : pV_[p];
     carry_stress(p, c);
-    if (with_crack_row) c[14] = !crack_rows ? 0.0 : !cached ? gershgorin_point_sum(p, false) : crack_point_sum(p);
+    c[14] = !crack_rows ? 0.0 : !cached ? gershgorin_point_sum(p, false) : crack_point_sum(p);
   }
 }
 
@@ -1165,7 +1168,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   const bool keep_norms = begin_shape_pass();
   const bool crack_rows = crack_mass_active();  // implies keep_norms
   const bool lagged_rows = crack_rows && keep_norms && lagged_rows_wanted();
-  fill_carry(false);  // the crack rows come with each solve (settle)
+  // The carry rows' volume and stress come with each solve (settle), the crack rows too.
   begin_node_sums(crack_rows);
   if (lagged_rows) lagged_row_.assign(n_nodes_, 0.0);  // each part then adds into its own nodes only
   const LmeSettings failed_lme = failed_point_settings();
@@ -1173,7 +1176,6 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     solve_claim_.reset(new std::atomic<std::uint8_t>[n_all_]);
     solve_claim_size_ = n_all_;
   }
-  for (int p = 0; p < n_all_; ++p) solve_claim_[p].store(claim_free, std::memory_order_relaxed);
   long newton = 0, solves = 0;
   std::vector<int> bad, isolated;
   // After p's solve: whether the crack isolated it (solve_verdict), and its crack row.
@@ -1184,10 +1186,13 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     const bool cut_off = verdict == SolveVerdict::isolated;
     if (cut_off) isolated_local.push_back(p);
     if (verdict == SolveVerdict::unstable) bad_local.push_back(p);
-    if (cut_off)
+    if (cut_off) {
       std::fill(c + 4, c + 14, 0.0);  // no volume, no stress: as once it has failed
-    else
-      carry_stress(p, c);  // (fill_carry ran before the point chose to keep or solve)
+    } else {
+      // As fill_carry, once the point has chosen to keep or solve (which sets its gradient map).
+      c[4] = failed_[p] ? 0.0 : pV_[p];
+      carry_stress(p, c);
+    }
     c[14] = crack_rows && !cut_off ? crack_point_sum(p) : 0.0;
     c[15] = lagged_rows && !cut_off ? lagged_point_sum(p) : 0.0;
   };
@@ -1195,8 +1200,14 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
 #pragma omp parallel num_threads(R.count) reduction(+ : newton, solves) if (R.count > 1)
 #endif
   {
+    const Clock::time_point thread_start = Clock::now();
     std::vector<int> bad_local, isolated_local;
     const int n_shared = static_cast<int>(R.shared_points.size());
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static) nowait
+#endif
+    for (int p = 0; p < n_all_; ++p) solve_claim_[p].store(claim_free, std::memory_order_relaxed);
+    // (The barrier of the next loop: every claim is free before any is taken.)
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(dynamic, 64)
 #endif
@@ -1252,6 +1263,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
         solve_claimed(p);
       }
     }
+    part_seconds_[R.count + me] += std::chrono::duration<double>(Clock::now() - thread_start).count();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
 #endif

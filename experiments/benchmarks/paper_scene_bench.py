@@ -111,6 +111,7 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
         reach_start(sim, scene, start, state_file)
     sim.advance(sim.time + sim.dt_next * (warmup - 0.5))
     t0, step0, newton0 = sim.timers(), sim.step, sim.newton_mean
+    parts0 = sim.part_seconds() if hasattr(sim, "part_seconds") else None
     solved0 = getattr(sim, "solve_fraction", 1.0)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     # dt changes little from step to step: aim at the middle of the last step.
@@ -124,7 +125,12 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
     newton = (sim.newton_mean * sim.step - newton0 * step0) / n
     # the same for the fraction of shape functions solved (the rest kept, lme.resolve_strain)
     solved = (getattr(sim, "solve_fraction", 1.0) * sim.step - solved0 * step0) / n
-    return dict(sim=sim, steps=n, wall=wall / n, cpu=cpu / n, newton=newton, solved=solved,
+    parts = None
+    if parts0 is not None:
+        parts = sim.part_seconds()
+        if parts.shape == parts0.shape and (parts >= parts0).all():  # (else the parts were cut again)
+            parts = parts - parts0
+    return dict(sim=sim, steps=n, wall=wall / n, cpu=cpu / n, newton=newton, solved=solved, parts=parts,
                 phases={k: (t1[k] - t0[k]) / n for k in t1}, ref=reference_kernel(sim.n_points))
 
 
@@ -192,6 +198,13 @@ def main() -> None:
               f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB, "
               f"hash {state_hash(sim)}", flush=True)
         print("  phases (ms/step): " + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in r["phases"].items()), flush=True)
+        if r["parts"] is not None and r["parts"].shape[1] > 1:
+            # Busy time of each part's thread over the timed steps: the slowest over the mean is what the
+            # passes over the node parts lose to imbalance.
+            print("  node parts' busy time (ms/step, per thread): " + "; ".join(
+                f"{name} " + " / ".join(f"{1e3 * v / r['steps']:.2f}" for v in row)
+                + f" (slowest / mean {row.max() / row.mean():.3f})"
+                for name, row in zip(("gather", "shape functions"), r["parts"])), flush=True)
 
 
 if __name__ == "__main__":

@@ -200,6 +200,11 @@ class Simulation {
     return b;
   }
   std::array<double, n_phases> timers() const { return timers_; }
+  // Seconds each node part's thread was busy in the two passes over the parts (row 0: the point
+  // update, phase gather; row 1: the shape functions with the nodal sums), since the parts were last
+  // cut; their spread is the load imbalance of the two threads (docs/performance.md).
+  const std::vector<double>& part_seconds() const { return part_seconds_; }
+  int part_count() const { return parts_.count; }
   double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
   // Shape-function solves per point and tracer per step since t = 0 (1 unless resolve_strain > 0;
   // the rest kept theirs).
@@ -309,11 +314,11 @@ class Simulation {
   // the last step's change (dt: the coming step), and records the history for the next.
   void predict_multipliers(double dt);
   void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
-  // The pieces assemble_nodal and shape_functions_and_nodal_sums share: each point's volume and
-  // stress into its carry row (with_crack_row: its crack row term too, from the shape functions in
-  // place); that term from the cached norms; the node sums' storage; a part's sums zeroed, one point's
+  // The pieces assemble_nodal and shape_functions_and_nodal_sums share: each point's volume, stress
+  // and crack row term into its carry row (assemble_nodal; the shape-function pass writes them as it
+  // solves); that term from the cached norms; the node sums' storage; a part's sums zeroed, one point's
   // terms added to them, and the part's nodes' results.
-  void fill_carry(bool with_crack_row);
+  void fill_carry();
   double crack_point_sum(int p) const;
   void begin_node_sums(bool crack_rows);
   // Point-major nodal sums without races: node parts, one per thread, and the points that touch each.
@@ -411,6 +416,7 @@ class Simulation {
   // node -> points whose candidates hold it (for the loops over a few nodes' points; ensure_transpose)
   std::vector<int> t_offsets_, t_points_;
   NodeParts parts_;
+  std::vector<double> part_seconds_;  // 2 x parts_.count, row-major (part_seconds)
   // Per point and tracer, in shape_functions_and_nodal_sums: whether its solve is free, taken, done.
   static constexpr std::uint8_t claim_free = 0, claim_solving = 1, claim_done = 2;
   std::unique_ptr<std::atomic<std::uint8_t>[]> solve_claim_;
