@@ -164,7 +164,7 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 // One point's terms of assemble_nodal, into the sums of the nodes of part k (acc: node_acc_stride
 // doubles per node: m, q, f, then the crack's Gershgorin row): m_p N, m_p N v_p, -V_p sigma_p grad N
 // and, when crack_rows, |grad N| gsum_p (|grad N| from gnorm when the shape functions cached it,
-// else from the entry, by entry_gradient_norm). c: the point's carry row. In lanes, the mass and momentum as
+// else from the entry, by entry_gradient_norm); by_crack (or null): 1 at the nodes of a failed point. c: the point's carry row. In lanes, the mass and momentum as
 // m_p N (1, v_p) and the force as V_p times the columns of sigma combined with grad N: each element is
 // the scalar expression of before, in its order (the same bits; lane 3 of the force adds an exact
 // zero to the crack row, which is never -0).
@@ -172,13 +172,16 @@ static_assert(Simulation::node_acc_stride == 8, "scatter_point adds a node's sum
 
 OTM_AVX2_CLONES
 void scatter_point(const double* nd, const int* node, const int* part, int k, int begin, int end, const double* c,
-                   const double* gnorm, bool crack_rows, bool momentum, double* acc, double* lagged_row) {
+                   const double* gnorm, bool crack_rows, bool momentum, double* acc, double* lagged_row,
+                   std::uint8_t* by_crack) {
   const double* sg = c + 5;
   const double v = c[4];
   // A failed point (no volume, no stress, no crack row) adds only its mass and momentum: its force
   // and row terms are zeros, so the force half of each node's sums is not touched (half of the paper
   // run's points once the beam has broken).
   const bool forces = v != 0.0 || c[14] != 0.0;
+  // Its nodes are by the crack (add_crack_mass): marked here, where its entries pass anyway.
+  const bool mark = by_crack && v == 0.0;
   const double v0 = momentum ? c[1] : 0.0, v1 = momentum ? c[2] : 0.0, v2 = momentum ? c[3] : 0.0;
 #ifdef OTM_FOUR_LANES
   using Row = lanes::Four;
@@ -189,6 +192,7 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
     prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
     const int a = node[e];
     if (part[a] != k) continue;
+    if (mark) by_crack[a] = 1;
     const double* ne = &nd[4 * static_cast<std::size_t>(e)];
     const double w = c[0] * ne[0];
     double* sum = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
@@ -1056,7 +1060,7 @@ void Simulation::assemble_nodal() {
 #pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
 #endif
   for (int k = 0; k < R.count; ++k) {
-    clear_node_sums(R, k);
+    clear_node_sums(R, k, crack_rows);
     for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s)
       sum_point_into_part(R, k, R.slot_point[s], cached, crack_rows, !leaves_out_momentum(R.slot_point[s]));
     finish_node_sums(R, k, crack_rows);
@@ -1086,13 +1090,15 @@ double Simulation::crack_point_sum(int p) const {
 void Simulation::begin_node_sums(bool crack_rows) {
   q_new_.resize(3 * n_nodes_);
   if (crack_rows) crack_row_.resize(n_nodes_);
+  if (crack_rows) by_crack_.resize(n_nodes_);
   node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
 }
 
-void Simulation::clear_node_sums(const NodeParts& R, int k) {
+void Simulation::clear_node_sums(const NodeParts& R, int k, bool crack_rows) {
   for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
     double* acc = &node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j])];
     std::fill(acc, acc + node_acc_stride, 0.0);
+    if (crack_rows) by_crack_[R.part_nodes[j]] = 0;
   }
 }
 
@@ -1101,7 +1107,8 @@ void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cach
   if (p >= n_points_) return;  // tracers carry no mass and no stress
   scatter_point(nd_.data(), shape_node_.data(), R.node_part.data(), k, supports_.offsets()[p], shape_end_[p],
                 &carry_[carry_stride * static_cast<std::size_t>(p)], cached ? gnorm_.data() : nullptr, crack_rows,
-                momentum, node_acc_.data(), lagged_rows && cached ? lagged_row_.data() : nullptr);
+                momentum, node_acc_.data(), lagged_rows && cached ? lagged_row_.data() : nullptr,
+                crack_rows ? by_crack_.data() : nullptr);
 }
 
 void Simulation::restore_old_momentum(int p, int first_entry) {
@@ -1235,7 +1242,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
 #pragma omp for schedule(static, 1) nowait
 #endif
     for (int k = 0; k < R.count; ++k) {
-      clear_node_sums(R, k);
+      clear_node_sums(R, k, crack_rows);
       for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
         const int p = R.slot_point[s];
         if (R.slot_owns[s] && !R.shared[p]) {
@@ -1855,24 +1862,16 @@ void Simulation::add_crack_mass(double spacing) {
   if (!std::isfinite(dt)) return;
   const double target2 = std::pow(2.0 * crack_step_fraction / dt, 2) - contact_omega2();
   if (!(target2 > 0.0)) return;
-  // Rows only for the nodes that can take mass: most nodes are neither stripped nor by the crack,
-  // so only the points those few nodes support need their sums. A node is by the crack when it
-  // supports a failed point (found from the failed points' own lists, far fewer than the nodes').
+  // Rows only for the nodes that can take mass: most nodes are neither stripped nor by the crack.
+  // A node is by the crack when it supports a failed point: one of the point's shape functions (its
+  // entries, as many as its solve wrote) is at the node, marked by the nodal sums just before
+  // (by_crack_). "Supports" means within the failed point's support radius: a failed point whose
+  // multiplier ran off (a degenerate support beside the crack) has N below the LME's weight floor, 0,
+  // at all its nodes but one, and those nodes are by the crack all the same.
   std::fill(crack_added_.begin(), crack_added_.end(), 0.0);
-  node_flag_.assign(n_nodes_, 0);
-  const int* off = supports_.offsets();
-  // "Supports" means within the failed point's support radius: a failed point whose multiplier ran off
-  // (a degenerate support beside the crack) has N below the LME's weight floor, 0, at all its nodes
-  // but one, and those nodes are by the crack all the same.
-  for (int p = 0; p < n_points_; ++p) {
-    if (!failed_[p]) continue;
-    for (int e = off[p]; e < shape_end_[p]; ++e) node_flag_[shape_node_[e]] = 1;
-  }
   stripped_.clear();
-  for (int a = 0; a < n_nodes_; ++a) {
-    node_flag_[a] = (node_flag_[a] && nm_[a] < m0_[a]) || nm_[a] < stranded_mass_fraction * m0_[a];
-    if (node_flag_[a]) stripped_.push_back(a);
-  }
+  for (int a = 0; a < n_nodes_; ++a)
+    if ((by_crack_[a] && nm_[a] < m0_[a]) || nm_[a] < stranded_mass_fraction * m0_[a]) stripped_.push_back(a);
   if (stripped_.empty()) return;
   const double* rows = crack_row_.data();  // R_a, summed by assemble_nodal just before
   const int n_stripped = static_cast<int>(stripped_.size());

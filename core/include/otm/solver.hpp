@@ -335,7 +335,7 @@ class Simulation {
     std::vector<std::uint8_t> shared;     // per point and tracer: 1 for the shared points
   };
   const NodeParts& node_parts();
-  void clear_node_sums(const NodeParts& parts, int k);
+  void clear_node_sums(const NodeParts& parts, int k, bool crack_rows);
   // momentum: whether p's momentum counts (false when it leaves_out_momentum).
   void sum_point_into_part(const NodeParts& parts, int k, int p, bool cached, bool crack_rows, bool momentum = true,
                            bool lagged_rows = false);
@@ -389,7 +389,8 @@ class Simulation {
     return n_failed_ > 0 && erosion_.active() && m0_.size() == static_cast<std::size_t>(n_nodes_);
   }
   std::vector<int> stripped_;  // add_crack_mass: the nodes that may take mass
-  std::vector<std::uint8_t> node_flag_;
+  // per node, with crack_row_: 1 where a failed point has a shape function (its nodes are by the crack)
+  std::vector<std::uint8_t> by_crack_;
   // Per point: mass, velocity of the last step, volume (0 when failed), stress; see carry_stride.
   std::vector<double, CacheAligned<double>> carry_;
   std::vector<double> q_old_, q_new_, m_old_;  // momentum projections
