@@ -528,8 +528,6 @@ void write_shape_functions(const Support& sp, const double* w, double inv_sum, d
     const Lanes gz = c * (G[2] * yx + G[4] * yy + G[5] * yz);
     const Lanes gg = gx * gx + gy * gy + gz * gz;
     max_lanes = (Lanes)(((LaneBits)gg & (gg > max_lanes)) | ((LaneBits)max_lanes & ~(gg > max_lanes)));
-    Lanes norm;
-    for (int l = 0; l < kLanes; ++l) norm[l] = std::sqrt(gg[l]);
     const int m = n - i < kLanes ? n - i : kLanes;
     for (int l = 0; l < m; ++l) {
       double* o = &out[static_cast<std::size_t>(stride) * (i + l)];
@@ -541,8 +539,9 @@ void write_shape_functions(const Support& sp, const double* w, double inv_sum, d
     }
     if (grad_norm) {
       for (int l = 0; l < m; ++l) {
-        grad_norm[i + l] = norm[l];
-        grad_norm_sum += norm[l];
+        const double norm = std::sqrt(gg[l]);
+        grad_norm[i + l] = norm;
+        grad_norm_sum += norm;
       }
     }
   }

@@ -569,13 +569,15 @@ LmeResult Simulation::solve_point(int p, const LmeSettings& failed_lme, bool kee
   const int begin = off[p], k = off[p + 1] - begin;
   // The solve below takes long enough to bring in the lines this point's results go to.
   for (int j = 0; j < k; j += 2) prefetch_for_write(&nd_[nd_stride * static_cast<std::size_t>(begin + j)]);
-  // The pairs a crack blocked are left out of the solve.
+  // The pairs a crack blocked are left out of the solve. A failed point's gradient norms are not
+  // kept: it adds no force, crack row or Gershgorin term (its point sums are 0), so nothing reads them.
   const bool point = p < n_points_;
   const bool failed_point = point && failed_[p];
   const LmeResult r = lme_evaluate_nodes(&px_[3 * p], nx_.data(), &idx[begin], blocked ? &blocked[begin] : nullptr, k,
                                          ph_[p], failed_point ? failed_lme : settings_.lme, &lambda_[3 * p],
                                          &nd_[nd_stride * static_cast<std::size_t>(begin)], nd_stride,
-                                         &shape_node_[begin], point && keep_norms ? &gnorm_[begin] : nullptr);
+                                         &shape_node_[begin],
+                                         point && keep_norms && !failed_point ? &gnorm_[begin] : nullptr);
   shape_end_[p] = begin + r.written;
   if (point) {
     // No visible node left: the crack has cut it off (a point inside a cluster of failed ones). Any
