@@ -668,8 +668,19 @@ void Simulation::carry_shape_functions() {
   const int* idx = supports_.indices();
   const std::uint8_t* blocked = supports_.blocked();
   const std::size_t nnz = static_cast<std::size_t>(off[n_all_]);
-  std::vector<double, CacheAligned<double>> nd(nd_stride * nnz);
-  std::vector<int> node(nnz), end(n_all_);
+  // Into the spare arrays, kept from one rebuild to the next: fresh ones (36 MB of entries in the
+  // paper's half model) cost their zeroing and page faults at every rebuild, and the loop ran on one
+  // thread: 44 ms per rebuild, as much as the new lists themselves.
+  if (nd_spare_.size() < nd_stride * nnz) nd_spare_.resize(nd_stride * nnz);
+  if (shape_node_spare_.size() < nnz) shape_node_spare_.resize(nnz);
+  shape_end_spare_.resize(n_all_);
+  carry_lost_.assign(n_points_, 0);
+  double* nd = nd_spare_.data();
+  int* node = shape_node_spare_.data();
+  int* end = shape_end_spare_.data();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_all_ >= parallel_thresholds.heavy)
+#endif
   for (int p = 0; p < n_all_; ++p) {
     end[p] = off[p];
     if (p >= n_points_ || failed_[p] || must_solve_[p]) continue;
@@ -684,7 +695,7 @@ void Simulation::carry_shape_functions() {
     }
     if (!all_found) {
       must_solve_[p] = 1;
-      restore_old_momentum(p, first);
+      carry_lost_[p] = 1;
       continue;
     }
     std::copy(&nd_[nd_stride * static_cast<std::size_t>(first)], &nd_[nd_stride * static_cast<std::size_t>(last)],
@@ -692,9 +703,13 @@ void Simulation::carry_shape_functions() {
     std::copy(&shape_node_[first], &shape_node_[last], &node[off[p]]);
     end[p] = off[p] + (last - first);
   }
-  nd_.swap(nd);
-  shape_node_.swap(node);
-  shape_end_.swap(end);
+  // The momenta of the points that now solve, from their old entries, in ascending point order (the
+  // sums of q_old_ in the order of a serial pass).
+  for (int p = 0; p < n_points_; ++p)
+    if (carry_lost_[p]) restore_old_momentum(p, old_offsets[p]);
+  nd_.swap(nd_spare_);
+  shape_node_.swap(shape_node_spare_);
+  shape_end_.swap(shape_end_spare_);
   // gnorm_ follows the layout: the kept points take their norms from their moved entries again.
   std::fill(norms_current_.begin(), norms_current_.end(), 0);
 }

@@ -412,6 +412,11 @@ class Simulation {
   // no memory traffic there. (A dense copy of N cost a write per entry and step.)
   std::vector<double, CacheAligned<double>> nd_;
   std::vector<int> shape_end_, shape_node_;
+  // carry_shape_functions: the arrays it fills (then swapped with the three above), and per point
+  // whether its kept entries did not fit the new lists
+  std::vector<double, CacheAligned<double>> nd_spare_;
+  std::vector<int> shape_end_spare_, shape_node_spare_;
+  std::vector<std::uint8_t> carry_lost_;
   double shape_value(std::size_t e) const { return nd_[nd_stride * e]; }
   int shape_entry(int p, int a) const;  // the entry of node a among p's shape functions, -1 if none
   // node -> points whose candidates hold it (for the loops over a few nodes' points; ensure_transpose)
