@@ -486,6 +486,35 @@ bool SupportLists::pair_blocked(int p, int a) const {
   return blocked_by(Xa, Xp, rect_ids, sphere_ids);
 }
 
+void SupportLists::build_radius_classes() {
+  double smallest = std::numeric_limits<double>::infinity();
+  for (double r : radius_build_)
+    if (r > 0.0) smallest = std::min(smallest, r);
+  std::vector<int> point_class(n_points_, 0);
+  int n_classes = 1;
+  for (int p = 0; p < n_points_; ++p) {
+    const double r = radius_build_[p];
+    int k = 0;
+    while (r >= smallest * std::ldexp(1.0, k + 1)) ++k;  // (0 and an empty set: class 0)
+    point_class[p] = k;
+    n_classes = std::max(n_classes, k + 1);
+  }
+  radius_classes_build_.assign(n_classes, RadiusClass{});
+  for (int p = 0; p < n_points_; ++p) {
+    RadiusClass& cls = radius_classes_build_[point_class[p]];
+    cls.points.push_back(p);
+    cls.radius_max = std::max(cls.radius_max, radius_build_[p]);
+  }
+  std::vector<double> x;
+  for (RadiusClass& cls : radius_classes_build_) {
+    x.resize(3 * cls.points.size());
+    for (std::size_t i = 0; i < cls.points.size(); ++i)
+      for (int d = 0; d < 3; ++d) x[3 * i + d] = point_x_build_[3 * static_cast<std::size_t>(cls.points[i]) + d];
+    cls.grid.build(x.data(), static_cast<int>(cls.points.size()), std::max(cls.radius_max, 1e-12));
+  }
+  point_grid_build_stale_ = false;
+}
+
 bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* point_x, const double* radius,
                                          double allowance, double point_motion) {
   // A node that moved at most `allowance` (the skin less the points' motion) cannot have reached a
@@ -503,15 +532,10 @@ bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* poi
       if (static_cast<int>(fast_nodes_.size()) > limit) return false;
     }
   }
-  if (point_grid_build_stale_) {
-    radius_build_max_ = 0.0;
-    for (double r : radius_build_) radius_build_max_ = std::max(radius_build_max_, r);
-    point_grid_build_.build(point_x_build_.data(), n_points_, std::max(radius_build_max_, 1e-12));
-    point_grid_build_stale_ = false;
-  }
-  // A point within radius[p] <= radius_build_max_ + growth of a node now was within that plus its own
-  // motion of it at the build (point_motion holds both).
-  const double reach = radius_build_max_ + point_motion;
+  if (point_grid_build_stale_) build_radius_classes();
+  // A point within radius[p] <= radius_build[p] + growth of a node now was within that plus its own
+  // motion of it at the build (point_motion holds both): within its class's largest radius plus
+  // point_motion.
   const bool have_groups = !node_group_.empty();
   const int n_fast = static_cast<int>(fast_nodes_.size());
   known_blocked_.resize(n_nodes_);
@@ -525,21 +549,26 @@ bool SupportLists::fast_nodes_keep_lists(const double* node_x, const double* poi
     const int a = fast_nodes_[i];
     const double* xa = node_x + 3 * static_cast<size_t>(a);
     bool keep = true;
-    point_grid_build_.for_each_within(xa, reach, [&](int p, double) {
-      if (!keep || (have_groups && node_group_[a] != point_group_[p])) return;
-      const double* xp = point_x + 3 * static_cast<size_t>(p);
-      const double d[3] = {xp[0] - xa[0], xp[1] - xa[1], xp[2] - xa[2]};
-      if (dot3(d, d) > radius[p] * radius[p]) return;
-      if (std::binary_search(indices_.begin() + offsets_[p], indices_.begin() + offsets_[p + 1], a)) return;
-      std::vector<int>& known = known_blocked_[a];  // this node is this thread's alone
-      const auto at = std::lower_bound(known.begin(), known.end(), p);
-      if (at != known.end() && *at == p) return;
-      if (!pair_blocked(p, a)) {
-        keep = false;  // a pair the lists lack
-        return;
-      }
-      known.insert(at, p);
-    });
+    // (The order of the tests changes only what known_blocked_ caches before a missing pair ends them.)
+    for (const RadiusClass& cls : radius_classes_build_) {
+      if (!keep) break;
+      cls.grid.for_each_within(xa, cls.radius_max + point_motion, [&](int i, double) {
+        const int p = cls.points[i];
+        if (!keep || (have_groups && node_group_[a] != point_group_[p])) return;
+        const double* xp = point_x + 3 * static_cast<size_t>(p);
+        const double d[3] = {xp[0] - xa[0], xp[1] - xa[1], xp[2] - xa[2]};
+        if (dot3(d, d) > radius[p] * radius[p]) return;
+        if (std::binary_search(indices_.begin() + offsets_[p], indices_.begin() + offsets_[p + 1], a)) return;
+        std::vector<int>& known = known_blocked_[a];  // this node is this thread's alone
+        const auto at = std::lower_bound(known.begin(), known.end(), p);
+        if (at != known.end() && *at == p) return;
+        if (!pair_blocked(p, a)) {
+          keep = false;  // a pair the lists lack
+          return;
+        }
+        known.insert(at, p);
+      });
+    }
     if (!keep) lists_kept = 0;
   }
   return lists_kept != 0;

@@ -177,6 +177,7 @@ class SupportLists {
   void prune_spheres(int first_sphere);
   // update(): whether the lists still hold every pair within the support radius when only the nodes
   // that moved more than `allowance` since the build are tested (false: rebuild).
+  void build_radius_classes();  // radius_classes_build_ from the positions and radii of the last rebuild
   bool fast_nodes_keep_lists(const double* node_x, const double* point_x, const double* radius,
                              double allowance, double point_motion);
   bool pair_blocked(int p, int a) const;  // a blocker cuts the reference segment (as at a rebuild)
@@ -211,9 +212,17 @@ class SupportLists {
   int max_count_ = 0;
   long rebuilds_ = 0;
   double last_motion_ = 0.0;
-  CellGrid point_grid_build_;  // the points' positions at the last rebuild (fast_nodes_keep_lists)
+  // The points' positions at the last rebuild, by support radius (fast_nodes_keep_lists): class k
+  // holds the points whose radius is below 2^(k+1) times the smallest, in a grid of cells as large
+  // as the class's largest radius. One grid of the largest radius had a fast node in the 2 mm mesh
+  // scan the balls of the 16 mm far field's points: 80 us per fast node and step on the paper beam.
+  struct RadiusClass {
+    CellGrid grid;
+    std::vector<int> points;  // the grid's items, as point indices
+    double radius_max = 0.0;
+  };
+  std::vector<RadiusClass> radius_classes_build_;
   bool point_grid_build_stale_ = true;
-  double radius_build_max_ = 0.0;
   std::vector<int> fast_nodes_;
   // Per node, the points (ascending) whose pair with it a fast-node check found blocked. Spheres are
   // only ever added, so such a verdict stands until the rects or the reference change; the same fast
