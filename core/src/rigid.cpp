@@ -26,6 +26,20 @@ double RigidBody::penetration(const Eigen::Vector3d& x, Eigen::Vector3d& normal)
   return depth_axial;
 }
 
+bool RigidBody::bounding_box(double lo[3], double hi[3]) const {
+  if (shape != RigidShape::cylinder) return false;
+  for (int k = 0; k < 3; ++k) {
+    // A point of the solid is centre + s direction + rho e with |s| <= length / 2, |rho| <= radius and
+    // e a unit vector normal to the axis, whose component k is at most sqrt(1 - direction_k^2).
+    const double along = std::abs(direction[k]);
+    const double extent = 0.5 * length * along + radius * std::sqrt(std::max(0.0, 1.0 - along * along));
+    const double pad = 1e-9 * (extent + std::abs(point[k])) + 1e-300;
+    lo[k] = point[k] - extent - pad;
+    hi[k] = point[k] + extent + pad;
+  }
+  return true;
+}
+
 double RigidBody::clearance(const Eigen::Vector3d& x) const {
   if (shape == RigidShape::plane) return std::max(0.0, (x - point).dot(direction));
   const Eigen::Vector3d d = x - point;

@@ -1460,6 +1460,10 @@ void Simulation::contact_forces() {
   }
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     const RigidBody body = rigid_now(r);
+    // Most nodes are far from a cylinder: six comparisons with its box spare them the distance to it
+    // (the contact phase was 2 % of the paper run's step, three bodies times every node).
+    double box_lo[3], box_hi[3];
+    const bool boxed = body.bounding_box(box_lo, box_hi);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
 #endif
@@ -1469,6 +1473,10 @@ void Simulation::contact_forces() {
       if (zeta > 0.0)
         for (int d = 0; d < 3; ++d) contact_damp_[3 * a + d] = 0.0;
       if (nm_[a] <= mass_floor_) continue;
+      const double* xa = &nx_[3 * a];
+      if (boxed && (xa[0] < box_lo[0] || xa[0] > box_hi[0] || xa[1] < box_lo[1] || xa[1] > box_hi[1] ||
+                    xa[2] < box_lo[2] || xa[2] > box_hi[2]))
+        continue;
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(&nx_[3 * a]), n);
       if (depth <= 0.0) continue;
@@ -1602,22 +1610,33 @@ double Simulation::lagged_omega2_bound() {
   }
   lagged_excess_.assign(n_nodes_, 0.0);
   if (!lagged_fast_nodes_.empty()) {
+    // The points at those nodes, ascending (a fixed order of the sums) from their flags: the broken
+    // paper beam has ~120 such nodes and ~2,200 points per step, whose sort and exact sums had been
+    // 1-2 % of the step on one thread while the other waited.
     ensure_transpose();
     lagged_point_flag_.resize(n_points_, 0);
-    lagged_points_.clear();
     for (int a : lagged_fast_nodes_)
-      for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
-        const int p = t_points_[j];
-        if (lagged_point_flag_[p] || failed_[p]) continue;
-        lagged_point_flag_[p] = 1;
-        lagged_points_.push_back(p);
+      for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) lagged_point_flag_[t_points_[j]] = 1;
+    lagged_points_.clear();
+    for (int p = 0; p < n_points_; ++p)
+      if (lagged_point_flag_[p]) {
+        lagged_point_flag_[p] = 0;
+        if (!failed_[p]) lagged_points_.push_back(p);
       }
-    std::sort(lagged_points_.begin(), lagged_points_.end());  // (a fixed order of the sums)
+    const int n_lagged = static_cast<int>(lagged_points_.size());
+    lagged_point_excess_.resize(n_lagged);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_lagged >= parallel_thresholds.heavy / 8)
+#endif
+    for (int i = 0; i < n_lagged; ++i) {
+      const int p = lagged_points_[i];
+      lagged_point_excess_[i] = gershgorin_point_sum(p, true) - r * carry_[carry_stride * static_cast<std::size_t>(p) + 15];
+    }
     const int* off = supports_.offsets();
-    for (int p : lagged_points_) {
-      lagged_point_flag_[p] = 0;
-      const double excess = gershgorin_point_sum(p, true) - r * carry_[carry_stride * static_cast<std::size_t>(p) + 15];
+    for (int i = 0; i < n_lagged; ++i) {
+      const double excess = lagged_point_excess_[i];
       if (!(excess > 0.0)) continue;
+      const int p = lagged_points_[i];
       for (int e = off[p]; e < shape_end_[p]; ++e) lagged_excess_[shape_node_[e]] += gnorm_[e] * excess;
     }
   }

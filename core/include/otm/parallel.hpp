@@ -5,7 +5,8 @@
 // than on one (docs/performance.md). "Heavy" loops do about a microsecond per item (shape functions,
 // stress, the update, the nodal sums, the erosion neighbourhoods) or tens of nanoseconds over every
 // point (the spacing bound, the carry fill of the nodal sums, the erosion scans), "cheap" ones a few
-// nanoseconds (the time-step estimate, the nodal kick, the contact test).
+// nanoseconds (the time-step estimate, the nodal kick, the contact test). A loop of about a tenth of a
+// microsecond per item (the lagged time-step bound's exact point sums) takes heavy / 8.
 namespace otm {
 
 struct ParallelThresholds {

@@ -24,6 +24,9 @@ struct RigidBody {
   double penetration(const Eigen::Vector3d& x, Eigen::Vector3d& normal) const;
   // Distance from x to the solid (0 inside it).
   double clearance(const Eigen::Vector3d& x) const;
+  // An axis-aligned box [lo, hi] that holds the solid, widened so that rounding cannot leave out a
+  // point penetration() puts inside: a point outside it has no penetration. False for a plane (no box).
+  bool bounding_box(double lo[3], double hi[3]) const;
 };
 
 }  // namespace otm

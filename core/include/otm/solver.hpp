@@ -376,7 +376,7 @@ class Simulation {
   // before (lagged_inv_root_mass_). With r >= w_b,now / w_b,before at every node that moves, the mass-
   // scaled row of node a is at most r lagged_row_[a] w_a,now; where that bound already allows the
   // spacing's step, the exact rows (two more passes over the entries) change nothing.
-  std::vector<double> lagged_inv_root_mass_, lagged_row_, lagged_excess_;
+  std::vector<double> lagged_inv_root_mass_, lagged_row_, lagged_excess_, lagged_point_excess_;
   std::vector<int> lagged_fast_nodes_, lagged_points_;
   std::vector<std::uint8_t> lagged_point_flag_;
   long lagged_row_step_ = -1;  // the step whose shape pass summed lagged_row_
