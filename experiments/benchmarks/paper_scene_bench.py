@@ -25,6 +25,10 @@ re-evaluated shape functions, the post-failure time step), which the intact step
 scene, overrides and T load it instead of running up to T again; the file records those three and the
 checkpoint format, and is refused for any other.
 
+`--perf-control FIFO` writes `enable` to FIFO before the timed steps and `disable` after them, for
+`perf record -D -1 --control=fifo:FIFO`: the profile then holds the timed steps only, not the meshing,
+the loading of the state or its re-derivation (experiments/benchmarks/spin_attribution.py reads it).
+
 `--core` loads another build of the extension (for A/B comparisons of kernel builds made from
 `git archive` snapshots, docs/performance.md), in place of the installed otmfrac._core.
 A benchmark, never a test: the machine is shared, so compare ratios and medians of interleaved runs.
@@ -101,8 +105,14 @@ def reach_start(sim, scene, start: float, state_file: Path | None) -> None:
         tmp.replace(state_file)
 
 
+def perf_control(fifo: Path | None, command: str) -> None:
+    if fifo is not None:
+        with open(fifo, "w") as f:  # (blocks until perf reads it)
+            f.write(command + "\n")
+
+
 def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.0,
-             state_file: Path | None = None) -> dict:
+             state_file: Path | None = None, perf_fifo: Path | None = None) -> dict:
     from otmfrac import runner
     model = runner.build_model(scene)
     sim = model.sim
@@ -113,11 +123,13 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
     t0, step0, newton0 = sim.timers(), sim.step, sim.newton_mean
     parts0 = sim.part_seconds() if hasattr(sim, "part_seconds") else None
     solved0 = getattr(sim, "solve_fraction", 1.0)
+    perf_control(perf_fifo, "enable")
     wall0, cpu0 = time.perf_counter(), time.process_time()
     # dt changes little from step to step: aim at the middle of the last step.
     target = sim.time + sim.dt_next * (steps - 0.5)
     sim.advance(target)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    perf_control(perf_fifo, "disable")
     n = sim.step - step0
     t1 = sim.timers()
     # newton_mean is over every step since t = 0 (one full shape-function pass per step): the
@@ -154,7 +166,12 @@ def main() -> None:
                          "pays for the crack too")
     ap.add_argument("--state", type=Path, default=None, metavar="FILE.npz",
                     help="keep the state at --start in this file, and load it from there when it exists")
+    ap.add_argument("--perf-control", type=Path, default=None, metavar="FIFO",
+                    help="the control FIFO of `perf record -D -1 --control=fifo:FIFO`: enabled over the timed steps only")
     args = ap.parse_args()
+    if args.perf_control is not None and not args.perf_control.is_fifo():
+        ap.error(f"--perf-control: got {str(args.perf_control)!r}; expected an existing FIFO (mkfifo), "
+                 "the one given to perf record --control=fifo:")
     if not args.start >= 0.0:
         ap.error(f"--start: got {args.start}; expected a simulated time >= 0 s")
     if args.state is not None and (args.start == 0.0 or args.state.suffix != ".npz"):
@@ -186,7 +203,7 @@ def main() -> None:
         state_file = args.state
         if state_file is not None and len(runs) > 1:
             state_file = state_file.with_name(f"{state_file.stem}_scale{scale:g}.npz")
-        r = run_once(scene, args.steps, args.warmup, reference_kernel, args.start, state_file)
+        r = run_once(scene, args.steps, args.warmup, reference_kernel, args.start, state_file, args.perf_control)
         sim = r["sim"]
         ms, cpu_ms = 1e3 * r["wall"], 1e3 * r["cpu"]
         print(f"scale {scale:g}: t {sim.time * 1e3:.4f} ms, points {sim.n_points} nodes {sim.n_nodes} threads {args.threads} steps {r['steps']} "

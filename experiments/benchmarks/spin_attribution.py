@@ -1,0 +1,103 @@
+"""What the main thread was doing while the other OpenMP thread waited, from a `perf record` profile.
+
+    mkfifo /tmp/ctl
+    perf record -F 999 -D -1 --control=fifo:/tmp/ctl -o perf.data \\
+        python experiments/benchmarks/paper_scene_bench.py --threads 2 --perf-control /tmp/ctl \\
+        --start 5e-4 --state /tmp/paper_state_half.npz --set symmetry=[y] \\
+        --set materials.hsc.fracture.region.max=[0.015,0.06,0.098] --warmup 5 --steps 300
+    python experiments/benchmarks/spin_attribution.py perf.data [--top 30] [--core PATH/_core...so]
+
+With two threads the step's wall time is the main thread's; the worker spins in libgomp (OMP's
+active wait) whenever the main thread runs serial code or is still busy in its share of a parallel
+loop. Each of the worker's samples inside libgomp is matched with the main thread's sample nearest
+in time, and the main thread's innermost frame in the extension module is resolved with addr2line
+(inlined calls included) to the outermost function and its source line. The counts say where the
+second core idles: serial loops, and parallel loops whose shares are unequal. Needs a build with
+symbols and line tables (`-Ccmake.build-type=RelWithDebInfo`); the numbers are samples, not times.
+A benchmark tool: it asserts nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import bisect
+import collections
+import subprocess
+from pathlib import Path
+
+
+def read_samples(perf_data: Path) -> list[tuple[int, float, list[tuple[str, str]]]]:
+    """(tid, time, [(ip, symbol and dso), ...] innermost first) for every sample."""
+    text = subprocess.run(["perf", "script", "-i", str(perf_data), "-F", "tid,time,ip,sym,dso", "--no-inline"],
+                          capture_output=True, text=True, check=True).stdout
+    samples: list[tuple[int, float, list[tuple[str, str]]]] = []
+    for line in text.splitlines():
+        if not line.strip():
+            continue
+        if not line[0].isspace():
+            tid, stamp = line.split()[:2]
+            samples.append((int(tid), float(stamp.rstrip(":")), []))
+        else:
+            ip, _, rest = line.strip().partition(" ")
+            samples[-1][2].append((ip, rest))
+    return samples
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("perf_data", type=Path)
+    ap.add_argument("--top", type=int, default=30)
+    ap.add_argument("--core", type=Path, default=None,
+                    help="the extension module that was profiled (default: the one the samples name)")
+    args = ap.parse_args()
+    if not args.perf_data.is_file():
+        ap.error(f"perf_data: got {str(args.perf_data)!r}; expected a file written by perf record")
+    samples = read_samples(args.perf_data)
+    by_thread = collections.Counter(tid for tid, _, _ in samples)
+    if len(by_thread) < 2:
+        raise SystemExit("spin_attribution: the profile holds fewer than two threads; record a run with --threads 2")
+    # The main thread is the process's first (its tid is the pid, the smallest); the worker the busiest other.
+    main_tid = min(tid for tid in by_thread if by_thread[tid] > 0.1 * max(by_thread.values()))
+    worker_tid = max((tid for tid in by_thread if tid != main_tid), key=by_thread.__getitem__)
+    main_samples = [s for s in samples if s[0] == main_tid]
+    main_times = [s[1] for s in main_samples]
+    core = args.core
+    frames: list[str | None] = []
+    worker_total = 0
+    for tid, stamp, stack in samples:
+        if tid != worker_tid:
+            continue
+        worker_total += 1
+        if not stack or "libgomp" not in stack[0][1]:
+            continue
+        i = bisect.bisect_left(main_times, stamp)
+        j = min((k for k in (i - 1, i) if 0 <= k < len(main_samples)), key=lambda k: abs(main_times[k] - stamp))
+        inside = [(ip, where) for ip, where in main_samples[j][2] if "_core." in where]
+        frames.append(inside[0][0] if inside else None)
+        if inside and core is None:
+            core = Path(inside[0][1].rsplit("(", 1)[-1].rstrip(")"))
+    waiting = len(frames)
+    print(f"worker {worker_tid}: {worker_total} samples, {waiting} waiting in libgomp "
+          f"({100.0 * waiting / max(1, worker_total):.1f} %); main {main_tid} meanwhile outside the module "
+          f"in {frames.count(None)}")
+    addresses = sorted({f for f in frames if f})
+    if not addresses or core is None:
+        return
+    out = subprocess.run(["addr2line", "-f", "-C", "-i", "-a", "-e", str(core)] + [f"0x{a}" for a in addresses],
+                         capture_output=True, text=True, check=True).stdout.splitlines()
+    resolved: dict[str, str] = {}
+    current, chain = None, []
+    for line in out + ["0x"]:
+        if line.startswith("0x"):
+            if current is not None and len(chain) >= 2:
+                # addr2line -i: (function, file:line) pairs from the innermost inlined call outwards.
+                resolved[current] = f"{chain[-2][:70]}  {chain[-1].rsplit('/', 1)[-1]}"
+            current, chain = line[2:].lstrip("0"), []
+        else:
+            chain.append(line)
+    counts = collections.Counter(resolved.get(f.lstrip("0"), "?") for f in frames if f)
+    for where, n in counts.most_common(args.top):
+        print(f"{n:6d}  {where}")
+
+
+if __name__ == "__main__":
+    main()
