@@ -164,7 +164,10 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 // One point's terms of assemble_nodal, into the sums of the nodes of part k (acc: node_acc_stride
 // doubles per node: m, q, f, then the crack's Gershgorin row): m_p N, m_p N v_p, -V_p sigma_p grad N
 // and, when crack_rows, |grad N| gsum_p (|grad N| from gnorm when the shape functions cached it,
-// else from the entry, by entry_gradient_norm); by_crack (or null): 1 at the nodes of a failed point. c: the point's carry row. In lanes, the mass and momentum as
+// else from the entry, by entry_gradient_norm); by_crack (or null): 1 at the nodes of a failed point.
+// part (node -> part) is null for a point that only part k's nodes support (not shared: all its
+// candidates are there), which then adds every entry without looking its node's part up.
+// c: the point's carry row. In lanes, the mass and momentum as
 // m_p N (1, v_p) and the force as V_p times the columns of sigma combined with grad N: each element is
 // the scalar expression of before, in its order (the same bits; lane 3 of the force adds an exact
 // zero to the crack row, which is never -0).
@@ -191,7 +194,7 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
   for (int e = begin; e < end; ++e) {
     prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
     const int a = node[e];
-    if (part[a] != k) continue;
+    if (part && part[a] != k) continue;
     if (mark) by_crack[a] = 1;
     const double* ne = &nd[4 * static_cast<std::size_t>(e)];
     const double w = c[0] * ne[0];
@@ -223,7 +226,7 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
 }
 
 // One point's momentum m_p N_ap v_p into the sums q_a (the first three of node_acc_stride doubles per
-// node) of the nodes of part k; mv = (m_p, v_p). In lanes as (q, spare) += w (v_p, 0): each of the three
+// node) of the nodes of part k (part null as in scatter_point); mv = (m_p, v_p). In lanes as (q, spare) += w (v_p, 0): each of the three
 // is the scalar sum of before, and the fourth lane, which the gather never reads, adds a zero.
 OTM_AVX2_CLONES
 void scatter_momentum(const double* nd, const int* node, const int* part, int k, int begin, int end, const double mv[4],
@@ -234,7 +237,7 @@ void scatter_momentum(const double* nd, const int* node, const int* part, int k,
 #endif
   for (int e = begin; e < end; ++e) {
     const int a = node[e];
-    if (part[a] != k) continue;
+    if (part && part[a] != k) continue;
     const double w = mv[0] * nd[Simulation::nd_stride * static_cast<std::size_t>(e)];
     double* q = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
 #ifdef OTM_FOUR_LANES
@@ -1012,7 +1015,7 @@ void Simulation::update_points(double dt) {
       if (p >= n_points_) continue;  // tracers carry no mass
       if (leaves_out_momentum(p)) continue;
       const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
-      scatter_momentum(nd_.data(), node, part, k, off[p], end[p], mv, node_acc_.data());
+      scatter_momentum(nd_.data(), node, R.shared[p] ? part : nullptr, k, off[p], end[p], mv, node_acc_.data());
     }
     for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
       const int a = R.part_nodes[j];
@@ -1122,7 +1125,7 @@ void Simulation::clear_node_sums(const NodeParts& R, int k, bool crack_rows) {
 void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cached, bool crack_rows, bool momentum,
                                      bool lagged_rows) {
   if (p >= n_points_) return;  // tracers carry no mass and no stress
-  scatter_point(nd_.data(), shape_node_.data(), R.node_part.data(), k, supports_.offsets()[p], shape_end_[p],
+  scatter_point(nd_.data(), shape_node_.data(), R.shared[p] ? R.node_part.data() : nullptr, k, supports_.offsets()[p], shape_end_[p],
                 &carry_[carry_stride * static_cast<std::size_t>(p)], cached ? gnorm_.data() : nullptr, crack_rows,
                 momentum, node_acc_.data(), lagged_rows && cached ? lagged_row_.data() : nullptr,
                 crack_rows ? by_crack_.data() : nullptr);
