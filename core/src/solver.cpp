@@ -1680,9 +1680,10 @@ void Simulation::gershgorin_row_sums(bool mass_scaled) {
       if (p >= n_points_) continue;
       const double point_sum = gershgorin_point_sum(p, mass_scaled);
       if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
+      const bool shared = R.shared[p];  // (else all its nodes are the part's)
       for (int e = off[p]; e < end[p]; ++e) {
         const int a = node[e];
-        if (part[a] != k) continue;
+        if (shared && part[a] != k) continue;
         sum[node_acc_stride * static_cast<std::size_t>(a)] += gradient_norm(e, cached) * point_sum;
       }
     }
