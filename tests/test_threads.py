@@ -50,7 +50,7 @@ def _run(threads: int, resolve_strain: float | None = None):
     return {"node_x": sim.node_x.copy(), "node_v": sim.node_v.copy(), "point_F": sim.point_F.copy(),
             "failed": sim.point_failed.copy(), "impulses": np.asarray(sim.take_impulses()),
             "rigid_x": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step,
-            "rebuilds": sim.support_rebuilds}
+            "rebuilds": sim.support_rebuilds, "part_seconds": sim.part_seconds(), "timers": sim.timers()}
 
 
 def test_one_and_two_threads_give_bitwise_the_same_run():
@@ -74,3 +74,24 @@ def test_one_and_two_threads_give_bitwise_the_same_run():
     for key in ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x"):
         # equal_nan: failed points cut off from every node may carry NaN in F in both runs alike
         assert np.array_equal(one[key], two[key], equal_nan=True), key
+
+
+def test_node_parts_busy_time_is_each_threads_share_of_its_phase():
+    # Simulation.part_seconds (the benchmark's imbalance figure): per node part, the time its thread was
+    # busy in the point update (row 0) and in the shape-function pass with the nodal sums (row 1). Each
+    # thread's busy time lies inside its phase's timed region, so no entry exceeds that phase's timer
+    # (rows swapped, the shape pass's time would exceed the gather's timer several times), and every
+    # part did work.
+    before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
+    core.set_parallel_thresholds(1, 1)
+    try:
+        run = _run(3)
+    finally:
+        core.set_num_threads(before)
+        core.set_parallel_thresholds(*thresholds)
+    busy, timers = run["part_seconds"], run["timers"]
+    assert busy.shape == (2, 3)
+    assert (busy > 0).all()
+    assert busy[0].max() <= timers["gather"]
+    assert busy[1].max() <= timers["shape_functions"]
+    assert timers["shape_functions"] > 2 * timers["gather"]  # (so that the row check above can fail)
