@@ -21,8 +21,12 @@ from __future__ import annotations
 import argparse
 import bisect
 import collections
+import re
 import subprocess
 from pathlib import Path
+
+
+SAMPLE = re.compile(r"^\s*(\d+)\s+([\d.]+):\s*$")
 
 
 def read_samples(perf_data: Path) -> list[tuple[int, float, list[tuple[str, str]]]]:
@@ -31,12 +35,10 @@ def read_samples(perf_data: Path) -> list[tuple[int, float, list[tuple[str, str]
                           capture_output=True, text=True, check=True).stdout
     samples: list[tuple[int, float, list[tuple[str, str]]]] = []
     for line in text.splitlines():
-        if not line.strip():
-            continue
-        if not line[0].isspace():
-            tid, stamp = line.split()[:2]
-            samples.append((int(tid), float(stamp.rstrip(":")), []))
-        else:
+        header = SAMPLE.match(line)
+        if header:  # (the tid is right-aligned: a sample's line may start with spaces, a frame's with a tab)
+            samples.append((int(header.group(1)), float(header.group(2)), []))
+        elif line.strip() and samples:
             ip, _, rest = line.strip().partition(" ")
             samples[-1][2].append((ip, rest))
     return samples
