@@ -656,7 +656,8 @@ bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result)
   return true;
 }
 
-void Simulation::carry_stress(int p, double* c) const {
+void Simulation::carry_volume_and_stress(int p, double* c) const {
+  c[4] = failed_[p] ? 0.0 : pV_[p];  // (a failed point's stress is zero anyway)
   const double* sigma = &sigma_[9 * static_cast<std::size_t>(p)];
   if (!maps_gradients(p)) {
     std::copy(sigma, sigma + 9, c + 5);
@@ -1088,8 +1089,8 @@ void Simulation::assemble_nodal() {
 }
 
 void Simulation::fill_carry() {
-  // Volume (0 for a failed point, whose stress is zero anyway) and stress beside mass and velocity,
-  // so that a point's data for the sums are two cache lines.
+  // Volume and stress beside mass and velocity, so that a point's data for the sums are two cache
+  // lines.
   const bool crack_rows = crack_mass_active();
   const bool cached = gnorm_step_ == step_;
 #ifdef OTM_HAVE_OPENMP
@@ -1097,8 +1098,7 @@ void Simulation::fill_carry() {
 #endif
   for (int p = 0; p < n_points_; ++p) {
     double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
-    c[4] = failed_[p] ? 0.0 : pV_[p];
-    carry_stress(p, c);
+    carry_volume_and_stress(p, c);
     c[14] = !crack_rows ? 0.0 : !cached ? gershgorin_point_sum(p, false) : crack_point_sum(p);
   }
 }
@@ -1216,9 +1216,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     if (cut_off) {
       std::fill(c + 4, c + 14, 0.0);  // no volume, no stress: as once it has failed
     } else {
-      // As fill_carry, once the point has chosen to keep or solve (which sets its gradient map).
-      c[4] = failed_[p] ? 0.0 : pV_[p];
-      carry_stress(p, c);
+      carry_volume_and_stress(p, c);  // once the point has chosen to keep or solve (its gradient map)
     }
     c[14] = crack_rows && !cut_off ? crack_point_sum(p) : 0.0;
     c[15] = lagged_rows && !cut_off ? lagged_point_sum(p) : 0.0;
@@ -1481,7 +1479,7 @@ void Simulation::contact_forces() {
                     xa[2] < box_lo[2] || xa[2] > box_hi[2]))
         continue;
       Eigen::Vector3d n;
-      const double depth = body.penetration(vec3(&nx_[3 * a]), n);
+      const double depth = body.penetration(vec3(xa), n);
       if (depth <= 0.0) continue;
       if (!(contact_mass_[a] > 0.0)) contact_mass_[a] = std::min(m0_[a], nm_[a]);  // a contact begins
       contact_touch_[a] = 1;
@@ -1949,18 +1947,20 @@ void Simulation::estimate_time_step(double spacing) {
     // (sqrt and division are monotone in IEEE arithmetic): the step is dt either way, to the bit.
     // After the crack has run, the spacing sets the step at nearly every step, and this saves the two
     // passes over the entries that the exact rows take.
+    // (One expression for both bounds' steps, so that the monotonicity holds for the computed values.)
+    const auto cap = [&](double omega2) { return crack_step_fraction * 2.0 / std::sqrt(omega2) / settings_.cfl; };
     bool allowed = false;
     lagged_omega2_last_ = std::numeric_limits<double>::quiet_NaN();
     if (lagged_row_step_ == step_) {
       lagged_omega2_last_ = lagged_omega2_bound();
       const double bound2 = lagged_omega2_last_ + contact2;
-      allowed = bound2 == 0.0 || crack_step_fraction * 2.0 / std::sqrt(bound2) / settings_.cfl >= dt;  // (NaN: no)
+      allowed = bound2 == 0.0 || cap(bound2) >= dt;  // (NaN: no)
     }
     if (allowed) {
       ++gershgorin_skips_;
     } else {
       const double omega2 = gershgorin_omega2(true) + contact2;
-      if (omega2 > 0.0) dt = std::min(dt, crack_step_fraction * 2.0 / std::sqrt(omega2) / settings_.cfl);
+      if (omega2 > 0.0) dt = std::min(dt, cap(omega2));
     }
     lagged_inv_root_mass_ = inv_root_mass_;
   }

@@ -7,9 +7,9 @@
 #include <Eigen/Dense>
 #include <array>
 #include <atomic>
-#include <limits>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <new>
 #include <string>
@@ -204,7 +204,6 @@ class Simulation {
   // update, phase gather; row 1: the shape functions with the nodal sums), since the parts were last
   // cut; their spread is the load imbalance of the two threads (docs/performance.md).
   const std::vector<double>& part_seconds() const { return part_seconds_; }
-  int part_count() const { return parts_.count; }
   double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
   // Shape-function solves per point and tracer per step since t = 0 (1 unless resolve_strain > 0;
   // the rest kept theirs).
@@ -250,9 +249,9 @@ class Simulation {
   bool keeps_shape_functions() const { return settings_.resolve_strain > 0.0; }
   // Whether point p's entries hold the gradients of its last solve, to be mapped by gradient_map_.
   bool maps_gradients(int p) const { return !kept_.empty() && p < n_points_ && kept_[p]; }
-  // The stress row of p's carry: sigma, or sigma Q^T when p maps its gradients (the force
-  // -V sigma grad N_a = -V sigma Q^T g_a from the stored g_a).
-  void carry_stress(int p, double* c) const;
+  // The volume (0 when failed) and stress rows of p's carry: sigma, or sigma Q^T when p maps its
+  // gradients (the force -V sigma grad N_a = -V sigma Q^T g_a from the stored g_a).
+  void carry_volume_and_stress(int p, double* c) const;
   // Upper bound on |grad N_a|^2 / |g_a|^2 for p's stored g_a: 1, or 1 / sigma_min(F_since)^2 when kept.
   double gradient_bound2(int p) const { return maps_gradients(p) ? gradient_bound2_[p] : 1.0; }
   // After a rebuild of the candidate lists: the entries of every point that may keep its shape
@@ -493,7 +492,7 @@ class Simulation {
   // and whether a cut of its support forces the next solve. A kept
   // point's entries hold N and grad N of its last solve, g_a; its gradients now are Q^T g_a with
   // Q = F_solve F^-1 (gradient_map_, row-major), applied per point by the passes that read them
-  // (update_points, carry_stress, highest_frequency2) instead of rewriting every entry at every step;
+  // (update_points, carry_volume_and_stress, highest_frequency2) instead of rewriting every entry at every step;
   // gradient_bound2_ bounds |Q^T|^2 for the passes that read only norms (the time step, isolation).
   // grad2_solved_: max |g_a|^2 at the last solve; norms_current_: gnorm_ holds |g_a| of the entries.
   std::vector<double> F_solved_inverse_, lambda_solved_, gradient_map_, gradient_bound2_, grad2_solved_;
