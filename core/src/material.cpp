@@ -75,7 +75,28 @@ void principal_state(const Eigen::Vector3d& eps, const Material& m, StressState&
     for (int i = 0; i < 3; ++i)
       if (tau[i] > 0.0 && eps[i] > 0.0) tensile += 0.5 * tau[i] * eps[i];
   out.tensile_energy = tensile;
-  out.min_stretch = std::exp(eps.minCoeff());
+  out.min_stretch = out.stretch_upper = std::exp(eps.minCoeff());
+  out.principal_known = true;
+}
+
+// Absolute slack on the bounds of the smallest eigenvalue of eps: covers the rounding of the cubic's
+// solution (a few ulp of |eps| <= 0.03 on the series' side) and of the exponential (an ulp of 1).
+constexpr double principal_slack = 1e-12;
+
+// Whether the principal strains' sum, as the cubic's solution rounds it, can be positive: the exact
+// sum is tr eps, and the eigenvalues carry a few ulp of |eps|_F each.
+inline bool trace_may_be_positive(double tr, double e_norm) { return tr > -1e-12 * e_norm; }
+
+// The smallest stretch exp(lambda_min(eps)) bounded without the eigenvalues: Gershgorin's circles
+// below (exp x >= 1 + x), the smallest diagonal element above (a Rayleigh quotient;
+// exp x <= 1 / (1 - x) for x < 1).
+void bound_min_stretch(double xx, double yy, double zz, double xy, double yz, double xz, StressState& out) {
+  const double lower = std::min({xx - std::abs(xy) - std::abs(xz), yy - std::abs(xy) - std::abs(yz),
+                                 zz - std::abs(xz) - std::abs(yz)});
+  const double upper = std::min({xx, yy, zz});
+  out.min_stretch = 1.0 + (lower - principal_slack);
+  out.stretch_upper = 1.0 / (1.0 - (upper + principal_slack));
+  out.principal_known = false;
 }
 
 // The state from the spectral decomposition of b = F F^T (J = det F > 0), at any strain.
@@ -95,7 +116,7 @@ void spectral_state(const Eigen::Matrix3d& b, double J, const Material& m, Stres
 
 }  // namespace
 
-bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out) {
+bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out, const PrincipalNeeds& needs) {
   const double J = F.determinant();
   if (!(J > 0.0)) return false;
   const Eigen::Matrix3d b = F * F.transpose();
@@ -119,7 +140,14 @@ bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out
         2.0 * mu * e.yz * scale, (2.0 * mu * e.zz + d) * scale;
     out.energy = mu * (e.xx * e.xx + e.yy * e.yy + e.zz * e.zz + 2.0 * (e.xy * e.xy + e.yz * e.yz + e.xz * e.xz)) +
                  0.5 * lam * tr * tr;
-    principal_state(symmetric_eigenvalues(e), m, out);
+    const double e_norm = 0.5 * x_norm;  // |eps|_F <= |ln(I + X)|_F / 2, about |X|_F / 2 here
+    if (needs.tensile && trace_may_be_positive(tr, e_norm)) {
+      principal_state(symmetric_eigenvalues(e), m, out);
+      return true;
+    }
+    out.tensile_energy = 0.0;
+    bound_min_stretch(e.xx, e.yy, e.zz, e.xy, e.yz, e.xz, out);
+    if (out.min_stretch < needs.stretch_below) principal_state(symmetric_eigenvalues(e), m, out);
     return true;
   }
   spectral_state(b, J, m, out);

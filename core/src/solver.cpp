@@ -415,6 +415,9 @@ bool Simulation::initialise(Instability& error) {
   w_.assign(n_points_, 0.0);
   wt_.assign(n_points_, 0.0);
   stretch_.assign(n_points_, 1.0);
+  stretch_known_.assign(n_points_, 1);
+  stretch_upper_.assign(n_points_, 1.0);
+  last_spacing_step_ = std::numeric_limits<double>::infinity();
   carry_.assign(carry_stride * static_cast<std::size_t>(n_points_), 0.0);  // velocities 0 until the first step
   for (int p = 0; p < n_points_; ++p) carry_[carry_stride * static_cast<std::size_t>(p)] = pm_[p];
   grad2_.assign(n_points_, 0.0);
@@ -470,6 +473,8 @@ bool Simulation::initialise(Instability& error) {
   // Any point of a fracture material may be cut off by a crack, inside the region or not.
   can_isolate_.assign(n_all_, 0);
   for (int p = 0; p < n_points_; ++p) can_isolate_[p] = materials_[pmat_[p]].fracture ? 1 : 0;
+  tensile_wanted_.assign(n_points_, 0);
+  for (int p : cand) tensile_wanted_[p] = 1;
   erosion_.configure(std::move(cand), std::move(eps), std::move(cst), std::move(gc), std::move(cand_body));
 
   {
@@ -1314,9 +1319,24 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   return true;
 }
 
+double Simulation::wave_speed(int p) const {
+  const double rho = pm_[p] / pV_[p];
+  return std::sqrt(p_wave_modulus(p) / rho);
+}
+
+bool Simulation::full_stress_state(int p, StressState& s) const {
+  return hencky_stress(mat3(&pF_[9 * p]), materials_[pmat_[p]], s);
+}
+
 bool Simulation::update_stress(Instability& error) {
   PhaseTimer t{timers_, phase_stress};
   int bad = -1;
+  // A point's eigenvalues are needed where its tensile energy is read and may be positive, or where
+  // its stretch could set the spacing step: where its lower bound gives a step below the last one
+  // (spacing_step makes exact any other bounded stretch that turns out to matter, as the step grows).
+  const double spacing_reach = last_spacing_step_;
+  const bool where_read = settings_.principal_strains_where_read;
+  const bool bounded_stretch = where_read && std::isfinite(spacing_reach);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
 #endif
@@ -1324,7 +1344,10 @@ bool Simulation::update_stress(Instability& error) {
     if (failed_[p]) continue;
     StressState s;
     const Eigen::Matrix3d F = mat3(&pF_[9 * p]);
-    if (!hencky_stress(F, materials_[pmat_[p]], s)) {
+    PrincipalNeeds needs;
+    needs.tensile = !where_read || tensile_wanted_[p] != 0;
+    if (bounded_stretch) needs.stretch_below = spacing_reach * wave_speed(p) / ph_[p];
+    if (!hencky_stress(F, materials_[pmat_[p]], s, needs)) {
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
 #endif
@@ -1335,6 +1358,8 @@ bool Simulation::update_stress(Instability& error) {
     w_[p] = s.energy;
     wt_[p] = s.tensile_energy;
     stretch_[p] = s.min_stretch;
+    stretch_upper_[p] = s.stretch_upper;
+    stretch_known_[p] = s.principal_known;
   }
   if (bad >= 0) {
     error = {true, step_, time_, "det F <= 0 (material point inverted)", bad, vec3(&px_[3 * bad])};
@@ -1347,6 +1372,13 @@ void Simulation::fail(const std::vector<int>& pts, bool cut_supports) {
   std::vector<double> centres, radii;
   for (int p : pts) {
     if (failed_[p]) continue;
+    if (!stretch_known_[p]) {
+      // Its last stretch as the full state gives it (nothing reads a failed point's; a checkpoint
+      // holds it).
+      StressState s;
+      if (full_stress_state(p, s)) stretch_[p] = stretch_upper_[p] = s.min_stretch;
+      stretch_known_[p] = 1;
+    }
     failed_[p] = cut_supports ? failed_cutting : failed_isolated;
     ++n_failed_;
     // The energy it stored is released: that is what the balance sees as dissipated by fracture.
@@ -1850,19 +1882,39 @@ void Simulation::body_contact_forces() {
 
 std::vector<double> Simulation::take_pair_impulses() { return drain(pair_impulse_); }
 
-double Simulation::spacing_step() const {
+double Simulation::spacing_step() {
   // min_p h_p lambda_min,p / c_p over the intact points: the nodal spacing around each point, shrunk
-  // by its smallest principal stretch, over the P-wave speed at its current density.
-  double dt = std::numeric_limits<double>::infinity();
+  // by its smallest principal stretch, over the P-wave speed at its current density. Where
+  // update_stress only bounded the stretch, the bounds' steps bracket the point's (rounding is
+  // monotone): the smallest of the exact steps and the upper bounds is at least the minimum, so only a
+  // point whose lower bound reaches it can set the minimum, and only those are made exact. The result
+  // is the minimum over the exact steps of every intact point, bit for bit.
+  double dt = std::numeric_limits<double>::infinity(), dt_upper = dt;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(min : dt, dt_upper) if (n_points_ >= parallel_thresholds.heavy)
+#endif
+  for (int p = 0; p < n_points_; ++p) {
+    if (failed_[p]) continue;
+    const double c = wave_speed(p);
+    if (stretch_known_[p])
+      dt = std::min(dt, ph_[p] * stretch_[p] / c);
+    else
+      dt_upper = std::min(dt_upper, ph_[p] * stretch_upper_[p] / c);
+  }
+  const double reach = std::min(dt, dt_upper);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
-    if (failed_[p]) continue;
-    const double rho = pm_[p] / pV_[p];
-    const double c = std::sqrt(p_wave_modulus(p) / rho);
+    if (failed_[p] || stretch_known_[p]) continue;
+    const double c = wave_speed(p);
+    if (!(ph_[p] * stretch_[p] / c <= reach)) continue;
+    StressState s;
+    if (full_stress_state(p, s)) stretch_[p] = stretch_upper_[p] = s.min_stretch;
+    stretch_known_[p] = 1;
     dt = std::min(dt, ph_[p] * stretch_[p] / c);
   }
+  last_spacing_step_ = dt;
   return dt;
 }
 
@@ -2248,8 +2300,20 @@ Simulation::StateMap Simulation::export_state(Instability& error) {
   s.emplace_back("lambda_previous_dt", std::vector<double>{lambda_prev_dt_});
   s.emplace_back("sigma", sigma_);
   s.emplace_back("energy_density", w_);
-  s.emplace_back("tensile_energy_density", wt_);
-  s.emplace_back("stretch", stretch_);
+  {
+    // As the full stress state gives them: update_stress leaves the tensile energy out where erosion
+    // does not read it, and bounds the stretch where it cannot set the step.
+    std::vector<double> wt = wt_, stretch = stretch_;
+    for (int p = 0; p < n_points_; ++p) {
+      if (failed_[p] || (tensile_wanted_[p] && stretch_known_[p])) continue;
+      StressState st;
+      if (!full_stress_state(p, st)) continue;
+      wt[p] = st.tensile_energy;
+      stretch[p] = st.min_stretch;
+    }
+    s.emplace_back("tensile_energy_density", wt);
+    s.emplace_back("stretch", stretch);
+  }
   s.emplace_back("failed", as_doubles(failed_));
   {
     // Debris velocities: no node holds them (every other point's comes from the nodes at each step).
@@ -2317,6 +2381,8 @@ bool Simulation::import_state(const StateMap& state, std::string& problem, Insta
   OTM_LOAD("energy_density", M, w_);
   OTM_LOAD("tensile_energy_density", M, wt_);
   OTM_LOAD("stretch", M, stretch_);
+  stretch_known_.assign(M, 1);
+  stretch_upper_ = stretch_;
   OTM_LOAD("grad2_initial", M, grad2_0_);
 #undef OTM_LOAD
   if (!(v = find("failed", P))) return false;

@@ -133,3 +133,83 @@ TEST(Hencky, SeriesAndSpectralFormsAgree) {
   }
   EXPECT_GT(series_side, 1500);  // the series' side is what is compared
 }
+
+TEST(Hencky, LeftOutPrincipalStrainsChangeNothingRead) {
+  // update_stress asks for the principal strains only where the tensile energy is read and may be
+  // positive, or where the stretch could set the step (PrincipalNeeds). Without them the stress and W
+  // must be the very same numbers (bit for bit: the same series gives them), the tensile energy 0
+  // exactly where the full state's is 0 or not asked for, and the smallest stretch bracketed by the
+  // bounds, which must hold for every gradient (not to a tolerance: spacing_step relies on it). The
+  // strains span compression and tension, 1e-7 to 1e-2 (the series' side), at random rotations; a
+  // bound off by the missing exponential's curvature or a sign would fail within the first hundred.
+  const Material m = concrete();
+  std::uint64_t state = 11;
+  auto uniform = [&state]() {
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * (1.0 / 9007199254740992.0) * 2.0 - 1.0;
+  };
+  int bounded = 0, compressed = 0;
+  double widest = 0.0;
+  for (int k = 0; k < 4000; ++k) {
+    const double scale = std::pow(10.0, -7.0 + 5.0 * (0.5 + 0.5 * uniform()));
+    Eigen::Matrix3d E;
+    for (int i = 0; i < 9; ++i) E.data()[i] = scale * uniform();
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(uniform(), Eigen::Vector3d(uniform(), uniform(), uniform() + 2.0).normalized()).toRotationMatrix();
+    const Eigen::Matrix3d F = R * (Eigen::Matrix3d::Identity() + E);
+    StressState full, tensile_only, neither;
+    ASSERT_TRUE(otm::hencky_stress(F, m, full));
+    ASSERT_TRUE(full.principal_known);
+    otm::PrincipalNeeds tensile;
+    tensile.stretch_below = 0.0;  // any lower bound is above: the stretch alone never asks
+    otm::PrincipalNeeds none = tensile;
+    none.tensile = false;
+    ASSERT_TRUE(otm::hencky_stress(F, m, tensile_only, tensile));
+    ASSERT_TRUE(otm::hencky_stress(F, m, neither, none));
+    for (const StressState* s : {&tensile_only, &neither}) {
+      for (int i = 0; i < 9; ++i) ASSERT_EQ(s->cauchy.data()[i], full.cauchy.data()[i]);
+      ASSERT_EQ(s->energy, full.energy);
+      if (s->principal_known) {
+        ASSERT_EQ(s->min_stretch, full.min_stretch);
+        ASSERT_EQ(s->tensile_energy, full.tensile_energy);
+        continue;
+      }
+      ++bounded;
+      ASSERT_LE(s->min_stretch, full.min_stretch);
+      ASSERT_GE(s->stretch_upper, full.min_stretch);
+      widest = std::max(widest, s->stretch_upper - s->min_stretch);
+    }
+    // Asked for the tensile energy, it is exact whether or not the eigenvalues were needed for it.
+    ASSERT_EQ(tensile_only.tensile_energy, full.tensile_energy);
+    if (!tensile_only.principal_known) ++compressed;
+    ASSERT_EQ(neither.principal_known ? neither.tensile_energy : 0.0, neither.tensile_energy);
+  }
+  // Near a zero trace, where the left-out eigenvalues' sum could round to either side: volume
+  // changes ln J of 1e-10 to 1e-3 of the strain, both signs, on a shear of 1e-3.
+  for (int k = 0; k < 400; ++k) {
+    const double shear = 1e-3, volume = (k % 2 ? 1.0 : -1.0) * shear * std::pow(10.0, -10.0 + 7.0 * k / 400.0);
+    const Eigen::Vector3d stretches(1.0 + shear, 1.0 - shear, std::exp(volume) / ((1.0 + shear) * (1.0 - shear)));
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(uniform(), Eigen::Vector3d(uniform(), uniform(), uniform() + 2.0).normalized()).toRotationMatrix();
+    const Eigen::Matrix3d F = R * stretches.asDiagonal();
+    StressState full, tensile_only;
+    otm::PrincipalNeeds tensile;
+    tensile.stretch_below = 0.0;
+    ASSERT_TRUE(otm::hencky_stress(F, m, full));
+    ASSERT_TRUE(otm::hencky_stress(F, m, tensile_only, tensile));
+    ASSERT_EQ(tensile_only.tensile_energy, full.tensile_energy) << "ln J " << volume;
+    if (volume > 0.0) ASSERT_GT(full.tensile_energy, 0.0);
+  }
+  EXPECT_GT(compressed, 1000);  // about half the strains have a negative trace
+  EXPECT_GT(bounded, 5000);
+  EXPECT_LT(widest, 0.1);       // bounds, not the whole line: |eps| < 0.03 here
+  // Asked for the stretch (a lower bound below stretch_below), the eigenvalues come back.
+  StressState s;
+  otm::PrincipalNeeds need_stretch;
+  need_stretch.tensile = false;
+  need_stretch.stretch_below = 2.0;
+  ASSERT_TRUE(otm::hencky_stress(Eigen::Vector3d(1.001, 0.999, 1.0).asDiagonal() * Eigen::Matrix3d::Identity(), m, s,
+                                 need_stretch));
+  EXPECT_TRUE(s.principal_known);
+  EXPECT_NEAR(s.min_stretch, 0.999, 1e-15);
+}

@@ -4,6 +4,7 @@
 // strain it is frame-indifferent. Its principal form makes the tension/compression split of the
 // stored energy that eigen-erosion needs exact and cheap (see tensile_energy below).
 #include <Eigen/Dense>
+#include <limits>
 
 namespace otm {
 
@@ -27,13 +28,28 @@ struct StressState {
   Eigen::Matrix3d cauchy;     // Pa
   double energy;              // J per unit reference volume
   double tensile_energy;      // J per unit reference volume, driven by tensile principal stresses
-  double min_stretch;         // smallest principal stretch, for the time-step estimate
+  // The smallest principal stretch, for the time-step estimate: exact when principal_known, else
+  // min_stretch <= it <= stretch_upper (its value as the exact evaluation would round it).
+  double min_stretch;
+  double stretch_upper;
+  bool principal_known;
+};
+
+// What a caller needs of the principal strains, whose eigenvalues (an atan2, a sine and a cosine)
+// are half the cost of the small-strain state. Without them the stress and W are the same numbers;
+// the tensile energy is then 0 where the strain's trace is certainly not positive (the value the
+// principal form gives) or where tensile is false (a point that cannot fail: nothing reads it), and
+// the smallest stretch is bounded (Gershgorin's circles and the diagonal) unless that lower bound is
+// below stretch_below.
+struct PrincipalNeeds {
+  bool tensile = true;
+  double stretch_below = std::numeric_limits<double>::infinity();
 };
 
 // Returns false when det F <= 0 (no meaningful state). Where |F F^T - I|_F <= 0.05 (everywhere in
 // concrete short of failure) eps comes from the power series of the matrix logarithm and only its
 // eigenvalues from the characteristic cubic; beyond, from the spectral decomposition.
-bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out);
+bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out, const PrincipalNeeds& needs = {});
 // The same state from the spectral decomposition of F F^T at any strain (the reference form).
 bool hencky_stress_spectral(const Eigen::Matrix3d& F, const Material& m, StressState& out);
 

@@ -56,6 +56,11 @@ struct SolverSettings {
   // (grad N = F_rel^-T grad N_solve), which keeps sum_a N_a = 1 and sum_a x_a (x) grad N_a = I exact
   // (docs/lme.md "Kept shape functions"). 0: solved at every step, as Li, Habbal & Ortiz (2010).
   double resolve_strain = 0.0;
+  // The principal strains (the stress state's eigenvalues) only where something reads them: the
+  // tensile energy of erosion's candidates and the stretch of the points that could set the spacing
+  // step (Simulation::update_stress). false: at every point and step, the reference that
+  // tests/test_stress_state.py compares the run with, bit for bit.
+  bool principal_strains_where_read = true;
 };
 
 struct Instability {
@@ -278,7 +283,14 @@ class Simulation {
   int pair_index(int i, int j) const { return i * (2 * n_bodies_ - i - 1) / 2 + (j - i - 1); }  // i < j
   // spacing: spacing_step() of the current state (both callers of a step share one evaluation).
   void estimate_time_step(double spacing);
-  double spacing_step() const;    // min_p h_p lambda_min / c_p (intact points)
+  // min_p h_p lambda_min / c_p (intact points); the points whose stretch update_stress only bounded
+  // and whose bound could set the minimum get their exact stretch here.
+  double spacing_step();
+  // The P-wave speed at point p's current density.
+  double wave_speed(int p) const;
+  // The stress state of intact point p with everything its principal strains give (exact tensile
+  // energy and stretch): what update_stress leaves out where nothing reads it.
+  bool full_stress_state(int p, StressState& s) const;
   double contact_omega2() const;  // the contact springs' kappa / dt_c^2 (0 without contact)
   // max(1, the largest contact_mass_ / mass over the nodes in contact): how much stiffer than kappa / dt_c^2
   // per unit mass the springs are, with the nodal masses given.
@@ -474,6 +486,13 @@ class Simulation {
   int n_failed_ = 0;
   long n_isolated_ = 0;  // failed because a crack cut all their supports
   std::vector<std::uint8_t> can_isolate_, exempt_;
+  // Erosion's candidates: the points whose tensile energy density is read (wt_ is 0 elsewhere).
+  std::vector<std::uint8_t> tensile_wanted_;
+  // stretch_ is exact where stretch_known_, else a lower bound, with stretch_upper_ above it
+  // (update_stress leaves out the eigenvalues of points that cannot set the spacing step).
+  std::vector<std::uint8_t> stretch_known_;
+  std::vector<double> stretch_upper_;
+  double last_spacing_step_ = std::numeric_limits<double>::infinity();
   std::vector<double> m0_, crack_added_;  // nodal masses at t = 0; add_crack_mass scratch
   double added_mass_ = 0.0;
   std::vector<std::uint8_t> in_contact_;  // node in contact with another deformable body (this step)
