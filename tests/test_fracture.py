@@ -75,3 +75,24 @@ def test_lefm_calibration_of_the_erosion_constant_is_stable():
     assert abs(c2 - c3) < 2 * (s2 + s3) + 0.1 * c2
     from otmfrac.scene import DEFAULT_EROSION_CONSTANT
     assert abs(DEFAULT_EROSION_CONSTANT - c2) < 0.1 * c2
+
+
+def test_a_failed_point_keeps_the_deformation_it_failed_with():
+    # A failed point's LME solve gives N alone (its mass and momentum, its motion): no gradients, so
+    # its F and volume stay those of its failure instead of following gradients that nothing reads
+    # (beside the crack they ran off: in the broken paper beam 8,438 of 8,994 failed points had a
+    # non-finite F before). The pulled bar breaks in its middle band at once; between two later times
+    # the F of every point failed by the first is unchanged bit for bit and finite, while the intact
+    # points' F moves.
+    fracture = {"model": "eigenerosion", "energy": 50.0, "region": {"min": [-0.03, -1, -1], "max": [0.03, 1, 1]}}
+    _, sim = pulled_apart_bar(fracture, h=0.01, v=2.0, t_end=4e-5)
+    sim.advance(2e-5)
+    failed = np.asarray(sim.point_failed)[: len(sim.point_failed)] != 0
+    F_then = np.array(sim.point_F).reshape(-1, 9)[: len(failed)]
+    assert failed.sum() > 100
+    sim.advance(4e-5)
+    F_now = np.array(sim.point_F).reshape(-1, 9)[: len(failed)]
+    assert np.array_equal(F_now[failed], F_then[failed])
+    assert np.isfinite(F_now).all()
+    intact = ~(np.asarray(sim.point_failed)[: len(failed)] != 0)
+    assert np.abs(F_now[intact] - F_then[intact]).max() > 1e-6

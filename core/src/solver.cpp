@@ -567,6 +567,9 @@ LmeSettings Simulation::failed_point_settings() const {
   // step through the warm start.
   LmeSettings failed_lme = settings_.lme;
   failed_lme.max_iterations = std::min(failed_lme.max_iterations, failed_point_max_iterations);
+  // Its N lump its mass and momentum and move it; its gradients would only drive its F, which carries
+  // no stress any more (update_points keeps the F and volume it failed with).
+  failed_lme.gradients = false;
   return failed_lme;
 }
 
@@ -1013,10 +1016,12 @@ void Simulation::update_points(double dt) {
           c[2] = vy;
           c[3] = vz;
         }
-        auto F = mat3(&pF_[9 * p]);
-        const Eigen::Matrix3d Fn = dF * F;
-        F = Fn;
-        if (p < n_points_) pV_[p] *= dF.determinant();
+        if (p >= n_points_ || !failed_[p]) {
+          auto F = mat3(&pF_[9 * p]);
+          const Eigen::Matrix3d Fn = dF * F;
+          F = Fn;
+          if (p < n_points_) pV_[p] *= dF.determinant();
+        }
       }
       if (p >= n_points_) continue;  // tracers carry no mass
       if (leaves_out_momentum(p)) continue;

@@ -440,6 +440,67 @@ TEST(LmeShape, InterleavedOutputHasTheSameBits) {
             otm::LmeStatus::bad_input);
 }
 
+TEST(LmeShape, ValuesOnlyGiveTheSameValuesAndNoGradients) {
+  // A failed point asks for N alone (LmeSettings::gradients = false): the Newton solve is the same,
+  // so N, lambda, the iterations and the residual must be the full evaluation's bit for bit (on the
+  // jittered lattice's deep and face points, cold and warm-started); grad N comes back as zeros, the
+  // gradient norms and max |grad N|^2 as zero. Any shortcut in the iterations would move N or lambda.
+  // Converged, it reports converged without judging J's conditioning (the factor it skips).
+  const NearFace c;
+  for (const Location& where : {kLocations[0], kLocations[1]}) {
+    const std::vector<double> x = at(where.a, where.b, where.c);
+    for (const double start : {0.0, 0.3}) {
+      const double lambda0[3] = {start, -start, 0.5 * start};
+      const Eval full = evaluate(c.nodes, x, c.s, lambda0);
+      otm::LmeSettings values_only = c.s;
+      values_only.gradients = false;
+      std::vector<double> grad_norm(c.K, -1.0);
+      Eval v;
+      v.N.assign(c.K, -1.0);
+      v.dN.assign(3 * c.K, -1.0);
+      for (int d = 0; d < 3; ++d) v.lambda[d] = lambda0[d];
+      const std::vector<double> dx = offsets_to(c.nodes, x);
+      v.res = otm::lme_evaluate(dx.data(), c.K, kH, values_only, v.lambda, v.N.data(), v.dN.data(), 0,
+                                grad_norm.data());
+      ASSERT_TRUE(full.res.converged) << where.name;
+      EXPECT_TRUE(v.res.converged);
+      EXPECT_EQ(v.res.iterations, full.res.iterations);
+      EXPECT_EQ(v.res.residual, full.res.residual);
+      EXPECT_GT(full.res.grad2_max, 0.0);
+      EXPECT_EQ(v.res.grad2_max, 0.0);
+      EXPECT_EQ(v.res.grad_norm_sum, 0.0);
+      int nonzero = 0;
+      for (int a = 0; a < c.K; ++a) {
+        EXPECT_EQ(v.N[a], full.N[a]) << where.name << " " << a;
+        for (int d = 0; d < 3; ++d) EXPECT_EQ(v.dN[3 * a + d], 0.0);
+        EXPECT_EQ(grad_norm[a], 0.0);
+        nonzero += full.N[a] > 0.0;
+      }
+      EXPECT_GT(nonzero, 10);
+      for (int d = 0; d < 3; ++d) EXPECT_EQ(v.lambda[d], full.lambda[d]);
+    }
+  }
+  // A coplanar support (one layer of nodes, x in its plane), as beside a crack: the full solve
+  // reports singular (J has no normal direction, so grad N does not exist), the values alone are the
+  // same N and converged.
+  std::vector<double> layer;
+  for (int i = 0; i < 7; ++i)
+    for (int j = 0; j < 7; ++j) {
+      const std::vector<double> p = at(i, j, 0.0);
+      layer.insert(layer.end(), p.begin(), p.end());
+    }
+  otm::LmeSettings s;
+  const std::vector<double> x = at(3.2, 2.9, 0.0);
+  const Eval flat = evaluate(layer, x, s);
+  ASSERT_EQ(flat.res.status, otm::LmeStatus::singular);
+  s.gradients = false;
+  const Eval flat_values = evaluate(layer, x, s);
+  EXPECT_EQ(flat_values.res.status, otm::LmeStatus::converged);
+  EXPECT_EQ(flat_values.res.iterations, flat.res.iterations);
+  for (std::size_t a = 0; a < flat.N.size(); ++a) EXPECT_EQ(flat_values.N[a], flat.N[a]) << a;
+  for (int d = 0; d < 3; ++d) EXPECT_EQ(flat_values.lambda[d], flat.lambda[d]);
+}
+
 TEST(LmeShape, SupportOutputListsExactlyTheCandidatesInsideTheRadius) {
   // lme_evaluate_support (what the solver keeps) writes only the candidates inside the support
   // radius, in candidate order. Compared with a radius test done here from the definition

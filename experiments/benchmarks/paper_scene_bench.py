@@ -15,7 +15,7 @@ Newton iterations per point and step (over the timed steps, and over all steps s
 nonzero shape functions per point, support-list rebuilds (and the updates at which the fast-node test
 kept the lists past the skin bound), peak RSS, the ratio of the step's wall time
 to the fixed numpy reference kernel of step_benchmark.py timed in the same run, and a state hash
-(BLAKE2 over node positions, velocities and F): two builds or thread counts that print the same hash
+(BLAKE2 over node positions, velocities and the intact points' F): two builds or thread counts that print the same hash
 computed bitwise the same run.
 
 `--start T` times the steps after simulated time T instead of after t = 0: past the first failure
@@ -73,8 +73,13 @@ def load_core(path: str | None):
 
 
 def state_hash(sim) -> str:
+    # The intact points' F only (since session 23): a failed point's F carries no stress, and the
+    # kernel keeps the one it failed with (earlier builds moved it with gradients nothing read).
+    F = np.array(sim.point_F, dtype=float).reshape(-1, 9)
+    failed = np.asarray(sim.point_failed)
+    F[: len(failed)][failed != 0] = 0.0
     h = hashlib.blake2b(digest_size=8)
-    for a in (sim.node_x, sim.node_v, sim.point_F):
+    for a in (sim.node_x, sim.node_v, F):
         h.update(np.ascontiguousarray(a).tobytes())
     return h.hexdigest()
 

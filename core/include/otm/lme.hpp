@@ -20,6 +20,11 @@ struct LmeSettings {
   double support_tolerance = 1e-6;  // support truncated where exp(-beta r^2) < tolerance
   double newton_tolerance = 1e-12;  // on |r| / h, r = sum_a N_a (x - x_a)
   int max_iterations = 50;
+  // false: N only, for points that carry mass and momentum but no stress (failed points), whose
+  // gradients nothing reads: grad N written as zeros, no gradient norms, and no factor of J at the
+  // final iterate (which only the gradients use), so a converged solve reports converged whatever
+  // J's conditioning. N, lambda, the iterations and the residual are those of the full solve.
+  bool gradients = true;
 };
 
 // Radius beyond which exp(-beta r^2) < support_tolerance: sqrt(-ln(tol) / beta).
