@@ -17,6 +17,28 @@ Material concrete() {
   m.poisson_ratio = 0.2;
   return m;
 }
+
+// Random deformation gradients R (I + E): |E| entries of 10^(lowest + decades u), u uniform in [0, 1],
+// times a uniform in [-1, 1], and a rotation by up to a radian about a random axis (a fixed linear
+// congruential sequence, so that every run tests the same gradients).
+struct RandomGradients {
+  std::uint64_t state;
+  double uniform() {  // in [-1, 1)
+    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
+    return static_cast<double>(state >> 11) * (1.0 / 9007199254740992.0) * 2.0 - 1.0;
+  }
+  Eigen::Matrix3d rotation() {
+    return Eigen::AngleAxisd(uniform(), Eigen::Vector3d(uniform(), uniform(), uniform() + 2.0).normalized())
+        .toRotationMatrix();
+  }
+  Eigen::Matrix3d next(double lowest, double decades) {
+    const double scale = std::pow(10.0, lowest + decades * (0.5 + 0.5 * uniform()));
+    Eigen::Matrix3d E;
+    for (int i = 0; i < 9; ++i) E.data()[i] = scale * uniform();
+    const Eigen::Matrix3d R = rotation();
+    return R * (Eigen::Matrix3d::Identity() + E);
+  }
+};
 }  // namespace
 
 TEST(Hencky, SmallStrainIsHookesLaw) {
@@ -108,19 +130,10 @@ TEST(Hencky, SeriesAndSpectralFormsAgree) {
   // a series term or an eigenvalue branch moves them by orders of magnitude more.)
   const Material m = concrete();
   const double ulp = 2.2e-16;
-  std::uint64_t state = 7;
-  auto uniform = [&state]() {
-    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
-    return static_cast<double>(state >> 11) * (1.0 / 9007199254740992.0) * 2.0 - 1.0;
-  };
+  RandomGradients random{7};
   int series_side = 0;
   for (int k = 0; k < 2000; ++k) {
-    const double scale = std::pow(10.0, -6.0 + 4.3 * (0.5 + 0.5 * uniform()));
-    Eigen::Matrix3d E;
-    for (int i = 0; i < 9; ++i) E.data()[i] = scale * uniform();
-    const Eigen::Matrix3d R =
-        Eigen::AngleAxisd(uniform(), Eigen::Vector3d(uniform(), uniform(), uniform() + 2.0).normalized()).toRotationMatrix();
-    const Eigen::Matrix3d F = R * (Eigen::Matrix3d::Identity() + E);
+    const Eigen::Matrix3d F = random.next(-6.0, 4.3);
     StressState a, b;
     ASSERT_TRUE(otm::hencky_stress(F, m, a));
     ASSERT_TRUE(otm::hencky_stress_spectral(F, m, b));
@@ -143,20 +156,11 @@ TEST(Hencky, LeftOutPrincipalStrainsChangeNothingRead) {
   // strains span compression and tension, 1e-7 to 1e-2 (the series' side), at random rotations; a
   // bound off by the missing exponential's curvature or a sign would fail within the first hundred.
   const Material m = concrete();
-  std::uint64_t state = 11;
-  auto uniform = [&state]() {
-    state = state * 6364136223846793005ULL + 1442695040888963407ULL;
-    return static_cast<double>(state >> 11) * (1.0 / 9007199254740992.0) * 2.0 - 1.0;
-  };
+  RandomGradients random{11};
   int bounded = 0, compressed = 0;
   double widest = 0.0;
   for (int k = 0; k < 4000; ++k) {
-    const double scale = std::pow(10.0, -7.0 + 5.0 * (0.5 + 0.5 * uniform()));
-    Eigen::Matrix3d E;
-    for (int i = 0; i < 9; ++i) E.data()[i] = scale * uniform();
-    const Eigen::Matrix3d R =
-        Eigen::AngleAxisd(uniform(), Eigen::Vector3d(uniform(), uniform(), uniform() + 2.0).normalized()).toRotationMatrix();
-    const Eigen::Matrix3d F = R * (Eigen::Matrix3d::Identity() + E);
+    const Eigen::Matrix3d F = random.next(-7.0, 5.0);
     StressState full, tensile_only, neither;
     ASSERT_TRUE(otm::hencky_stress(F, m, full));
     ASSERT_TRUE(full.principal_known);
@@ -189,9 +193,7 @@ TEST(Hencky, LeftOutPrincipalStrainsChangeNothingRead) {
   for (int k = 0; k < 400; ++k) {
     const double shear = 1e-3, volume = (k % 2 ? 1.0 : -1.0) * shear * std::pow(10.0, -10.0 + 7.0 * k / 400.0);
     const Eigen::Vector3d stretches(1.0 + shear, 1.0 - shear, std::exp(volume) / ((1.0 + shear) * (1.0 - shear)));
-    const Eigen::Matrix3d R =
-        Eigen::AngleAxisd(uniform(), Eigen::Vector3d(uniform(), uniform(), uniform() + 2.0).normalized()).toRotationMatrix();
-    const Eigen::Matrix3d F = R * stretches.asDiagonal();
+    const Eigen::Matrix3d F = random.rotation() * stretches.asDiagonal();
     StressState full, tensile_only;
     otm::PrincipalNeeds tensile;
     tensile.stretch_below = 0.0;
