@@ -96,3 +96,25 @@ def test_a_failed_point_keeps_the_deformation_it_failed_with():
     assert np.isfinite(F_now).all()
     intact = ~(np.asarray(sim.point_failed)[: len(failed)] != 0)
     assert np.abs(F_now[intact] - F_then[intact]).max() > 1e-6
+
+
+def test_failing_points_before_initialise_is_refused_by_name():
+    # fail_points() needs the initial state (initialise() sizes and resets the failed flags): called
+    # before it, it had written past the end of an empty array (a segmentation fault) and would have
+    # been undone by initialise() anyway. Now a clear error, and nothing is failed; after
+    # initialise() the same call fails the points.
+    scene = otmfrac.scene.scene_from_mapping({
+        "name": "bar", "end_time": 1e-5,
+        "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2,
+                            "fracture": {"model": "eigenerosion", "energy": 50.0}}},
+        "bodies": {"bar": {"material": "c", "geometry": {"type": "box", "min": [-0.1, 0, 0], "max": [0.1, 0.04, 0.04]},
+                           "mesh": {"h": 0.01}}}})
+    sim = runner.build_model(scene).sim
+    core = runner._core()
+    with pytest.raises(core.InstabilityError, match=r"fail_points\(\) before initialise\(\)"):
+        sim.fail_points([0, 1, 2])
+    sim.initialise()
+    assert sim.n_failed == 0
+    sim.fail_points([0, 1, 2])
+    # (and the points their cuts leave without a support: isolated, as in any cut)
+    assert all(np.asarray(sim.point_failed)[:3] != 0) and sim.n_failed >= 3

@@ -2240,6 +2240,13 @@ double Simulation::crack_blocker_radius(int p) const {
 }
 
 bool Simulation::fail_points(const std::vector<int>& points, Instability& error) {
+  if (!initialised_) {
+    // (initialise() sets up the per-point state, the failed flags among it: before it there is
+    // nothing to fail, and what was failed would be reset.)
+    error = {true, step_, time_, "fail_points() before initialise(): call initialise() first", -1,
+             Eigen::Vector3d::Zero()};
+    return false;
+  }
   std::vector<int> valid;
   for (int p : points)
     if (p >= 0 && p < n_points_) valid.push_back(p);
@@ -2251,7 +2258,6 @@ bool Simulation::fail_points(const std::vector<int>& points, Instability& error)
   fail(valid);
   // The energy the failed points held at t = 0 is not dissipated by the run: it never existed.
   fracture_energy_ = 0.0;
-  if (!initialised_) return true;
   if (!rederive(error)) return false;
   for (int a = 0; a < n_nodes_; ++a)
     for (int d = 0; d < 3; ++d) nl_[3 * a + d] = nm_[a] * nv_[3 * a + d];
