@@ -34,6 +34,13 @@ const T* checked(const CArray<T>& a, py::ssize_t rows, py::ssize_t cols, const c
   return a.data();
 }
 
+// The state's arrays exist once initialise() has set them up: before it, an accessor raises this
+// instead of reading past an empty array.
+const Simulation& initialised(const Simulation& s, const char* what) {
+  if (!s.initialised()) throw std::runtime_error(std::string("Simulation.") + what + " before initialise(): call initialise() first");
+  return s;
+}
+
 // A NumPy view of kernel memory that keeps the Simulation alive.
 template <class T>
 py::array view(py::object owner, T* data, std::vector<py::ssize_t> shape) {
@@ -292,6 +299,7 @@ PYBIND11_MODULE(_core, m) {
           py::arg("t_target"), py::arg("callback") = py::none(), py::arg("callback_every") = 50)
       .def("save_state",
            [](Simulation& s) {
+             initialised(s, "save_state()");
              otm::Instability e;
              Simulation::StateMap state;
              {
@@ -309,6 +317,7 @@ PYBIND11_MODULE(_core, m) {
            })
       .def("load_state",
            [](Simulation& s, py::dict d) {
+             initialised(s, "load_state()");  // (a state loads into a Simulation initialised from its scene)
              Simulation::StateMap state;
              for (auto item : d) {
                auto a = py::cast<CArray<double>>(item.second);
@@ -347,10 +356,16 @@ PYBIND11_MODULE(_core, m) {
              if (n < 0) throw std::runtime_error("n_fragments() before initialise(): there are no support lists yet");
              return n;
            })
-      .def("highest_frequency2", &Simulation::highest_frequency2, py::arg("iterations") = 100,
-           py::call_guard<py::gil_scoped_release>())
+      .def("highest_frequency2",
+           [](const Simulation& s, int iterations) {
+             initialised(s, "highest_frequency2()");
+             py::gil_scoped_release release;
+             return s.highest_frequency2(iterations);
+           },
+           py::arg("iterations") = 100)
       .def("gershgorin_rows",
            [](Simulation& s, bool mass_scaled) {
+             initialised(s, "gershgorin_rows()");
              py::array_t<double> out(s.n_nodes());
              s.gershgorin_rows(mass_scaled, out.mutable_data());
              return out;
@@ -358,6 +373,7 @@ PYBIND11_MODULE(_core, m) {
            py::arg("mass_scaled") = false)
       .def("node_support_counts",
            [](const Simulation& s) {
+             initialised(s, "node_support_counts()");
              py::array_t<int> out({static_cast<py::ssize_t>(s.n_nodes()), py::ssize_t(2)});
              std::vector<int> intact(s.n_nodes()), failed(s.n_nodes());
              s.node_support_counts(intact.data(), failed.data());
@@ -377,10 +393,11 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("solve_fraction", &Simulation::solve_fraction)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)
       .def_property_readonly("support_fast_node_checks", &Simulation::support_fast_node_checks)
-      .def("mean_support_size", &Simulation::mean_support_size)
-      .def("energy_residual", &Simulation::energy_residual)
+      .def("mean_support_size", [](const Simulation& s) { return initialised(s, "mean_support_size()").mean_support_size(); })
+      .def("energy_residual", [](const Simulation& s) { return initialised(s, "energy_residual()").energy_residual(); })
       .def("energies",
            [](const Simulation& s) {
+             initialised(s, "energies()");
              const otm::Energies e = s.energies();
              py::dict d;
              // The names of otmfrac.variables.ENERGY_TERMS (the result variables), so that Python
@@ -434,48 +451,59 @@ PYBIND11_MODULE(_core, m) {
            "update (gather), row 1 the shape functions with the nodal sums")
       .def_property_readonly("node_x", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "node_x");
         return view(o, s.node_x(), {s.n_nodes(), 3});
       })
       .def_property_readonly("node_v", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "node_v");
         return view(o, s.node_v(), {s.n_nodes(), 3});
       })
       .def("node_momentum",
            [](const Simulation& s) {
+             initialised(s, "node_momentum()");
              py::array_t<double> out({static_cast<py::ssize_t>(s.n_nodes()), py::ssize_t(3)});
              std::copy(s.node_momentum(), s.node_momentum() + 3 * s.n_nodes(), out.mutable_data());
              return out;
            })
       .def_property_readonly("node_mass", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "node_mass");
         return view(o, s.node_mass(), {s.n_nodes()});
       })
       .def_property_readonly("point_x", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "point_x");
         return view(o, s.point_x(), {s.n_points(), 3});
       })
       .def_property_readonly("point_F", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "point_F");
         return view(o, s.point_F(), {s.n_points(), 9});
       })
       .def_property_readonly("point_failed", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "point_failed");
         return view(o, s.point_failed(), {s.n_points()});
       })
       .def_property_readonly("point_volume", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "point_volume");
         return view(o, s.point_volume(), {s.n_points()});
       })
       .def("tracer_x", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "tracer_x()");
         return py::array_t<double>({s.n_tracers(), 3}, s.point_x() + 3 * s.n_points()).attr("copy")();
       })
       .def("tracer_F", [](py::object o) {
         auto& s = o.cast<Simulation&>();
+        initialised(s, "tracer_F()");
         return py::array_t<double>({s.n_tracers(), 9}, s.point_F() + 9 * s.n_points()).attr("copy")();
       })
       .def("point_velocity",
            [](const Simulation& s) {
+             initialised(s, "point_velocity()");
              std::vector<double> all(3 * (s.n_points() + s.n_tracers()));
              s.point_velocity(all.data());
              py::array_t<double> out({s.n_points(), 3});
@@ -483,8 +511,10 @@ PYBIND11_MODULE(_core, m) {
              return out;
            })
       .def("point_stress",
-           [](const Simulation& s) { return py::array_t<double>({s.n_points(), 9}, s.point_stress()); })
+           [](const Simulation& s) {
+             return py::array_t<double>({initialised(s, "point_stress()").n_points(), 9}, s.point_stress());
+           })
       .def("point_energy_density", [](const Simulation& s) {
-        return py::array_t<double>({s.n_points()}, s.point_energy_density());
+        return py::array_t<double>({initialised(s, "point_energy_density()").n_points()}, s.point_energy_density());
       });
 }

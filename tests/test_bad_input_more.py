@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 import sys
 import types
 from pathlib import Path
@@ -250,3 +251,24 @@ def test_fixed_box_without_nodes(tmp_path, capsys):
                        "--set", "bodies.bar.fixed=[{min: [0.5, 0.5, 0.5], max: [0.6, 0.6, 0.6], components: [z]}]"])
     _expect(status, capsys.readouterr().err, ["bodies.bar.fixed[0]"])
     assert not (tmp_path / "o.nc").exists()
+
+
+@requires_kernel
+def test_the_kernel_state_is_not_read_before_initialise():
+    # The Simulation's state arrays exist once initialise() has set them up; before it, reading them
+    # had crashed the interpreter (a read past an empty array: save_state, energies, point_velocity,
+    # node_momentum, energy_residual, highest_frequency2, and the views read by NumPy). Each accessor
+    # must raise, naming itself and what to do, and work after initialise().
+    from otmfrac import runner
+    sim = runner.build_model(load_scene(SCENES / "box_free_flight.yaml")).sim
+    calls = {"save_state()": lambda: sim.save_state(), "energies()": lambda: sim.energies(),
+             "point_velocity()": lambda: sim.point_velocity(), "node_momentum()": lambda: sim.node_momentum(),
+             "energy_residual()": lambda: sim.energy_residual(), "highest_frequency2()": lambda: sim.highest_frequency2(),
+             "point_x": lambda: sim.point_x, "point_F": lambda: sim.point_F, "node_x": lambda: sim.node_x,
+             "node_mass": lambda: sim.node_mass, "point_stress()": lambda: sim.point_stress(),
+             "load_state()": lambda: sim.load_state({})}
+    for name, call in calls.items():
+        with pytest.raises(RuntimeError, match=rf"Simulation\.{re.escape(name)} before initialise\(\): call initialise\(\) first"):
+            call()
+    sim.initialise()
+    assert sim.point_x.shape == (sim.n_points, 3) and sim.energies()["kinetic_energy"] > 0

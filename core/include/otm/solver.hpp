@@ -128,6 +128,7 @@ class Simulation {
   void set_bodies(const int* node_body, const int* point_body, const std::vector<double>& body_spacing,
                   const int* triangles, int n_triangles);
   bool initialise(Instability& error);
+  bool initialised() const { return initialised_; }
 
   // Fails the given material points now (a pre-existing crack, or a test), as eigen-erosion would.
   bool fail_points(const std::vector<int>& points, Instability& error);
