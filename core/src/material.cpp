@@ -140,7 +140,9 @@ bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out
         2.0 * mu * e.yz * scale, (2.0 * mu * e.zz + d) * scale;
     out.energy = mu * (e.xx * e.xx + e.yy * e.yy + e.zz * e.zz + 2.0 * (e.xy * e.xy + e.yz * e.yz + e.xz * e.xz)) +
                  0.5 * lam * tr * tr;
-    const double e_norm = 0.5 * x_norm;  // |eps|_F <= |ln(I + X)|_F / 2, about |X|_F / 2 here
+    // |eps|_F = |ln(I + X)|_F / 2, about |X|_F / 2 at these strains: the trace test's margin is
+    // a thousand times the eigenvalues' rounding, so the approximation does not matter.
+    const double e_norm = 0.5 * x_norm;
     if (needs.tensile && trace_may_be_positive(tr, e_norm)) {
       principal_state(symmetric_eigenvalues(e), m, out);
       return true;

@@ -48,7 +48,8 @@ struct PrincipalNeeds {
 
 // Returns false when det F <= 0 (no meaningful state). Where |F F^T - I|_F <= 0.05 (everywhere in
 // concrete short of failure) eps comes from the power series of the matrix logarithm and only its
-// eigenvalues from the characteristic cubic; beyond, from the spectral decomposition.
+// eigenvalues from the characteristic cubic, where needs asks for them; beyond, from the spectral
+// decomposition (which gives them anyway).
 bool hencky_stress(const Eigen::Matrix3d& F, const Material& m, StressState& out, const PrincipalNeeds& needs = {});
 // The same state from the spectral decomposition of F F^T at any strain (the reference form).
 bool hencky_stress_spectral(const Eigen::Matrix3d& F, const Material& m, StressState& out);
