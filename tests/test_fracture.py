@@ -87,14 +87,14 @@ def test_a_failed_point_keeps_the_deformation_it_failed_with():
     fracture = {"model": "eigenerosion", "energy": 50.0, "region": {"min": [-0.03, -1, -1], "max": [0.03, 1, 1]}}
     _, sim = pulled_apart_bar(fracture, h=0.01, v=2.0, t_end=4e-5)
     sim.advance(2e-5)
-    failed = np.asarray(sim.point_failed)[: len(sim.point_failed)] != 0
-    F_then = np.array(sim.point_F).reshape(-1, 9)[: len(failed)]
+    failed = np.asarray(sim.point_failed) != 0
+    F_then = np.array(sim.point_F)
     assert failed.sum() > 100
     sim.advance(4e-5)
-    F_now = np.array(sim.point_F).reshape(-1, 9)[: len(failed)]
+    F_now = np.array(sim.point_F)
     assert np.array_equal(F_now[failed], F_then[failed])
     assert np.isfinite(F_now).all()
-    intact = ~(np.asarray(sim.point_failed)[: len(failed)] != 0)
+    intact = np.asarray(sim.point_failed) == 0
     assert np.abs(F_now[intact] - F_then[intact]).max() > 1e-6
 
 

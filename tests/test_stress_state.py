@@ -86,12 +86,7 @@ def _run_to(t_end: float, monkeypatch=None, where_read: bool = True):
             def __init__(self, *args, **kwargs):
                 super().__init__(*args, principal_strains_where_read=False, **kwargs)
 
-        shim = type("Core", (), {})()
-        for name in dir(core):
-            if not name.startswith("__"):
-                setattr(shim, name, getattr(core, name))
-        shim.Simulation = EveryPrincipalStrain
-        monkeypatch.setattr(runner, "_core", lambda: shim)
+        monkeypatch.setattr(core, "Simulation", EveryPrincipalStrain)
     scene = otmfrac.load_scene(SCENES / "drop_weight_hsc.yaml", [f"end_time={t_end}"])
     model = runner.build_model(scene)
     sim = model.sim

@@ -1333,6 +1333,13 @@ bool Simulation::full_stress_state(int p, StressState& s) const {
   return hencky_stress(mat3(&pF_[9 * p]), materials_[pmat_[p]], s);
 }
 
+void Simulation::make_stretch_exact(int p) {
+  if (stretch_known_[p]) return;
+  StressState s;
+  if (full_stress_state(p, s)) stretch_[p] = stretch_upper_[p] = s.min_stretch;
+  stretch_known_[p] = 1;
+}
+
 bool Simulation::update_stress(Instability& error) {
   PhaseTimer t{timers_, phase_stress};
   int bad = -1;
@@ -1377,13 +1384,7 @@ void Simulation::fail(const std::vector<int>& pts, bool cut_supports) {
   std::vector<double> centres, radii;
   for (int p : pts) {
     if (failed_[p]) continue;
-    if (!stretch_known_[p]) {
-      // Its last stretch as the full state gives it (nothing reads a failed point's; a checkpoint
-      // holds it).
-      StressState s;
-      if (full_stress_state(p, s)) stretch_[p] = stretch_upper_[p] = s.min_stretch;
-      stretch_known_[p] = 1;
-    }
+    make_stretch_exact(p);  // its last stretch (nothing reads a failed point's; a checkpoint holds it)
     failed_[p] = cut_supports ? failed_cutting : failed_isolated;
     ++n_failed_;
     // The energy it stored is released: that is what the balance sees as dissipated by fracture.
@@ -1914,9 +1915,7 @@ double Simulation::spacing_step() {
     if (failed_[p] || stretch_known_[p]) continue;
     const double c = wave_speed(p);
     if (!(ph_[p] * stretch_[p] / c <= reach)) continue;
-    StressState s;
-    if (full_stress_state(p, s)) stretch_[p] = stretch_upper_[p] = s.min_stretch;
-    stretch_known_[p] = 1;
+    make_stretch_exact(p);
     dt = std::min(dt, ph_[p] * stretch_[p] / c);
   }
   last_spacing_step_ = dt;

@@ -75,9 +75,8 @@ def load_core(path: str | None):
 def state_hash(sim) -> str:
     # The intact points' F only (since session 23): a failed point's F carries no stress, and the
     # kernel keeps the one it failed with (earlier builds moved it with gradients nothing read).
-    F = np.array(sim.point_F, dtype=float).reshape(-1, 9)
-    failed = np.asarray(sim.point_failed)
-    F[: len(failed)][failed != 0] = 0.0
+    F = np.array(sim.point_F, dtype=float)  # (a copy: the view is the kernel's)
+    F[np.asarray(sim.point_failed) != 0] = 0.0
     h = hashlib.blake2b(digest_size=8)
     for a in (sim.node_x, sim.node_v, F):
         h.update(np.ascontiguousarray(a).tobytes())

@@ -292,6 +292,8 @@ class Simulation {
   // The stress state of intact point p with everything its principal strains give (exact tensile
   // energy and stretch): what update_stress leaves out where nothing reads it.
   bool full_stress_state(int p, StressState& s) const;
+  // Point p's stretch from its full stress state, where update_stress only bounded it.
+  void make_stretch_exact(int p);
   double contact_omega2() const;  // the contact springs' kappa / dt_c^2 (0 without contact)
   // max(1, the largest contact_mass_ / mass over the nodes in contact): how much stiffer than kappa / dt_c^2
   // per unit mass the springs are, with the nodal masses given.
