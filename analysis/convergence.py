@@ -247,6 +247,38 @@ def bar_force_plateau(ds: xr.Dataset) -> float:
     return float(np.mean(f[mid]))
 
 
+def _bar_gauges(ds: xr.Dataset) -> tuple[list[str], dict[str, float]]:
+    """The stored gauges' names (in result order) and their distances from the bar's impacted end."""
+    sc = scene(ds)
+    _, body = _only_body(sc)
+    names = [str(g) for g in np.atleast_1d(ds["gauge"].values)] if "gauge" in ds.coords else []
+    if not names:
+        raise MissingResultError("the bar's wave speed needs a gauge (gauge_strain)")
+    gauges = {g["name"]: g for g in sc.get("gauges", [])}
+    missing = [n for n in names if n not in gauges]
+    if missing:
+        raise MissingResultError(f"gauge {missing[0]!r} is not in the stored scene (gauges: {sorted(gauges)})")
+    z0 = float(body["geometry"]["min"][2])
+    return names, {n: float(gauges[n]["position"][2]) - z0 for n in names}
+
+
+def bar_front_arrival(ds: xr.Dataset, name: str, level_gauge: str) -> float:
+    """When the compressive front reaches half the plateau strain at gauge `name`, the plateau being
+    level_gauge's mean over the middle half of the contact (a gauge whose plateau holds that window:
+    one in the bar's first half, or at mid-length)."""
+    t, mid = _middle_half(ds)
+    plateau = float(np.mean(np.asarray(ds["gauge_strain"].sel(gauge=level_gauge).values, dtype=float)[mid]))
+    if not plateau < 0:
+        raise ValueError(f"gauge {level_gauge!r}: mean strain {plateau!r} over the plateau window; expected compression")
+    strain = np.asarray(ds["gauge_strain"].sel(gauge=name).values, dtype=float)
+    # first_crossing_time needs a rising series: follow the compression as a positive number
+    arrival = first_crossing_time(t, -strain, -0.5 * plateau)
+    start, _ = bar_contact_window(ds)
+    if not np.isfinite(arrival) or arrival <= start:
+        raise ValueError(f"gauge {name!r}: no arrival of the compressive front after the contact start")
+    return arrival
+
+
 def bar_wave_speed(ds: xr.Dataset, gauge: str | None = None) -> float:
     """Wave speed (m/s) from the arrival of the compressive front at a gauge.
 
@@ -254,29 +286,33 @@ def bar_wave_speed(ds: xr.Dataset, gauge: str | None = None) -> float:
     unloading wave reflected from the free end comes back; for the mid-length gauge of
     bar_impact.yaml that is the middle half of the contact. The arrival is the first time the
     strain reaches half its mean over that window (the middle of a smeared front travels at c
-    whatever the smearing), and c = d / (arrival - contact start).
+    whatever the smearing), and c = d / (arrival - contact start). The time includes the launch of
+    the front by the penalty contact, a rise over a few time steps (its springs have omega dt =
+    sqrt(kappa), docs/contact.md), so this speed falls with the step; bar_wave_speed_between_gauges
+    leaves the launch out.
     """
-    sc = scene(ds)
-    _, body = _only_body(sc)
-    names = [str(g) for g in np.atleast_1d(ds["gauge"].values)] if "gauge" in ds.coords else []
-    if not names:
-        raise MissingResultError("bar_wave_speed needs a gauge (gauge_strain)")
+    names, distance = _bar_gauges(ds)
     name = gauge or names[0]
-    gauges = {g["name"]: g for g in sc.get("gauges", [])}
-    if name not in gauges:
-        raise MissingResultError(f"gauge {name!r} is not in the stored scene (gauges: {sorted(gauges)})")
-    distance = float(gauges[name]["position"][2]) - float(body["geometry"]["min"][2])
-    strain = np.asarray(ds["gauge_strain"].sel(gauge=name).values, dtype=float)
-    t, mid = _middle_half(ds)
-    plateau = float(np.mean(strain[mid]))
-    if not plateau < 0:
-        raise ValueError(f"gauge {name!r}: mean strain {plateau!r} over the plateau window; expected compression")
+    if name not in distance:
+        raise MissingResultError(f"gauge {name!r} is not among the stored gauges {names}")
     start, _ = bar_contact_window(ds)
-    # first_crossing_time needs a rising series: follow the compression as a positive number
-    arrival = first_crossing_time(t, -strain, -0.5 * plateau)
-    if not np.isfinite(arrival) or arrival <= start:
-        raise ValueError(f"gauge {name!r}: no arrival of the compressive front after the contact start")
-    return distance / (arrival - start)
+    return distance[name] / (bar_front_arrival(ds, name, name) - start)
+
+
+def bar_wave_speed_between_gauges(ds: xr.Dataset) -> float:
+    """Wave speed (m/s) from the front's time of flight between the gauges nearest to and farthest from
+    the impacted end: c = (d_far - d_near) / (arrival_far - arrival_near), each arrival at half the
+    near gauge's plateau strain (one level for both, so that a front of the same shape gives the same
+    delay at both). The contact's launch of the front, common to both arrivals, drops out: this is the
+    speed of the wave in the bar, which the scheme's dispersion alone sets."""
+    names, distance = _bar_gauges(ds)
+    if len(names) < 2:
+        raise MissingResultError("bar_wave_speed_between_gauges needs two gauges along the bar")
+    near, far = min(names, key=distance.get), max(names, key=distance.get)
+    if not distance[far] > distance[near]:
+        raise ValueError(f"gauges {near!r} and {far!r} lie at the same distance from the impacted end")
+    t_near, t_far = bar_front_arrival(ds, near, near), bar_front_arrival(ds, far, near)
+    return (distance[far] - distance[near]) / (t_far - t_near)
 
 
 def bar_exact(ds: xr.Dataset) -> dict[str, float]:
@@ -295,7 +331,7 @@ def bar_exact(ds: xr.Dataset) -> dict[str, float]:
     v = abs(float(body["velocity"][2]))
     area = float((hi[0] - lo[0]) * (hi[1] - lo[1]))
     return {"bar_force_plateau": mat["density"] * c * v * area, "bar_contact_duration": 2 * (hi[2] - lo[2]) / c,
-            "bar_wave_speed": c}
+            "bar_wave_speed": c, "bar_wave_speed_between_gauges": c}
 
 
 # --------------------------------------------------------------------------------------------
@@ -324,6 +360,9 @@ QUANTITIES: dict[str, Quantity] = {
     "bar_contact_duration": Quantity("s", "contact duration", bar_contact_duration,
                                      _bar_exact("bar_contact_duration")),
     "bar_wave_speed": Quantity("m s-1", "wave speed (gauge arrival)", bar_wave_speed, _bar_exact("bar_wave_speed")),
+    "bar_wave_speed_between_gauges": Quantity("m s-1", "wave speed (time of flight between two gauges)",
+                                              bar_wave_speed_between_gauges,
+                                              _bar_exact("bar_wave_speed_between_gauges")),
     "griffith_critical_load": Quantity("N", "static load k delta of the mid-span deflection at the first failure vs LEFM P_c",
                                        lambda ds: lefm.static_initiation_load(ds)[0],
                                        lambda ds: lefm.lefm_critical_load(scene(ds))),

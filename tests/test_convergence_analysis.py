@@ -147,26 +147,31 @@ _BAR_SCENE = {
     "materials": {"steel": {"density": 7850.0, "youngs_modulus": 200e9, "poisson_ratio": 0.0}},
     "bodies": {"bar": {"material": "steel", "velocity": [0, 0, -5.0],
                        "geometry": {"type": "box", "min": [-0.01, -0.01, 0.0], "max": [0.01, 0.01, 0.2]}}},
-    "gauges": [{"name": "mid", "position": [0.01, 0.0, 0.1], "direction": [0, 0, 1]}],
+    "gauges": [{"name": "mid", "position": [0.01, 0.0, 0.1], "direction": [0, 0, 1]},
+               {"name": "near", "position": [0.01, 0.0, 0.05], "direction": [0, 0, 1]},
+               {"name": "far", "position": [0.01, 0.0, 0.15], "direction": [0, 0, 1]}],
 }
+_GAUGE_Z = {"mid": 0.1, "near": 0.05, "far": 0.15}
 
 
-def _bar_record(c=5000.0, dt=2.5e-7, t_end=1.2e-4):
+def _bar_record(c=5000.0, dt=2.5e-7, t_end=1.2e-4, launch=0.0):
     """The exact 1D history sampled as the kernel stores it: the force as the mean over each
-    interval (t_{k-1}, t_k], the gauge strain at the sample time."""
-    rho, v, area, length, z_gauge = 7850.0, 5.0, 4e-4, 0.2, 0.1
+    interval (t_{k-1}, t_k], the gauge strain at the sample time; `launch` (s) delays the front at
+    every gauge, as the penalty contact's rise does."""
+    rho, v, area, length = 7850.0, 5.0, 4e-4, 0.2
     t = np.arange(0.0, t_end + dt / 2, dt)
     duration = 2 * length / c
     overlap = np.clip(np.minimum(t, duration) - np.clip(t - dt, 0, None), 0, None)
     force = np.zeros_like(t)
     force[1:] = rho * c * v * area * overlap[1:] / dt
-    strain = np.where((t > z_gauge / c) & (t < (2 * length - z_gauge) / c), -v / c, 0.0)
+    strain = np.stack([np.where((t > launch + z / c) & (t < (2 * length - z) / c), -v / c, 0.0)
+                       for z in _GAUGE_Z.values()], -1)
     sc = json.loads(json.dumps(_BAR_SCENE))
     sc["materials"]["steel"]["youngs_modulus"] = rho * c ** 2
     ds = xr.Dataset(
         {"contact_force": (("time", "rigid", "xyz"), np.stack([0 * force, 0 * force, -force], -1)[:, None, :]),
-         "gauge_strain": (("time", "gauge"), strain[:, None])},
-        coords={"time": t, "rigid": ["wall"], "xyz": ["x", "y", "z"], "gauge": ["mid"]},
+         "gauge_strain": (("time", "gauge"), strain)},
+        coords={"time": t, "rigid": ["wall"], "xyz": ["x", "y", "z"], "gauge": list(_GAUGE_Z)},
         attrs={"scene": json.dumps(sc), "wall_time": 1.5, "n_points": 100, "n_steps": 480})
     return ds, {"plateau": rho * c * v * area, "duration": duration, "c": c}
 
@@ -181,10 +186,27 @@ def test_bar_quantities_match_the_1d_solution_they_were_sampled_from():
     assert cv.bar_force_plateau(ds) == pytest.approx(exact["plateau"], rel=1e-12)
     assert cv.bar_contact_duration(ds) == pytest.approx(exact["duration"], abs=0.25e-6)
     assert cv.bar_wave_speed(ds) == pytest.approx(exact["c"], rel=0.0125)
+    # Between the gauges at 50 and 150 mm: each front within one interval, over 20 us of flight.
+    assert cv.bar_wave_speed_between_gauges(ds) == pytest.approx(exact["c"], rel=0.0125)
     analytic = cv.bar_exact(ds)
     assert analytic["bar_wave_speed"] == pytest.approx(5000.0, rel=1e-12)
+    assert analytic["bar_wave_speed_between_gauges"] == pytest.approx(5000.0, rel=1e-12)
     assert analytic["bar_force_plateau"] == pytest.approx(exact["plateau"], rel=1e-12)
     assert analytic["bar_contact_duration"] == pytest.approx(80e-6, rel=1e-12)
+
+
+def test_the_time_of_flight_between_gauges_leaves_out_the_contact_launch():
+    # The same exact bar with its front launched 1.5 us late (the penalty contact's rise, a few time
+    # steps): the arrival at the mid gauge, timed from the contact's start, takes 21.5 instead of
+    # 20 us (c 7 % low), while both gauges see the same delay, so their time of flight and the
+    # speed from it keep the 1.25 % of the sampling.
+    ds, exact = _bar_record(launch=1.5e-6)
+    assert cv.bar_wave_speed(ds) == pytest.approx(exact["c"] * 20.0 / 21.5, rel=0.0125)
+    assert cv.bar_wave_speed(ds) < 0.95 * exact["c"]
+    assert cv.bar_wave_speed_between_gauges(ds) == pytest.approx(exact["c"], rel=0.0125)
+    one = ds.sel(gauge=["mid"])
+    with pytest.raises(cv.MissingResultError, match="two gauges"):
+        cv.bar_wave_speed_between_gauges(one)
 
 
 def test_bar_quantities_are_nan_when_the_bar_stays_on_the_wall():

@@ -106,6 +106,32 @@ def test_bar_impact_force_plateau_duration_rebound_and_energy():
         assert abs(impulse - mass * (vz_end + v)) < 0.02 * mass * v
 
 
+def test_bar_wave_speed_is_the_schemes_and_the_arrival_delay_is_the_contacts_few_steps():
+    # The same bar at cfl 0.3 and 0.9, sampled every 0.1 us. Between the gauges at 50 and 150 mm the
+    # front's time of flight gives the wave speed of the discretisation itself, within 2 % of
+    # sqrt(E / rho) at both steps (measured -1.2 % and +0.4 %: the LME's spatial error, 4 points
+    # across, and at cfl 0.9 the central difference's opposite one; the arrivals are interpolated
+    # between samples of 0.1 us over 20 us of flight, 0.5 %). The front reaches the near gauge later
+    # than 50 mm / c by the penalty contact's launch, a rise over a few steps (its springs have
+    # omega dt = sqrt(kappa) = 0.55, a quarter period 2.9 steps; docs/contact.md): between 1.5 and 5
+    # steps at both cfl (measured 2.7 and 4.1), so more than twice as long in seconds at three times the
+    # step. That, not the bulk speed, is what makes the arrival-based speed fall with the step
+    # (docs/workflow.md).
+    from otmfrac.analysis import convergence as cv
+    delays = {}
+    for cfl in (0.3, 0.9):
+        ds = otmfrac.run(_scene("bar_impact.yaml", f"cfl={cfl}", "output.interval=1e-7"), progress=False)
+        c_exact = cv.bar_exact(ds)["bar_wave_speed"]
+        c_between = cv.bar_wave_speed_between_gauges(ds)
+        assert abs(c_between / c_exact - 1) < 0.02, (cfl, c_between)
+        # the bar touches the wall at t = 0: the delay is the arrival past 50 mm / c
+        delay = cv.bar_front_arrival(ds, "near", "near") - 0.05 / c_between
+        steps = delay / float(ds.attrs["time_step_max"])
+        assert 1.5 < steps < 5.0, (cfl, steps)
+        delays[cfl] = delay
+    assert delays[0.9] > 2.0 * delays[0.3]
+
+
 def _free_free_period(h, lme=None):
     # lme: an optional scene `lme` block (experiments/benchmarks/lme_defaults_study.py varies it).
     # First longitudinal mode of a free-free nu = 0 bar: u = U cos(pi z / L) sin(omega t),

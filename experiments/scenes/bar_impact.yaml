@@ -24,6 +24,10 @@ rigid:
     shape: {type: plane, point: [0.0, 0.0, 0.0], normal: [0.0, 0.0, 1.0]}   # solid below z = 0, fixed
 gauges:
   - {name: mid, position: [0.01, 0.0, 0.1], direction: [0.0, 0.0, 1.0]}    # side face at mid-length
+  # A quarter from each end: the front's time of flight between them is the bulk wave speed, without
+  # the contact's launch of the front (analysis/convergence.py bar_wave_speed_between_gauges).
+  - {name: near, position: [0.01, 0.0, 0.05], direction: [0.0, 0.0, 1.0]}
+  - {name: far, position: [0.01, 0.0, 0.15], direction: [0.0, 0.0, 1.0]}
 output:
   interval: 5.0e-7
   snapshots: 10

@@ -16,7 +16,7 @@ cases:
     sweep:
       bodies.bar.mesh.h: [0.01, 0.008, 0.0066667, 0.005, 0.004]   # m
     convergence:
-      quantities: [bar_force_plateau, bar_contact_duration, bar_wave_speed]
+      quantities: [bar_force_plateau, bar_contact_duration, bar_wave_speed, bar_wave_speed_between_gauges]
       reference: analytic
   # LME locality gamma (beta = gamma / h^2) at h = 5 mm: error and cost of the shape functions' width.
   bar_gamma:
@@ -25,7 +25,7 @@ cases:
     sweep:
       lme.gamma: [1.0, 1.4, 1.8, 2.4, 3.2]
     convergence:
-      quantities: [bar_force_plateau, bar_contact_duration, bar_wave_speed]
+      quantities: [bar_force_plateau, bar_contact_duration, bar_wave_speed, bar_wave_speed_between_gauges]
       reference: analytic
   # The time step as a fraction of the critical one at h = 5 mm.
   bar_cfl:
@@ -34,7 +34,7 @@ cases:
     sweep:
       cfl: [0.1, 0.2, 0.3, 0.4, 0.5]
     convergence:
-      quantities: [bar_force_plateau, bar_contact_duration, bar_wave_speed]
+      quantities: [bar_force_plateau, bar_contact_duration, bar_wave_speed, bar_wave_speed_between_gauges]
       reference: analytic
   # The slowly loaded notched beam against LEFM (experiments/scenes/griffith_3pb.yaml, P_c = 3.17 kN).
   # end_time 5 ms: at 8 mm the peak came at 3.96 ms of the scene's 4 ms (README). Uniform h.
