@@ -21,10 +21,11 @@ def test_interrupted_study_leaves_no_result_and_reruns_cleanly(tmp_path):
     # call must finish the study with exit status 0.
     work = _workflow_copy(tmp_path)
     results = tmp_path / "results"
-    # one bar run of about 30 s (a long end time), so that the signal surely lands inside it
+    # one bar run of about 20 s (a long end time: 0.01 s of it took 1.9 s on the 2026-12 machines), so
+    # that the signal 3 s after the run's start surely lands inside it
     study = work / "experiments" / "studies" / "interrupt.yaml"
     study.write_text("name: tiny\nscene: experiments/scenes/bar_impact.yaml\n"
-                     "set: {end_time: 1.0e-2, output.interval: 1.0e-4}\n"
+                     "set: {end_time: 1.0e-1, output.interval: 1.0e-3}\n"
                      "sweep: {bodies.bar.mesh.h: [0.01], impact_speed: [5.0]}\n"
                      "derived: {impact_speed: {key: bodies.bar.velocity, template: [0, 0, '-{value}']}}\n"
                      "threads: 1\nbanthia: false\n")
