@@ -12,10 +12,6 @@ namespace {
 constexpr double bound_margin = 1e-13;
 // Neighbours of one list tested at a time in the neighbourhood sums.
 constexpr int kListChunk = 256;
-// The lists hold the neighbours within eps + skin of the reference positions, skin = this * largest eps.
-// Wider lists last longer (a new set is due once a candidate has moved skin / 2) but test more pairs
-// per sum, as (1 + fraction)^3: 1.7 times the ball at 0.2.
-constexpr double kListSkinFraction = 0.2;
 // Relative widening of a list's radius, so that rounding cannot drop a pair at distance ~eps + skin.
 constexpr double kListRadiusMargin = 1e-12;
 }  // namespace
@@ -38,7 +34,7 @@ void EigenErosion::configure(std::vector<int> candidates, std::vector<double> ep
   }
   xc_.resize(3 * candidates_.size());
   decide_.resize(candidates_.size());
-  skin_ = kListSkinFraction * max_epsilon_;
+  skin_ = list_skin_fraction * max_epsilon_;
   xref_.clear();
   near_.assign(candidates_.size(), {});
   near_epoch_.assign(candidates_.size(), -1);

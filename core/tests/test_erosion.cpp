@@ -43,8 +43,8 @@ TEST(EigenErosion, DecidesAsThePlainSumsInIndexOrder) {
   // operations in the same order, so equal to the bit. The energy is a bump about one spot and spikes,
   // scaled so that about 40 points fail and many lie within ten percent of G_c on either side, where
   // a wrong skip would show. Then the points move (a rigid drift plus a random jitter) and the same
-  // evaluator decides again: moves below half the lists' skin (0.2 eps) keep the lists, a
-  // neighbour that came into the ball must still be in them; a move of several eps makes new ones.
+  // evaluator decides again: moves below half the lists' skin keep the lists, a neighbour that came
+  // into the ball must still be in them; a move of several eps makes new ones.
   const int n = 4000;
   for (const double eps : {0.012, 0.04}) {
   SCOPED_TRACE("eps " + std::to_string(eps));
@@ -109,11 +109,12 @@ TEST(EigenErosion, DecidesAsThePlainSumsInIndexOrder) {
     EXPECT_EQ(e.last_max_release_rate(), expected_max);
   };
   check("first evaluation", true);
-  // Within the lists' validity: in three moves every coordinate moves by at most 0.03 eps, so every
-  // point by at most 0.052 eps < skin / 2 = 0.1 eps, and pairs up to 0.1 eps apart at the ball's edge
-  // come in and go out.
+  // Within the lists' validity: in three random moves of at most u per coordinate every point moves
+  // by at most 3 sqrt(3) u = 0.47 skin < skin / 2, and pairs up to 0.94 skin apart at the ball's edge
+  // come in and go out (with lists of radius eps instead of eps + skin the sums miss them).
+  const double skin = otm::EigenErosion::list_skin_fraction * eps, u = skin / 11.0;
   for (int step = 0; step < 3; ++step) {
-    for (int k = 0; k < 3 * n; ++k) x[k] += 0.005 * eps + 0.005 * eps * (2.0 * uniform() - 1.0);
+    for (int k = 0; k < 3 * n; ++k) x[k] += u * (2.0 * uniform() - 1.0);
     check("small moves", false);
   }
   // Past it: new lists.

@@ -14,6 +14,15 @@ namespace otm {
 
 class EigenErosion {
  public:
+  // The neighbour lists hold the candidates within eps + skin of the reference positions, skin = this
+  // times the largest eps. Wider lists last longer (a new set is due once a candidate has moved
+  // skin / 2) but test more pairs per sum, as (1 + fraction)^3: 1.7 times the ball at 0.2, 1.16 at
+  // 0.05. Over the paper's 1 ms the erosion phase took 0.9 of its time at 0.05 and at 0.02 against
+  // 0.2: the lists are made only for the few points the bound leaves, so the more frequent sets cost
+  // less than the shorter lists save (docs/performance.md "Eighteenth part"). The sums are the same
+  // bits at any skin.
+  static constexpr double list_skin_fraction = 0.05;
+
   // candidates: the points that may fail (fracture material, inside the fracture region).
   // epsilon, constant, critical: per candidate. body (per candidate, may be empty): a neighbourhood
   // holds only candidates of the point's own body.
