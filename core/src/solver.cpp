@@ -101,8 +101,8 @@ struct PhaseTimer {
 // How far ahead (in entries) the point-major passes ask for nd_: the hardware prefetcher of the
 // machines measured here left the plain sequential loads waiting (docs/performance.md). 64 entries
 // (2 KB) rather than 16: on session 25's machine (AMD EPYC family 26) 0.92-0.96 of the step from the
-// saved states and 0.97-0.99 over the paper's 1 ms (16 had been chosen on family 25, where 64 was
-// not distinguishable from it); 32 was no better than 16, 96 no better than 64.
+// saved states and 0.97-0.99 over the paper's 1 ms (on session 13's machine 64 had been
+// inconclusive against 16); 32 was no better than 16, 96 no better than 64.
 constexpr int nd_prefetch_entries = 64;
 
 inline void prefetch(const void* p) {
