@@ -36,6 +36,7 @@ A benchmark, never a test: the machine is shared, so compare ratios and medians 
 from __future__ import annotations
 
 import argparse
+import gc
 import hashlib
 import importlib.util
 import itertools
@@ -226,6 +227,11 @@ def main() -> None:
                 f"{name} " + " / ".join(f"{1e3 * v / r['steps']:.2f}" for v in row)
                 + f" (slowest / mean {row.max() / row.mean():.3f})"
                 for name, row in zip(("gather", "shape functions"), r["parts"])), flush=True)
+        # Let this run's simulation go before the next one is built: held, it stayed beside the next
+        # in the process's peak RSS (a second 78k run reported 632 MB instead of 413, the 323k runs after
+        # the smaller ones 1.7-2.1 GB instead of 1.1).
+        del r, sim
+        gc.collect()
 
 
 if __name__ == "__main__":
