@@ -373,7 +373,16 @@ void SupportLists::prune_spheres(int first_sphere) {
                                        near_points.push_back(p);
                                      }
                                    });
-  std::sort(near_points.begin(), near_points.end());
+  // In ascending order (the order of pruned_points_). While a crack runs, thousands of points are
+  // near the new spheres at a step, and their serial sort was 0.7 % of the cracked step's samples
+  // with the other thread waiting: a scan of the marks gives the same list in less time then.
+  if (near_points.size() > static_cast<std::size_t>(n_points_) / 32) {
+    near_points.clear();
+    for (int p = 0; p < n_points_; ++p)
+      if (point_mark_[p]) near_points.push_back(p);
+  } else {
+    std::sort(near_points.begin(), near_points.end());
+  }
   const int n_near = static_cast<int>(near_points.size());
   // Blocked pairs are masked in place: the lists keep their layout, so whatever was built on it
   // (shape-function storage, the node -> entry transpose) stays valid.
