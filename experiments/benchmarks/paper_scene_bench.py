@@ -228,8 +228,8 @@ def main() -> None:
                 + f" (slowest / mean {row.max() / row.mean():.3f})"
                 for name, row in zip(("gather", "shape functions"), r["parts"])), flush=True)
         # Let this run's simulation go before the next one is built: held, it stayed beside the next
-        # in the process's peak RSS (a second 78k run reported 632 MB instead of 413, the 323k runs after
-        # the smaller ones 1.7-2.1 GB instead of 1.1).
+        # in the process's peak RSS (a second 78k run reported 632 MB, 391 without it; the 323k runs
+        # after the smaller ones 1.7-2.1 GB, 1.15 without it).
         del r, sim
         gc.collect()
 
