@@ -999,7 +999,11 @@ void Simulation::update_points(double dt) {
       const int p = R.slot_point[s];
       if (is_debris(p)) continue;  // (no node moves it: below)
       const bool owns = R.slot_owns[s] != 0;
-      double rows[12];  // a visitor needs only the point's velocity, but the rows come at one price
+      // A visitor (a part that sums some of the point's nodes but does not update the point) needs
+      // only its velocity, for the momentum it carries to those nodes: none when the point keeps its
+      // N, as most do between solves (leaves_out_momentum), and then it has nothing to do here.
+      if (!owns && leaves_out_momentum(p)) continue;
+      double rows[12];  // a visitor that needs the velocity gets the rows at the same price
       const bool mapped = maps_gradients(p);
       // A kept point's rows sum u_a (x) g_a from zero: dF = I + (sum u_a (x) g_a) Q.
       displacement_rows(nd_.data(), node, off[p], end[p], ndx_.data(), mapped ? 0.0 : 1.0, rows);
