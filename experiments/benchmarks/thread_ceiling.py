@@ -13,12 +13,22 @@ of ours running:
   a core's arithmetic units);
 - memory ceiling: the same for a copy of 64 MB arrays (far past the caches): 2.0 when each vCPU gets
   the bandwidth one had alone;
-- the kernel: paper_scene_bench.py from the saved state at --start (half model, the paper's
-  resolution) on one thread and on two: the ratio of the wall ms per step (and that the state hashes
-  agree).
+- kernel pair ceiling: paper_scene_bench.py on one thread from the saved state at --start (half
+  model, the paper's resolution) alone, then two such runs at once (separate processes, each with its
+  own copy of the state): 2.0 when the machine lets two copies of this very workload run side by side
+  at the speed of one, whatever the copy benchmark above says about streaming;
+- in-process pair ceiling: in_process_pair.py, the same two one-thread runs as two threads of one
+  process (shared allocator, libgomp and page tables), against one alone;
+- the kernel: the same on one thread and on two: the ratio of the wall ms per step (and that the
+  state hashes agree).
 
 The step mixes both kinds of work (the LME solves are arithmetic; the passes over N and grad N are
-mostly memory traffic), so its speed-up is to be read against the two ceilings of the same minute.
+mostly memory traffic), so its speed-up is to be read against the ceilings of the same minute: the
+kernel pairs' above all, which are what two cores give this workload when the two streams share
+nothing but the machine, and then nothing but the process (session 26: both 1.9-2.0x, on a day the copy
+ceiling read anywhere from 1.00x to 1.95x; so what one simulation misses of 2x on two threads is in how
+it splits its own work: the points both node parts walk, its serial code, its waits, the data its
+threads pass to each other).
 Medians over the repeats are printed at the end. A benchmark: it asserts nothing.
 """
 from __future__ import annotations
@@ -36,6 +46,8 @@ from pathlib import Path
 import numpy as np
 
 BENCH = Path(__file__).resolve().parent / "paper_scene_bench.py"
+IN_PROCESS_PAIR = Path(__file__).resolve().parent / "in_process_pair.py"
+PAIR_RUN = re.compile(r"([\d.]+) ms/step alone, ([\d.]+) / ([\d.]+) ms/step two at once")
 RUN = re.compile(r"([\d.]+) ms/step wall, ([\d.]+) ms/step CPU.*hash (\w+)")
 COMPUTE_ELEMENTS = 4096          # 32 KB of doubles: the loop never leaves L1
 COMPUTE_CALLS = 300_000
@@ -82,19 +94,48 @@ def throughput_ratio(work) -> tuple[float, float, float]:
     return times[0], times[1], 2.0 * times[0] / times[1]
 
 
-def kernel_ms(threads: int, start: float, state: Path, core: Path | None) -> tuple[float, str]:
-    cmd = [sys.executable, str(BENCH), "--threads", str(threads), "--warmup", "5", "--steps", "20",
+def kernel_command(threads: int, start: float, state: Path, core: Path | None, steps: int) -> list[str]:
+    cmd = [sys.executable, str(BENCH), "--threads", str(threads), "--warmup", "5", "--steps", str(steps),
            "--set", "symmetry=[y]", "--set", "materials.hsc.fracture.region.max=[0.015,0.06,0.098]"]
     if start > 0:
         cmd += ["--start", repr(start), "--state", str(state)]
     if core is not None:
         cmd += ["--core", str(core)]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    m = RUN.search(proc.stdout)
-    if proc.returncode != 0 or m is None:
-        sys.exit(f"paper_scene_bench.py on {threads} thread(s) failed (rc {proc.returncode}):\n"
-                 f"{proc.stdout}{proc.stderr}")
+    return cmd
+
+
+def parse_kernel_run(threads: int, returncode: int, stdout: str, stderr: str) -> tuple[float, str]:
+    m = RUN.search(stdout)
+    if returncode != 0 or m is None:
+        sys.exit(f"paper_scene_bench.py on {threads} thread(s) failed (rc {returncode}):\n{stdout}{stderr}")
     return float(m.group(1)), m.group(3)
+
+
+def kernel_ms(threads: int, start: float, state: Path, core: Path | None, steps: int) -> tuple[float, str]:
+    proc = subprocess.run(kernel_command(threads, start, state, core, steps), capture_output=True, text=True)
+    return parse_kernel_run(threads, proc.returncode, proc.stdout, proc.stderr)
+
+
+def kernel_pair_ms(start: float, state: Path, core: Path | None, steps: int) -> list[float]:
+    """ms per step of each of two one-thread runs started together. Their timed steps overlap as long as
+    the steps take longer than the difference of the two loading times (about a second): hence the
+    longer runs of the pair ceiling."""
+    cmd = kernel_command(1, start, state, core, steps)
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [p.communicate() for p in procs]
+    return [parse_kernel_run(1, p.returncode, out, err)[0] for p, (out, err) in zip(procs, outputs)]
+
+
+def in_process_pair_ms(start: float, state: Path, core: Path | None, steps: int) -> tuple[float, float, float]:
+    """(alone, first, second) ms per step of in_process_pair.py."""
+    cmd = [sys.executable, str(IN_PROCESS_PAIR), "--start", repr(start), "--state", str(state), "--steps", str(steps)]
+    if core is not None:
+        cmd += ["--core", str(core)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    m = PAIR_RUN.search(proc.stdout)
+    if proc.returncode != 0 or m is None:
+        sys.exit(f"in_process_pair.py failed (rc {proc.returncode}):\n{proc.stdout}{proc.stderr}")
+    return float(m.group(1)), float(m.group(2)), float(m.group(3))
 
 
 def main() -> None:
@@ -103,15 +144,21 @@ def main() -> None:
     ap.add_argument("--start", type=float, default=1.2e-4, help="simulated start time of the kernel runs (s)")
     ap.add_argument("--state-dir", type=Path, default=Path(tempfile.gettempdir()))
     ap.add_argument("--core", type=Path, default=None, help="another build of the extension module")
-    ap.add_argument("--no-kernel", action="store_true", help="the two ceilings only")
+    ap.add_argument("--no-kernel", action="store_true", help="the compute and memory ceilings only")
+    ap.add_argument("--steps", type=int, default=20, help="timed steps of the kernel runs")
+    ap.add_argument("--pair-steps", type=int, default=200,
+                    help="timed steps of the kernel pair ceiling's runs (alone and two at once)")
     args = ap.parse_args()
     if args.repeat < 1 or args.start < 0:
         ap.error(f"--repeat {args.repeat}, --start {args.start}: expected a positive count and a time >= 0")
+    if args.steps < 1 or args.pair_steps < 1:
+        ap.error(f"--steps {args.steps}, --pair-steps {args.pair_steps}: expected positive step counts")
     if args.core is not None and not args.core.is_file():
         ap.error(f"--core: got {str(args.core)!r}; expected an existing _core extension module")
     args.state_dir.mkdir(parents=True, exist_ok=True)
     state = args.state_dir / f"paper_state_half_{args.start:g}.npz"
-    rows: dict[str, list[float]] = {"compute": [], "memory": [], "kernel": []}
+    rows: dict[str, list[float]] = {"compute": [], "memory": [], "kernel pair": [], "in-process pair": [],
+                                    "kernel": []}
     for rep in range(args.repeat):
         t1, t2, r = throughput_ratio(_compute)
         rows["compute"].append(r)
@@ -121,8 +168,18 @@ def main() -> None:
         gb = STREAM_COPIES * 2 * STREAM_BYTES / 1e9
         line += f"; memory {gb / s1:.1f} GB/s alone, {2 * gb / s2:.1f} GB/s both: {q:.2f}x"
         if not args.no_kernel:
-            one, h1 = kernel_ms(1, args.start, state, args.core)
-            two, h2 = kernel_ms(2, args.start, state, args.core)
+            alone, _ = kernel_ms(1, args.start, state, args.core, args.pair_steps)
+            pair = kernel_pair_ms(args.start, state, args.core, args.pair_steps)
+            rows["kernel pair"].append(2 * alone / max(pair))
+            line += (f"; kernel pair {alone:.1f} ms alone, {pair[0]:.1f} / {pair[1]:.1f} ms two at once:"
+                     f" {alone / max(pair):.2f} of the speed alone each, {2 * alone / max(pair):.2f}x")
+            if args.start > 0:  # (in_process_pair.py starts from a saved state)
+                lone, first, second = in_process_pair_ms(args.start, state, args.core, args.pair_steps)
+                rows["in-process pair"].append(2 * lone / max(first, second))
+                line += (f"; in-process pair {lone:.1f} ms alone, {first:.1f} / {second:.1f} ms two at once:"
+                         f" {2 * lone / max(first, second):.2f}x")
+            one, h1 = kernel_ms(1, args.start, state, args.core, args.steps)
+            two, h2 = kernel_ms(2, args.start, state, args.core, args.steps)
             rows["kernel"].append(one / two)
             line += (f"; kernel {one:.1f} ms one thread, {two:.1f} ms two: {one / two:.2f}x"
                      f" (hashes {'agree' if h1 == h2 else f'differ: {h1} / {h2}'})")
