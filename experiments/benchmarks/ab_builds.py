@@ -24,6 +24,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from paper_scene_bench import HALF_MODEL_OVERRIDES  # noqa: E402  (beside this file)
+
 BENCH = Path(__file__).resolve().parent / "paper_scene_bench.py"
 RUN = re.compile(r"([\d.]+) ms/step wall, ([\d.]+) ms/step CPU.*Newton ([\d.]+)/point/step.*hash (\w+)")
 
@@ -64,7 +67,7 @@ def main() -> None:
         ap.error(f"--start {args.start}, --repeat {args.repeat}, --threads {args.threads}, --steps {args.steps}: "
                  "expected times >= 0 and positive counts")
     args.state_dir.mkdir(parents=True, exist_ok=True)
-    overrides = [] if args.full else ["symmetry=[y]", "materials.hsc.fracture.region.max=[0.015,0.06,0.098]"]
+    overrides = [] if args.full else HALF_MODEL_OVERRIDES
     runs: dict[tuple[float, str], list[tuple[float, str]]] = {}
     for rep in range(args.repeat):
         for start in starts:

@@ -46,17 +46,9 @@ def main() -> None:
     core = bench.load_core(args.core)
     core.set_num_threads(1)
     import otmfrac
-    from otmfrac import runner
 
-    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(1.0) + [
-        "symmetry=[y]", "materials.hsc.fracture.region.max=[0.015,0.06,0.098]"])
-    sims = []
-    for _ in range(3):
-        sim = runner.build_model(scene).sim
-        sim.initialise()
-        bench.reach_start(sim, scene, args.start, args.state)
-        sim.advance(sim.time + sim.dt_next * 4.5)  # the warm start settles, as in paper_scene_bench.py
-        sims.append(sim)
+    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(1.0) + bench.HALF_MODEL_OVERRIDES)
+    sims = [bench.prepare(scene, 5, args.start, args.state) for _ in range(3)]  # (5 warm-up steps, as there)
 
     def timed(sim, out: list, i: int) -> None:
         step0, t0 = sim.step, time.perf_counter()

@@ -51,6 +51,9 @@ HERE = Path(__file__).resolve().parent
 SCENE = HERE.parent / "scenes" / "drop_weight_hsc.yaml"
 # The paper's mesh: h 2 mm at the mid-section (Section 3 of the paper), graded to 16 mm, refined over +-3 mm.
 PAPER_H, PAPER_H_FAR, PAPER_REFINE_HALFWIDTH = 0.002, 0.016, 0.003
+# The half model with the fracture band raised to 98 mm: the paper-resolution setting the benchmarks of
+# issue 6 time (README's 1 ms command), as `--set` overrides.
+HALF_MODEL_OVERRIDES = ["symmetry=[y]", "materials.hsc.fracture.region.max=[0.015,0.06,0.098]"]
 
 
 def paper_mesh(scale: float = 1.0) -> list[str]:
@@ -116,15 +119,20 @@ def perf_control(fifo: Path | None, command: str) -> None:
             f.write(command + "\n")
 
 
-def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.0,
-             state_file: Path | None = None, perf_fifo: Path | None = None) -> dict:
+def prepare(scene, warmup: int, start: float = 0.0, state_file: Path | None = None):
+    """A simulation of `scene` brought to `start` (reach_start) and `warmup` steps past it."""
     from otmfrac import runner
-    model = runner.build_model(scene)
-    sim = model.sim
+    sim = runner.build_model(scene).sim
     sim.initialise()
     if start > 0.0:
         reach_start(sim, scene, start, state_file)
     sim.advance(sim.time + sim.dt_next * (warmup - 0.5))
+    return sim
+
+
+def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.0,
+             state_file: Path | None = None, perf_fifo: Path | None = None) -> dict:
+    sim = prepare(scene, warmup, start, state_file)
     t0, step0, newton0 = sim.timers(), sim.step, sim.newton_mean
     parts0 = sim.part_seconds() if hasattr(sim, "part_seconds") else None
     solved0 = getattr(sim, "solve_fraction", 1.0)

@@ -22,14 +22,13 @@ def main() -> int:
     if len(sys.argv) < 3 or not Path(sys.argv[1]).is_file():
         sys.exit(f"usage: {Path(sys.argv[0]).name} PATH/_core...so OTMFRAC-ARGS...; "
                  f"got {sys.argv[1:2]!r}: expected an existing extension module first")
-    core = paper_scene_bench.load_core(sys.argv[1])
+    paper_scene_bench.load_core(sys.argv[1])
     import otmfrac
 
     if Path(otmfrac._core.__file__).resolve() != Path(sys.argv[1]).resolve():
         sys.exit(f"otmfrac._core is {otmfrac._core.__file__}, not {sys.argv[1]}: refusing to time the wrong build")
     from otmfrac.cli import main as otmfrac_main
 
-    del core
     return otmfrac_main(sys.argv[2:])
 
 

@@ -26,7 +26,7 @@ The step mixes both kinds of work (the LME solves are arithmetic; the passes ove
 mostly memory traffic), so its speed-up is to be read against the ceilings of the same minute: the
 kernel pairs' above all, which are what two cores give this workload when the two streams share
 nothing but the machine, and then nothing but the process (session 26: both 1.9-2.0x, on a day the copy
-ceiling read anywhere from 1.00x to 1.95x; so what one simulation misses of 2x on two threads is in how
+ceiling read anywhere from 1.00x to 2.13x; so what one simulation misses of 2x on two threads is in how
 it splits its own work: the points both node parts walk, its serial code, its waits, the data its
 threads pass to each other).
 Medians over the repeats are printed at the end. A benchmark: it asserts nothing.
@@ -44,6 +44,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from paper_scene_bench import HALF_MODEL_OVERRIDES  # noqa: E402  (beside this file)
 
 BENCH = Path(__file__).resolve().parent / "paper_scene_bench.py"
 IN_PROCESS_PAIR = Path(__file__).resolve().parent / "in_process_pair.py"
@@ -95,8 +98,9 @@ def throughput_ratio(work) -> tuple[float, float, float]:
 
 
 def kernel_command(threads: int, start: float, state: Path, core: Path | None, steps: int) -> list[str]:
-    cmd = [sys.executable, str(BENCH), "--threads", str(threads), "--warmup", "5", "--steps", str(steps),
-           "--set", "symmetry=[y]", "--set", "materials.hsc.fracture.region.max=[0.015,0.06,0.098]"]
+    cmd = [sys.executable, str(BENCH), "--threads", str(threads), "--warmup", "5", "--steps", str(steps)]
+    for override in HALF_MODEL_OVERRIDES:
+        cmd += ["--set", override]
     if start > 0:
         cmd += ["--start", repr(start), "--state", str(state)]
     if core is not None:
