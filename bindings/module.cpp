@@ -6,6 +6,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <cmath>
 #include <sstream>
 
 #ifdef OTM_HAVE_OPENMP
@@ -101,6 +102,17 @@ PYBIND11_MODULE(_core, m) {
   m.def("get_parallel_thresholds", []() {
     return py::make_tuple(otm::parallel_thresholds.heavy, otm::parallel_thresholds.cheap);
   });
+  m.def("thread_round_trip_ns", [](int round_trips, double max_seconds) {
+    // otm/parallel.hpp: where the host put the two vCPUs, for the benchmarks' records.
+    if (round_trips < 1)
+      throw py::value_error("thread_round_trip_ns: round_trips = " + std::to_string(round_trips) +
+                            "; expected an integer >= 1");
+    if (!(max_seconds > 0.0) || !std::isfinite(max_seconds))
+      throw py::value_error("thread_round_trip_ns: max_seconds = " + std::to_string(max_seconds) +
+                            "; expected a finite number of seconds > 0");
+    py::gil_scoped_release release;
+    return otm::thread_round_trip_ns(round_trips, max_seconds);
+  }, py::arg("round_trips"), py::arg("max_seconds"));
   m.def("get_max_threads", []() {
 #ifdef OTM_HAVE_OPENMP
     return omp_get_max_threads();

@@ -7,6 +7,7 @@ add_library(otmcore STATIC
   src/fragments.cpp
   src/stability.cpp
   src/solver.cpp
+  src/parallel.cpp
 )
 target_include_directories(otmcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(otmcore PUBLIC Eigen3::Eigen)

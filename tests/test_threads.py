@@ -95,3 +95,18 @@ def test_node_parts_busy_time_is_each_threads_share_of_its_phase():
     assert busy[0].max() <= timers["gather"]
     assert busy[1].max() <= timers["shape_functions"]
     assert timers["shape_functions"] > 2 * timers["gather"]  # (so that the row check above can fail)
+
+
+def test_thread_round_trip_is_a_time_and_bad_input_is_named():
+    # The benchmarks record where the host put the two vCPUs by this probe (otm/parallel.hpp): it must
+    # come back with a positive finite time in ns (the C++ tests check its protocol; how long a round
+    # trip takes is the machine's and is not asserted), and refuse a count or budget it cannot use,
+    # naming the argument, the value and what was expected, before it starts any thread.
+    ns = core.thread_round_trip_ns(2000, 1.0)
+    assert np.isfinite(ns) and ns > 0.0
+    with pytest.raises(ValueError, match=r"round_trips = 0; expected an integer >= 1"):
+        core.thread_round_trip_ns(0, 1.0)
+    with pytest.raises(ValueError, match=r"max_seconds = -1.0+; expected a finite number of seconds > 0"):
+        core.thread_round_trip_ns(1000, -1.0)
+    with pytest.raises(ValueError, match=r"max_seconds = (nan|inf)"):
+        core.thread_round_trip_ns(1000, float("nan"))

@@ -6,7 +6,8 @@
 Runs paper_scene_bench.py once per (repeat, start time, build), in that nesting, so that the builds
 alternate and slow phases of a shared machine fall on both; prints each run (wall and process CPU ms
 per step, Newton iterations per point over the timed steps, the state hash, the share of the machine's
-CPU time the hypervisor stole during the run, the phases) and then the median and range per start time
+CPU time the hypervisor stole during the run, the thread round trip before and after the timed steps
+(paper_scene_bench.py: where the host had put the two vCPUs), the phases) and then the median and range per start time
 and build, with each phase's median. The states at each start time are kept in DIR
 (default: the system's temporary directory) as paper_state_<T>.npz and reused; the first build to
 run makes them. The half model (`symmetry: [y]`) with the fracture band raised to 98 mm (the
@@ -25,7 +26,7 @@ import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from paper_scene_bench import HALF_MODEL_OVERRIDES  # noqa: E402  (beside this file)
+from paper_scene_bench import HALF_MODEL_OVERRIDES, round_trips_in  # noqa: E402  (beside this file)
 
 BENCH = Path(__file__).resolve().parent / "paper_scene_bench.py"
 RUN = re.compile(r"([\d.]+) ms/step wall, ([\d.]+) ms/step CPU.*Newton ([\d.]+)/point/step.*hash (\w+)")
@@ -92,7 +93,8 @@ def main() -> None:
                 runs.setdefault((start, name), []).append((float(m.group(1)), m.group(4), by_phase,
                                                            float(m.group(2))))
                 print(f"repeat {rep} start {start:g} s {name}: {m.group(1)} ms/step ({m.group(2)} CPU), "
-                      f"Newton {m.group(3)}, hash {m.group(4)}, steal {steal:.1f} %\n    {phases}", flush=True)
+                      f"Newton {m.group(3)}, hash {m.group(4)}, steal {steal:.1f} %, "
+                      f"thread round trip {round_trips_in(proc.stdout)}\n    {phases}", flush=True)
     print("median (range) ms/step:")
     for (start, name), v in runs.items():
         ms = [x[0] for x in v]

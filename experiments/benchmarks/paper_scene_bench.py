@@ -29,6 +29,12 @@ checkpoint format, and is refused for any other.
 `perf record -D -1 --control=fifo:FIFO`: the profile then holds the timed steps only, not the meshing,
 the loading of the state or its re-derivation (experiments/benchmarks/spin_attribution.py reads it).
 
+Before and after the timed steps it measures the cache-line round trip between two OpenMP threads
+(otmfrac._core.thread_round_trip_ns): on a virtual machine it says where the host put the two vCPUs at
+that moment, which moves the two-thread step by about a fifth (on this project's machines 80-130 ns
+when they share a last-level cache, 250-430 ns when they do not: docs/performance.md "Twentieth
+part"), so that runs of two builds or thread counts can be compared like with like.
+
 `--core` loads another build of the extension (for A/B comparisons of kernel builds made from
 `git archive` snapshots, docs/performance.md), in place of the installed otmfrac._core.
 A benchmark, never a test: the machine is shared, so compare ratios and medians of interleaved runs.
@@ -40,6 +46,7 @@ import gc
 import hashlib
 import importlib.util
 import itertools
+import re
 import resource
 import sys
 import time
@@ -119,6 +126,22 @@ def perf_control(fifo: Path | None, command: str) -> None:
             f.write(command + "\n")
 
 
+# The line main() prints, for the scripts that run this one (ab_builds.py, thread_ceiling.py).
+ROUND_TRIP = re.compile(r"thread round trip \(ns\): (\S+) before, (\S+) after")
+
+
+def round_trips_in(stdout: str) -> str:
+    """'before/after ns' from this script's output; 'n/a' when it printed none."""
+    m = ROUND_TRIP.search(stdout)
+    return f"{m.group(1)}/{m.group(2)} ns" if m else "n/a"
+
+
+def thread_round_trip(core) -> float:
+    """The cache-line round trip between two OpenMP threads now (ns); nan for a build without the probe."""
+    probe = getattr(core, "thread_round_trip_ns", None)
+    return probe(20000, 0.5) if probe is not None else float("nan")
+
+
 def prepare(scene, warmup: int, start: float = 0.0, state_file: Path | None = None):
     """A simulation of `scene` brought to `start` (reach_start) and `warmup` steps past it."""
     from otmfrac import runner
@@ -131,8 +154,9 @@ def prepare(scene, warmup: int, start: float = 0.0, state_file: Path | None = No
 
 
 def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.0,
-             state_file: Path | None = None, perf_fifo: Path | None = None) -> dict:
+             state_file: Path | None = None, perf_fifo: Path | None = None, core=None) -> dict:
     sim = prepare(scene, warmup, start, state_file)
+    round_trip_before = thread_round_trip(core)
     t0, step0, newton0 = sim.timers(), sim.step, sim.newton_mean
     parts0 = sim.part_seconds() if hasattr(sim, "part_seconds") else None
     solved0 = getattr(sim, "solve_fraction", 1.0)
@@ -143,6 +167,7 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
     sim.advance(target)
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     perf_control(perf_fifo, "disable")
+    round_trips = (round_trip_before, thread_round_trip(core))
     n = sim.step - step0
     t1 = sim.timers()
     # newton_mean is over every step since t = 0 (one full shape-function pass per step): the
@@ -156,6 +181,7 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
         if parts.shape == parts0.shape and (parts >= parts0).all():  # (else the parts were cut again)
             parts = parts - parts0
     return dict(sim=sim, steps=n, wall=wall / n, cpu=cpu / n, newton=newton, solved=solved, parts=parts,
+                round_trips=round_trips,
                 phases={k: (t1[k] - t0[k]) / n for k in t1}, ref=reference_kernel(sim.n_points))
 
 
@@ -216,7 +242,8 @@ def main() -> None:
         state_file = args.state
         if state_file is not None and len(runs) > 1:
             state_file = state_file.with_name(f"{state_file.stem}_scale{scale:g}.npz")
-        r = run_once(scene, args.steps, args.warmup, reference_kernel, args.start, state_file, args.perf_control)
+        r = run_once(scene, args.steps, args.warmup, reference_kernel, args.start, state_file, args.perf_control,
+                     core)
         sim = r["sim"]
         ms, cpu_ms = 1e3 * r["wall"], 1e3 * r["cpu"]
         print(f"scale {scale:g}: t {sim.time * 1e3:.4f} ms, points {sim.n_points} nodes {sim.n_nodes} threads {args.threads} steps {r['steps']} "
@@ -228,6 +255,8 @@ def main() -> None:
               f"peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB, "
               f"hash {state_hash(sim)}", flush=True)
         print("  phases (ms/step): " + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in r["phases"].items()), flush=True)
+        print("  thread round trip (ns): {:.0f} before, {:.0f} after the timed steps".format(*r["round_trips"]),
+              flush=True)
         if r["parts"] is not None and r["parts"].shape[1] > 1:
             # Busy time of each part's thread over the timed steps: the slowest over the mean is what the
             # passes over the node parts lose to imbalance.

@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from paper_scene_bench import HALF_MODEL_OVERRIDES  # noqa: E402  (beside this file)
+from paper_scene_bench import HALF_MODEL_OVERRIDES, round_trips_in  # noqa: E402  (beside this file)
 
 BENCH = Path(__file__).resolve().parent / "paper_scene_bench.py"
 IN_PROCESS_PAIR = Path(__file__).resolve().parent / "in_process_pair.py"
@@ -115,9 +115,10 @@ def parse_kernel_run(threads: int, returncode: int, stdout: str, stderr: str) ->
     return float(m.group(1)), m.group(3)
 
 
-def kernel_ms(threads: int, start: float, state: Path, core: Path | None, steps: int) -> tuple[float, str]:
+def kernel_ms(threads: int, start: float, state: Path, core: Path | None, steps: int) -> tuple[float, str, str]:
+    """ms per step, state hash and the thread round trips (before/after) of one run."""
     proc = subprocess.run(kernel_command(threads, start, state, core, steps), capture_output=True, text=True)
-    return parse_kernel_run(threads, proc.returncode, proc.stdout, proc.stderr)
+    return (*parse_kernel_run(threads, proc.returncode, proc.stdout, proc.stderr), round_trips_in(proc.stdout))
 
 
 def kernel_pair_ms(start: float, state: Path, core: Path | None, steps: int) -> list[float]:
@@ -172,7 +173,7 @@ def main() -> None:
         gb = STREAM_COPIES * 2 * STREAM_BYTES / 1e9
         line += f"; memory {gb / s1:.1f} GB/s alone, {2 * gb / s2:.1f} GB/s both: {q:.2f}x"
         if not args.no_kernel:
-            alone, _ = kernel_ms(1, args.start, state, args.core, args.pair_steps)
+            alone, _, _ = kernel_ms(1, args.start, state, args.core, args.pair_steps)
             pair = kernel_pair_ms(args.start, state, args.core, args.pair_steps)
             rows["kernel pair"].append(2 * alone / max(pair))
             line += (f"; kernel pair {alone:.1f} ms alone, {pair[0]:.1f} / {pair[1]:.1f} ms two at once:"
@@ -182,11 +183,12 @@ def main() -> None:
                 rows["in-process pair"].append(2 * lone / max(first, second))
                 line += (f"; in-process pair {lone:.1f} ms alone, {first:.1f} / {second:.1f} ms two at once:"
                          f" {2 * lone / max(first, second):.2f}x")
-            one, h1 = kernel_ms(1, args.start, state, args.core, args.steps)
-            two, h2 = kernel_ms(2, args.start, state, args.core, args.steps)
+            one, h1, _ = kernel_ms(1, args.start, state, args.core, args.steps)
+            two, h2, round_trips = kernel_ms(2, args.start, state, args.core, args.steps)
             rows["kernel"].append(one / two)
             line += (f"; kernel {one:.1f} ms one thread, {two:.1f} ms two: {one / two:.2f}x"
-                     f" (hashes {'agree' if h1 == h2 else f'differ: {h1} / {h2}'})")
+                     f" (hashes {'agree' if h1 == h2 else f'differ: {h1} / {h2}'}; the two-thread run's"
+                     f" thread round trip {round_trips})")
         print(line, flush=True)
     print("medians: " + ", ".join(f"{k} {statistics.median(v):.2f}x" for k, v in rows.items() if v))
 
