@@ -31,8 +31,8 @@ the loading of the state or its re-derivation (experiments/benchmarks/spin_attri
 
 Before and after the timed steps it measures the cache-line round trip between two OpenMP threads
 (otmfrac._core.thread_round_trip_ns): on a virtual machine it says where the host put the two vCPUs at
-that moment, which moves the two-thread step by about a fifth (on this project's machines 80-130 ns
-when they share a last-level cache, 250-430 ns when they do not: docs/performance.md "Twentieth
+that moment, which moves the two-thread step by about a fifth (on this project's machines about 70 ns
+when they share a last-level cache, 300-370 ns when they do not: docs/performance.md "Twentieth
 part"), so that runs of two builds or thread counts can be compared like with like.
 
 `--core` loads another build of the extension (for A/B comparisons of kernel builds made from

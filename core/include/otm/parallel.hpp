@@ -25,7 +25,7 @@ namespace otm {
 // The time (ns) a cache line takes to go from one OpenMP thread to another and back, the median of
 // batches of 1,000 round trips of two threads taking turns on one atomic word, after 1,000 untimed
 // ones (the second thread wakes). It tells where the host put the two vCPUs: on this project's
-// machines 80-130 ns when they share a last-level cache, 250-430 ns when they do not, and the
+// machines about 70 ns when they share a last-level cache, 300-370 ns when they do not, and the
 // two-thread step is then about a fifth slower (docs/performance.md "Twentieth part"). Stops after
 // about max_seconds (a busy machine that time-slices the two threads makes each turn a scheduler
 // slice), and then, if no batch was complete, gives the mean over the round trips made. NaN when the
