@@ -10,6 +10,9 @@ namespace otm {
 namespace {
 // Relative slack of the per-point bound in evaluate (a few hundred ulp).
 constexpr double bound_margin = 1e-13;
+// Relative slack of the bound by sums (evaluate): its cell sums of m w add up to thousands of terms
+// in any order, each sum within n ulp of the exact one; 1e-10 covers a million.
+constexpr double sum_bound_margin = 1e-10;
 // Neighbours of one list tested at a time in the neighbourhood sums.
 constexpr int kListChunk = 256;
 // Relative widening of a list's radius, so that rounding cannot drop a pair at distance ~eps + skin.
@@ -38,6 +41,7 @@ void EigenErosion::configure(std::vector<int> candidates, std::vector<double> ep
   xref_.clear();
   near_.assign(candidates_.size(), {});
   near_epoch_.assign(candidates_.size(), -1);
+  near_mass_.assign((kMassRadii + 1) * candidates_.size(), 0.0);
   epoch_ = 0;
 }
 
@@ -46,8 +50,15 @@ void EigenErosion::build_list(int i) {
   near.clear();
   const bool by_body = !body_.empty();
   const double r = (epsilon_[i] + skin_) * (1.0 + kListRadiusMargin);
-  list_grid_.for_each_within(&xref_[3 * i], r, [&](int j, double) {
-    if (!by_body || body_[j] == body_[i]) near.push_back(j);
+  double* mass = &near_mass_[(kMassRadii + 1) * static_cast<std::size_t>(i)];
+  std::fill(mass, mass + kMassRadii + 1, 0.0);
+  const double step = skin_ / kMassRadii;
+  list_grid_.for_each_within(&xref_[3 * i], r, [&](int j, double d2) {
+    if (by_body && body_[j] != body_[i]) return;
+    near.push_back(j);
+    // (rounding of d: a neighbour right at a radius may be left out, which only lowers the bound's mass)
+    const double d = std::sqrt(d2) * (1.0 + kListRadiusMargin);
+    for (int k = 0; k <= kMassRadii && d <= epsilon_[i] - k * step; ++k) mass[k] += cand_mass_[j];
   });
   std::sort(near.begin(), near.end());
   near_epoch_[i] = epoch_;
@@ -85,10 +96,12 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   // (A non-finite position is named by the bound's grid below.)
   const double moved2 =
       have_reference ? largest_displacement2(xc_.data(), xref_.data(), n, n >= parallel_thresholds.heavy) : 0.0;
+  moved_ = std::sqrt(moved2);
   if (!have_reference || 4.0 * moved2 > skin_ * skin_) {
     xref_ = xc_;
     list_grid_.build(xref_.data(), n, max_epsilon_ + skin_);
     ++epoch_;
+    moved_ = 0.0;
   }
   bound_grid_.assign_cells(xc_.data(), n, min_epsilon_);
   // Each candidate's mass and m w (0 when failed), read by the sums through the lists.
@@ -112,24 +125,29 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   // while the other thread waited), and a maximum is exact in any order.
   const int cells = bound_grid_.cell_count();
   cell_max_.assign(cells, 0.0);
+  cell_sum_.assign(cells, 0.0);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel if (n >= parallel_thresholds.heavy)
 #endif
   {
-    std::vector<double> local(cells, 0.0);
+    std::vector<double> local(cells, 0.0), local_sum(cells, 0.0);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(static) nowait
 #endif
     for (int i = 0; i < n; ++i) {
       const int q = candidates_[i];
       if (failed[q]) continue;
-      double& m = local[bound_grid_.cell_of(i)];
-      m = std::max(m, tensile_energy[q]);
+      const int c = bound_grid_.cell_of(i);
+      local[c] = std::max(local[c], tensile_energy[q]);
+      local_sum[c] += cand_weighted_[i];
     }
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
 #endif
-    for (int c = 0; c < cells; ++c) cell_max_[c] = std::max(cell_max_[c], local[c]);
+    for (int c = 0; c < cells; ++c) {
+      cell_max_[c] = std::max(cell_max_[c], local[c]);
+      cell_sum_[c] += local_sum[c];  // (in any order: only the bound reads them, with its margin)
+    }
   }
   // A neighbourhood of the smallest eps spans the 3 x 3 x 3 cells about its point's cell: the maximum
   // over each such block, by three passes of a 3-wide running max, replaces 27 reads per point by one.
@@ -137,10 +155,12 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   // face) the cells are read one by one as before; either way the bound is the same number.
   const int dims[3] = {bound_grid_.dim(0), bound_grid_.dim(1), bound_grid_.dim(2)};
   block_max_ = cell_max_;
-  std::vector<double> line;
+  block_sum_ = cell_sum_;
+  std::vector<double> line, line_sum;
   for (int axis = 0; axis < 3; ++axis) {
     const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
     line.resize(dims[axis]);
+    line_sum.resize(dims[axis]);
     for (int u = 0; u < dims[a1]; ++u)
       for (int v = 0; v < dims[a2]; ++v) {
         int c[3];
@@ -149,13 +169,15 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
         for (int w = 0; w < dims[axis]; ++w) {
           c[axis] = w;
           line[w] = block_max_[bound_grid_.cell_index(c[0], c[1], c[2])];
+          line_sum[w] = block_sum_[bound_grid_.cell_index(c[0], c[1], c[2])];
         }
         for (int w = 0; w < dims[axis]; ++w) {
-          double m = line[w];
-          if (w > 0) m = std::max(m, line[w - 1]);
-          if (w + 1 < dims[axis]) m = std::max(m, line[w + 1]);
+          double m = line[w], t = line_sum[w];
+          if (w > 0) m = std::max(m, line[w - 1]), t += line_sum[w - 1];
+          if (w + 1 < dims[axis]) m = std::max(m, line[w + 1]), t += line_sum[w + 1];
           c[axis] = w;
           block_max_[bound_grid_.cell_index(c[0], c[1], c[2])] = m;
+          block_sum_[bound_grid_.cell_index(c[0], c[1], c[2])] = t;
         }
       }
   }
@@ -179,8 +201,9 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
       else if (hi[k] == lo[k] && dims[k] == 1) centre[k] = 0;
       else one_block = false;
     }
+    const int centre_cell = one_block ? bound_grid_.cell_index(centre[0], centre[1], centre[2]) : -1;
     if (one_block)
-      w_near = block_max_[bound_grid_.cell_index(centre[0], centre[1], centre[2])];
+      w_near = block_max_[centre_cell];
     else
       bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { w_near = std::max(w_near, cell_max_[c]); });
     const double bound = constant_[i] * eps * w_near / critical_[i];
@@ -194,6 +217,30 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     if (exempt && exempt(p)) continue;
     std::vector<int>& near = near_[i];
     if (near_epoch_[i] != epoch_) build_list(i);
+    // Where the largest w nearby does not clear the point, the sum often does: G_p <= C eps (sum of
+    // m w over the cells the ball touches) / (mass certainly inside the ball). No candidate has moved
+    // more than moved_ since the reference positions, so every one within eps - 2 moved_ of i there is
+    // within eps of i now; the list's mass profile gives that mass at the nearest radius below. The
+    // paper half model's largest w leaves 2,900-7,600 of its 32,000 candidates per step to the exact
+    // sums; with this bound the erosion phase took 8.2-8.4 s of the 1 ms against 11.8-12.1 s, the
+    // same bits (docs/performance.md "Twentieth part"): the decisions stay the exact sums'
+    // (sum_bound_margin), and a point the bound clears would not fail.
+    if (skin_ > 0.0) {
+      const int k = static_cast<int>(std::ceil(2.0 * moved_ / (skin_ / kMassRadii)));
+      const double inside = k <= kMassRadii ? near_mass_[(kMassRadii + 1) * static_cast<std::size_t>(i) + k] : 0.0;
+      if (inside > 0.0) {
+        double around = 0.0;
+        if (one_block)
+          around = block_sum_[centre_cell];
+        else
+          bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { around += cell_sum_[c]; });
+        const double sum_bound = constant_[i] * eps * around / (inside * critical_[i]);
+        if (sum_bound < 1.0 - sum_bound_margin) {
+          if (sum_bound > max_ratio) max_ratio = sum_bound;
+          continue;
+        }
+      }
+    }
     // The neighbours in ascending candidate order, so that the sums are Eq. (9)'s plain sums in index
     // order whatever the lists, the grids or the threads: each chunk's distance tests first, then the
     // neighbours inside the ball picked without a branch and summed. (The test and the sum in one loop

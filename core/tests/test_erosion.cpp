@@ -159,3 +159,64 @@ TEST(EigenErosion, AsksTheContactZoneOnlyOfPointsTheBoundCannotClear) {
   EXPECT_GT(asked.load(), 0);
   EXPECT_LT(asked.load(), n / 10);
 }
+
+TEST(EigenErosion, TheSumBoundCountsOnlyTheMassStillInsideTheBall) {
+  // The bound by sums (evaluate) divides by the mass certainly inside a point's ball: the mass within
+  // eps - 2 d at the lists' reference positions, d the largest move since. Here heavy, energy-free
+  // neighbours sit just inside the centre point's ball (0.99 eps) and then move out to 1.01 eps, a
+  // move of 0.02 eps that keeps the lists (below half their skin). Inside, they hold the centre's
+  // mass-weighted mean of w far below G_c; once out, its mean is that of the light points about it,
+  // 1.5 G_c: it must fail. Counting the mass within eps at the reference (the heavy points' 600
+  // against the light ones' 7) would clear it by the bound. Compared against the plain sums.
+  const double eps = 1.0, c = 1.0, gc = 1.0, w_light = 1.5;
+  std::vector<double> x = {0, 0, 0};
+  std::vector<double> mass = {1.0}, w = {w_light};
+  for (int axis = 0; axis < 3; ++axis)
+    for (const double sign : {-1.0, 1.0}) {
+      double p[3] = {0, 0, 0};
+      p[axis] = 0.3 * sign;
+      x.insert(x.end(), p, p + 3);
+      mass.push_back(1.0);
+      w.push_back(w_light);
+    }
+  const int first_heavy = static_cast<int>(mass.size());
+  for (int axis = 0; axis < 3; ++axis)
+    for (const double sign : {-1.0, 1.0}) {
+      double p[3] = {0, 0, 0};
+      p[axis] = 0.99 * eps * sign;
+      x.insert(x.end(), p, p + 3);
+      mass.push_back(100.0);
+      w.push_back(0.0);
+    }
+  const int n = static_cast<int>(mass.size());
+  std::vector<std::int8_t> failed(n, 0);
+  auto brute_failures = [&]() {
+    std::vector<int> out;
+    for (int i = 0; i < n; ++i) {
+      double m = 0.0, mw = 0.0;
+      for (int j = 0; j < n; ++j) {
+        const double d0 = x[3 * j] - x[3 * i], d1 = x[3 * j + 1] - x[3 * i + 1], d2 = x[3 * j + 2] - x[3 * i + 2];
+        if (d0 * d0 + d1 * d1 + d2 * d2 > eps * eps) continue;
+        m += mass[j];
+        mw += mass[j] * w[j];
+      }
+      if (c * eps * mw / m / gc >= 1.0) out.push_back(i);
+    }
+    return out;
+  };
+  std::vector<int> all(n);
+  for (int i = 0; i < n; ++i) all[i] = i;
+  otm::EigenErosion e;
+  e.configure(all, std::vector<double>(n, eps), std::vector<double>(n, c), std::vector<double>(n, gc));
+  std::vector<int> out;
+  e.evaluate(x.data(), mass.data(), w.data(), failed.data(), nullptr, out);
+  EXPECT_TRUE(out.empty());
+  EXPECT_TRUE(brute_failures().empty());
+  ASSERT_LT(0.02 * eps, 0.5 * otm::EigenErosion::list_skin_fraction * eps);  // the lists are kept
+  for (int i = first_heavy; i < n; ++i)
+    for (int d = 0; d < 3; ++d) x[3 * i + d] *= 1.01 / 0.99;
+  out.clear();
+  e.evaluate(x.data(), mass.data(), w.data(), failed.data(), nullptr, out);
+  EXPECT_EQ(brute_failures(), std::vector<int>{0});
+  EXPECT_EQ(out, std::vector<int>{0});
+}

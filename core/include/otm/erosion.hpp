@@ -56,11 +56,18 @@ class EigenErosion {
   CellGrid list_grid_;  // xref_ in cells of the largest eps + skin_
   std::vector<std::vector<int>> near_;
   std::vector<long> near_epoch_;  // the reference (epoch_) near_[i] was made for; -1: none
+  // With each list, the mass of the candidates within eps_i - k skin / kMassRadii of i at the
+  // reference positions, k = 0 .. kMassRadii (kMassRadii + 1 per candidate, row-major): a lower bound
+  // of the mass of i's ball while no candidate has moved more than k skin / (2 kMassRadii) since.
+  static constexpr int kMassRadii = 10;
+  std::vector<double> near_mass_;
+  double moved_ = 0.0;  // the largest displacement of a candidate from the reference positions
   long epoch_ = 0;
   double skin_ = 0.0;
   CellGrid bound_grid_;  // the per-point bound (cells of the smallest epsilon)
   std::vector<double> cell_max_;  // largest intact w per cell of bound_grid_
   std::vector<double> block_max_;  // cell_max_'s largest over each cell and its (up to) 26 neighbours
+  std::vector<double> cell_sum_, block_sum_;  // the same with the sums of m w of the intact candidates
   std::vector<double> cand_mass_, cand_weighted_;  // m and m w (0 failed) per candidate
   std::vector<std::uint8_t> decide_;
   double max_epsilon_ = 0.0, min_epsilon_ = 0.0;
