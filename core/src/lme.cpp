@@ -669,6 +669,7 @@ LmeResult solve_support(Support& sp, double y_max2, double h, double radius2, co
     write_shape_functions(sp, w, cur.inv_sum, inv_h, G, out, stride, support, grad_norm, grad2_max, grad_norm_sum);
   } else {
     write_values(sp, w, cur.inv_sum, out, stride, support);
+    if (grad_norm) std::fill(grad_norm, grad_norm + sp.n, 0.0);  // (no gradients, so no norms: zeros, not stale ones)
   }
   lambda[0] = cur.mu[0] * inv_h;
   lambda[1] = cur.mu[1] * inv_h;
