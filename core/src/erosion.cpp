@@ -96,13 +96,17 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   // (A non-finite position is named by the bound's grid below.)
   const double moved2 =
       have_reference ? largest_displacement2(xc_.data(), xref_.data(), n, n >= parallel_thresholds.heavy) : 0.0;
-  moved_ = std::sqrt(moved2);
-  if (!have_reference || 4.0 * moved2 > skin_ * skin_) {
+  const bool new_reference = !have_reference || 4.0 * moved2 > skin_ * skin_;
+  if (new_reference) {
     xref_ = xc_;
     list_grid_.build(xref_.data(), n, max_epsilon_ + skin_);
     ++epoch_;
-    moved_ = 0.0;
   }
+  // The row of the lists' mass profiles that the bound by sums reads this step (below): the largest
+  // radius eps - k skin / kMassRadii that stays inside eps - 2 d, d the largest move since the
+  // reference; past the last row (or without a skin) no profile holds, and that bound is not tried.
+  const double moved = new_reference ? 0.0 : std::sqrt(moved2);
+  const int mass_row = skin_ > 0.0 ? static_cast<int>(std::ceil(2.0 * moved / (skin_ / kMassRadii))) : kMassRadii + 1;
   bound_grid_.assign_cells(xc_.data(), n, min_epsilon_);
   // Each candidate's mass and m w (0 when failed), read by the sums through the lists.
   cand_mass_.resize(n);
@@ -219,15 +223,14 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     if (near_epoch_[i] != epoch_) build_list(i);
     // Where the largest w nearby does not clear the point, the sum often does: G_p <= C eps (sum of
     // m w over the cells the ball touches) / (mass certainly inside the ball). No candidate has moved
-    // more than moved_ since the reference positions, so every one within eps - 2 moved_ of i there is
-    // within eps of i now; the list's mass profile gives that mass at the nearest radius below. The
+    // more than d since the reference positions, so every one within eps - 2 d of i there is within
+    // eps of i now; the list's mass profile gives that mass at the nearest radius below (mass_row). The
     // paper half model's largest w leaves 2,900-7,600 of its 32,000 candidates per step to the exact
     // sums; with this bound the erosion phase took 8.2-8.4 s of the 1 ms against 11.8-12.1 s, the
     // same bits (docs/performance.md "Twentieth part"): the decisions stay the exact sums'
     // (sum_bound_margin), and a point the bound clears would not fail.
-    if (skin_ > 0.0) {
-      const int k = static_cast<int>(std::ceil(2.0 * moved_ / (skin_ / kMassRadii)));
-      const double inside = k <= kMassRadii ? near_mass_[(kMassRadii + 1) * static_cast<std::size_t>(i) + k] : 0.0;
+    if (mass_row <= kMassRadii) {
+      const double inside = near_mass_[(kMassRadii + 1) * static_cast<std::size_t>(i) + mass_row];
       if (inside > 0.0) {
         double around = 0.0;
         if (one_block)

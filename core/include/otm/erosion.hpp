@@ -61,7 +61,6 @@ class EigenErosion {
   // of the mass of i's ball while no candidate has moved more than k skin / (2 kMassRadii) since.
   static constexpr int kMassRadii = 10;
   std::vector<double> near_mass_;
-  double moved_ = 0.0;  // the largest displacement of a candidate from the reference positions
   long epoch_ = 0;
   double skin_ = 0.0;
   CellGrid bound_grid_;  // the per-point bound (cells of the smallest epsilon)

@@ -18,10 +18,6 @@ struct ParallelThresholds {
 // scene runs in parallel) and benchmarks, never during a step.
 inline ParallelThresholds parallel_thresholds;
 
-}  // namespace otm
-
-namespace otm {
-
 // The time (ns) a cache line takes to go from one OpenMP thread to another and back, the median of
 // batches of 1,000 round trips of two threads taking turns on one atomic word, after 1,000 untimed
 // ones (the second thread wakes). It tells where the host put the two vCPUs: on this project's
