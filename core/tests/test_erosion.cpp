@@ -10,6 +10,23 @@
 
 #include "otm/erosion.hpp"
 
+namespace {
+// G_p / G_c by Eq. (9) as written: the mass-weighted mean of w over every point within eps of point i
+// (failed ones in the mass only), summed in index order, times C eps, over G_c. The reference the
+// evaluator is compared with.
+double plain_ratio(const std::vector<double>& x, const std::vector<double>& mass, const std::vector<double>& w,
+                   const std::vector<std::int8_t>& failed, int i, double eps, double c, double gc) {
+  double m = 0.0, mw = 0.0;
+  for (std::size_t j = 0; j < mass.size(); ++j) {
+    const double d0 = x[3 * j] - x[3 * i], d1 = x[3 * j + 1] - x[3 * i + 1], d2 = x[3 * j + 2] - x[3 * i + 2];
+    if (d0 * d0 + d1 * d1 + d2 * d2 > eps * eps) continue;
+    m += mass[j];
+    if (!failed[j]) mw += mass[j] * w[j];
+  }
+  return c * eps * mw / m / gc;
+}
+}  // namespace
+
 TEST(EigenErosion, NeighbourhoodsStayWithinABody) {
   // Two candidates 1 mm apart, eps = 10 mm, equal masses: p0 carries w, p1 none. C eps w / G_c = 1.5,
   // so p0 fails when its neighbourhood is itself (1.5 >= 1) and survives when p1 dilutes it to the
@@ -65,16 +82,7 @@ TEST(EigenErosion, DecidesAsThePlainSumsInIndexOrder) {
   }
   std::vector<std::int8_t> failed(n, 0);
   for (int i = 0; i < n; i += 97) failed[i] = 1;  // failed points weigh in the mass only
-  auto brute_ratio = [&](int i) {
-    double m = 0.0, mw = 0.0;
-    for (int j = 0; j < n; ++j) {
-      const double d0 = x[3 * j] - x[3 * i], d1 = x[3 * j + 1] - x[3 * i + 1], d2 = x[3 * j + 2] - x[3 * i + 2];
-      if (d0 * d0 + d1 * d1 + d2 * d2 > eps * eps) continue;
-      m += mass[j];
-      if (!failed[j]) mw += mass[j] * w[j];
-    }
-    return c * eps * mw / m / gc;
-  };
+  auto brute_ratio = [&](int i) { return plain_ratio(x, mass, w, failed, i, eps, c, gc); };
   // Scaled so that G_c falls between the 40th and 41st largest ratios: about 40 points fail and
   // their neighbours in rank lie just below.
   std::vector<double> ranked;
@@ -192,16 +200,8 @@ TEST(EigenErosion, TheSumBoundCountsOnlyTheMassStillInsideTheBall) {
   std::vector<std::int8_t> failed(n, 0);
   auto brute_failures = [&]() {
     std::vector<int> out;
-    for (int i = 0; i < n; ++i) {
-      double m = 0.0, mw = 0.0;
-      for (int j = 0; j < n; ++j) {
-        const double d0 = x[3 * j] - x[3 * i], d1 = x[3 * j + 1] - x[3 * i + 1], d2 = x[3 * j + 2] - x[3 * i + 2];
-        if (d0 * d0 + d1 * d1 + d2 * d2 > eps * eps) continue;
-        m += mass[j];
-        mw += mass[j] * w[j];
-      }
-      if (c * eps * mw / m / gc >= 1.0) out.push_back(i);
-    }
+    for (int i = 0; i < n; ++i)
+      if (plain_ratio(x, mass, w, failed, i, eps, c, gc) >= 1.0) out.push_back(i);
     return out;
   };
   std::vector<int> all(n);
