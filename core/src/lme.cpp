@@ -97,8 +97,9 @@ inline T exp_polynomial(T d, T& t) {
 inline double exp_nonpositive(double d) {
   double t;
   const double p = exp_polynomial(d, t);
-  // The low bits of t hold k (two's complement); k + 1023 >= 1 because d >= kExpFloor.
-  std::int64_t bits;
+  // The low bits of t hold k (two's complement); k + 1023 >= 1 because d >= kExpFloor. Unsigned: the
+  // shift pushes the high bits out, which a signed shift may not do in C++17 (UBSan flagged it).
+  std::uint64_t bits;
   std::memcpy(&bits, &t, sizeof bits);
   bits = (bits + 1023) << 52;
   double scale;
@@ -111,7 +112,9 @@ inline Lanes exp_nonpositive(Lanes d) {
   Lanes t;
   const Lanes p = exp_polynomial(d, t);
   // A cast between vector types of one size keeps the bits (GCC/Clang vector extensions).
-  LaneBits bits = (LaneBits)t;
+  // Unsigned lanes for the same reason as the scalar version's.
+  typedef unsigned long long UnsignedBits __attribute__((vector_size(sizeof(Lanes))));
+  UnsignedBits bits = (UnsignedBits)t;
   bits = (bits + 1023) << 52;
   return p * (Lanes)bits;
 }
