@@ -26,7 +26,9 @@ import subprocess
 from pathlib import Path
 
 
-SAMPLE = re.compile(r"^\s*(\d+)\s+([\d.]+):\s*$")
+# A sample's line: tid and time, then its one frame when recorded without call graphs (no -g); with
+# them the frames follow on lines of their own.
+SAMPLE = re.compile(r"^\s*(\d+)\s+([\d.]+):\s*(\S.*)?$")
 
 
 def read_samples(perf_data: Path) -> list[tuple[int, float, list[tuple[str, str]]]]:
@@ -37,11 +39,44 @@ def read_samples(perf_data: Path) -> list[tuple[int, float, list[tuple[str, str]
     for line in text.splitlines():
         header = SAMPLE.match(line)
         if header:  # (the tid is right-aligned: a sample's line may start with spaces, a frame's with a tab)
-            samples.append((int(header.group(1)), float(header.group(2)), []))
+            frame = header.group(3)
+            ip, _, rest = frame.partition(" ") if frame else ("", "", "")
+            samples.append((int(header.group(1)), float(header.group(2)), [(ip, rest)] if frame else []))
         elif line.strip() and samples:
             ip, _, rest = line.strip().partition(" ")
             samples[-1][2].append((ip, rest))
     return samples
+
+
+MMAP = re.compile(r"PERF_RECORD_MMAP2? \d+/\d+: \[0x([0-9a-f]+)\(0x[0-9a-f]+\) @ 0x([0-9a-f]+) .*\]: r-xp (\S+)$")
+
+
+def module_mapping(perf_data: Path, core: Path | None) -> tuple[int, int, Path] | None:
+    """(load address, file offset, path) of the extension module's code, from the profile's mmap events.
+
+    perf script prints run-time addresses; addr2line wants the module's own. The code segment sits at
+    the same offset in the file as in the module's address space (checked by link_offset)."""
+    text = subprocess.run(["perf", "script", "-i", str(perf_data), "--show-mmap-events", "-F", "tid"],
+                          capture_output=True, text=True, check=True).stdout
+    for line in text.splitlines():
+        m = MMAP.search(line)
+        if not m:
+            continue
+        path = Path(m.group(3))
+        if (core is not None and path.resolve() == core.resolve()) or (
+                core is None and path.parent.name == "otmfrac" and path.name.startswith("_core.")):
+            return int(m.group(1), 16), int(m.group(2), 16), path
+    return None
+
+
+def link_offset(module: Path, file_offset: int) -> int:
+    """The module's own address of the code segment that starts at file_offset (readelf's LOAD rows)."""
+    rows = subprocess.run(["readelf", "-lW", str(module)], capture_output=True, text=True, check=True).stdout
+    for row in rows.splitlines():
+        cols = row.split()
+        if cols and cols[0] == "LOAD" and int(cols[1], 16) == file_offset:
+            return int(cols[2], 16)
+    raise SystemExit(f"spin_attribution: no LOAD segment at file offset {file_offset:#x} in {module}")
 
 
 def main() -> None:
@@ -62,7 +97,13 @@ def main() -> None:
     worker_tid = max((tid for tid in by_thread if tid != main_tid), key=by_thread.__getitem__)
     main_samples = [s for s in samples if s[0] == main_tid]
     main_times = [s[1] for s in main_samples]
-    core = args.core
+    mapping = module_mapping(args.perf_data, args.core)
+    if mapping is None:
+        raise SystemExit("spin_attribution: the profile has no mapping of the extension module"
+                         + (f" {args.core}" if args.core else " (otmfrac/_core...so); pass --core"))
+    start, file_offset, core = mapping
+    code_begin = start
+    to_module = link_offset(core, file_offset) - start
     frames: list[str | None] = []
     worker_total = 0
     for tid, stamp, stack in samples:
@@ -73,16 +114,14 @@ def main() -> None:
             continue
         i = bisect.bisect_left(main_times, stamp)
         j = min((k for k in (i - 1, i) if 0 <= k < len(main_samples)), key=lambda k: abs(main_times[k] - stamp))
-        inside = [(ip, where) for ip, where in main_samples[j][2] if "_core." in where]
-        frames.append(inside[0][0] if inside else None)
-        if inside and core is None:
-            core = Path(inside[0][1].rsplit("(", 1)[-1].rstrip(")"))
+        inside = [ip for ip, where in main_samples[j][2] if where.endswith(f"({core})")]
+        frames.append(f"{int(inside[0], 16) + to_module:x}" if inside and int(inside[0], 16) >= code_begin else None)
     waiting = len(frames)
     print(f"worker {worker_tid}: {worker_total} samples, {waiting} waiting in libgomp "
           f"({100.0 * waiting / max(1, worker_total):.1f} %); main {main_tid} meanwhile outside the module "
           f"in {frames.count(None)}")
     addresses = sorted({f for f in frames if f})
-    if not addresses or core is None:
+    if not addresses:
         return
     out = subprocess.run(["addr2line", "-f", "-C", "-i", "-a", "-e", str(core)] + [f"0x{a}" for a in addresses],
                          capture_output=True, text=True, check=True).stdout.splitlines()
