@@ -89,3 +89,37 @@ def test_lagged_bound_is_above_the_exact_one_and_spares_its_passes(coarse_beam_r
     assert ratios.min() >= 1.0
     assert ratios.max() < 2.0
     assert sim.gershgorin_skips > 0.5 * len(ratios)
+
+
+# The paper's mesh (h 2 mm at the mid-section, graded to 16 mm, refined over +-3 mm) and the raised
+# fracture band of README's 1 ms runs, the full model (no symmetry), to 0.135 ms: the crack starts
+# at 0.086 ms and is at ~70 mm by then; ~1,060 steps, about a minute on two threads.
+PAPER_FULL_MODEL = ["bodies.beam.mesh.h=0.002", "bodies.beam.mesh.h_far=0.016",
+                    "bodies.beam.mesh.refine_halfwidth=0.003",
+                    "materials.hsc.fracture.region.max=[0.015,0.06,0.098]", "end_time=1.35e-4"]
+
+
+@requires_kernel
+def test_paper_full_model_keeps_the_spacing_step_while_the_crack_runs():
+    # A node on the beam's side face, left by the opening crack with 0.100 of its mass at t = 0 and one
+    # intact point in its support (no failed one), was just above the stranded-node fraction of 0.1:
+    # it got no inertia, and from 0.128 ms its row held the whole model's step at 7.4e-8 s, 0.58 of
+    # the spacing's 1.27e-7 s, for 72 us (8,527 steps to 1 ms against the half model's 7,824;
+    # docs/performance.md "Twenty-first part"). With the fraction at 0.4 it takes the inertia and the
+    # step stays within 3 % of the intact one to 0.135 ms (measured 0.97 at its lowest); 0.85 leaves
+    # the spacing's own drift room and fails the old fraction.
+    pytest.importorskip("otmfrac._core")
+    model = runner.build_model(otmfrac.load_scene(BEAM, PAPER_FULL_MODEL))
+    sim = model.sim
+    sim.initialise()
+    rows = []
+
+    def record():
+        rows.append((sim.dt, sim.n_failed))
+        return True
+
+    sim.advance(1.35e-4, record, 1)
+    dt, failed = np.array(rows).T
+    assert failed[-1] > 5000  # the crack has run through the refined band: the state this is about
+    intact = dt[failed == 0][1:]
+    assert dt[failed > 0].min() > 0.85 * intact.min()

@@ -67,9 +67,13 @@ constexpr double abrupt_mass_loss = 0.5;
 // paper-resolution half model at 0.65 ms, a node at 4e-4 of its initial mass whose row set the step
 // of the whole beam to 1.6e-8 s, an eighth of the spacing's, to the end of the run; the default
 // study's 10 mm beam at 1.76 m/s, one at 3.6 % that held the step at 0.41 of the spacing's from
-// 0.2 ms on. Inside an intact body the points move little against the nodes, which keep most of
-// their mass.
-constexpr double stranded_mass_fraction = 0.1;
+// 0.2 ms on; the paper-resolution full model, one on the side face at 0.100 (just above the 0.1 this
+// was until session 28) that held the step at 0.58 of the spacing's from 0.128 ms on. Inside an
+// intact body the points move little against the nodes, which keep most of their mass: in the paper
+// scene's states at 0.12-0.5 ms (half and full model) the nodes that support no failed point were
+// either stranded (0-4 intact points in their support, at most 0.26 of their mass at t = 0) or
+// supported 88 intact points or more with at least 0.5 of it; 0.4 lies between.
+constexpr double stranded_mass_fraction = 0.4;
 // Depth of the contact zone that does not erode, in nodal spacings from the rigid body's surface.
 constexpr double contact_exempt_spacings = 1.0;
 // A point counts as supported by a node in contact with another deformable body when that node's
