@@ -105,9 +105,10 @@ def test_paper_full_model_keeps_the_spacing_step_while_the_crack_runs():
     # intact point in its support (no failed one), was just above the stranded-node fraction of 0.1:
     # it got no inertia, and from 0.128 ms its row held the whole model's step at 7.4e-8 s, 0.58 of
     # the spacing's 1.27e-7 s, for 72 us (8,527 steps to 1 ms against the half model's 7,824;
-    # docs/performance.md "Twenty-first part"). With the fraction at 0.4 it takes the inertia and the
-    # step stays within 3 % of the intact one to 0.135 ms (measured 0.97 at its lowest); 0.85 leaves
-    # the spacing's own drift room and fails the old fraction.
+    # docs/performance.md "Twenty-first part"). Counted as stranded now (below 0.4 of its mass and
+    # held by at most 8 intact points) it takes the inertia, and the step stays within 3 % of the
+    # intact one to 0.135 ms (measured 0.97 at its lowest); 0.85 leaves the spacing's own drift room
+    # and fails the old rule.
     pytest.importorskip("otmfrac._core")
     model = runner.build_model(otmfrac.load_scene(BEAM, PAPER_FULL_MODEL))
     sim = model.sim

@@ -67,13 +67,22 @@ constexpr double abrupt_mass_loss = 0.5;
 // paper-resolution half model at 0.65 ms, a node at 4e-4 of its initial mass whose row set the step
 // of the whole beam to 1.6e-8 s, an eighth of the spacing's, to the end of the run; the default
 // study's 10 mm beam at 1.76 m/s, one at 3.6 % that held the step at 0.41 of the spacing's from
-// 0.2 ms on; the paper-resolution full model, one on the side face at 0.100 (just above the 0.1 this
-// was until session 28) that held the step at 0.58 of the spacing's from 0.128 ms on. Inside an
-// intact body the points move little against the nodes, which keep most of their mass: in the paper
-// scene's states at 0.12-0.5 ms (half and full model) the nodes that support no failed point were
-// either stranded (0-4 intact points in their support, at most 0.26 of their mass at t = 0) or
-// supported 88 intact points or more with at least 0.5 of it; 0.4 lies between.
-constexpr double stranded_mass_fraction = 0.4;
+// 0.2 ms on. Inside an intact body the points move little against the nodes, which keep most of
+// their mass.
+constexpr double stranded_mass_fraction = 0.1;
+// Up to this fraction of its initial mass, a node counts as stranded too when at most
+// stranded_intact_points intact points hold a shape function at it. The paper-resolution full model
+// had one on the side face at 0.100 of its mass with one intact point that held the step at 0.58 of
+// the spacing's from 0.128 to 0.196 ms. In the paper scene's states at 0.12-0.5 ms (half and full
+// model) the nodes that support no failed point were either stranded (0-4 intact points in their
+// support, at most 0.26 of their mass at t = 0) or held by 88 intact points or more (a node inside
+// the material carries 100-200) with at least 0.5 of it; the point count keeps intact nodes that
+// lost mass out of it whatever the scene. At coarse h such nodes decide late failures: the default
+// study's 15 mm beam at 0.881 m/s dissipated 130 / 145 / 229 J/m^2 (G_c 141) in three runs 1e-4
+// apart in the speed, against 226 / 239 / 228 with the fraction 0.1 alone (docs/performance.md
+// "Twenty-first part").
+constexpr double stranded_support_fraction = 0.4;
+constexpr int stranded_intact_points = 8;
 // Depth of the contact zone that does not erode, in nodal spacings from the rigid body's surface.
 constexpr double contact_exempt_spacings = 1.0;
 // A point counts as supported by a node in contact with another deformable body when that node's
@@ -1950,6 +1959,18 @@ double Simulation::contact_omega2() const {
              : 0.0;
 }
 
+bool Simulation::held_by_few_intact_points(int a) {
+  ensure_transpose();
+  int count = 0;
+  for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+    const int p = t_points_[j];
+    if (p >= n_points_ || failed_[p]) continue;
+    const int e = shape_entry(p, a);
+    if (e >= 0 && shape_value(e) > 0.0 && ++count > stranded_intact_points) return false;
+  }
+  return true;
+}
+
 void Simulation::add_crack_mass(double spacing) {
   added_mass_ = 0.0;
   if (!crack_mass_active()) return;
@@ -1976,7 +1997,9 @@ void Simulation::add_crack_mass(double spacing) {
   std::fill(crack_added_.begin(), crack_added_.end(), 0.0);
   stripped_.clear();
   for (int a = 0; a < n_nodes_; ++a)
-    if ((by_crack_[a] && nm_[a] < m0_[a]) || nm_[a] < stranded_mass_fraction * m0_[a]) stripped_.push_back(a);
+    if ((by_crack_[a] && nm_[a] < m0_[a]) || nm_[a] < stranded_mass_fraction * m0_[a] ||
+        (nm_[a] < stranded_support_fraction * m0_[a] && held_by_few_intact_points(a)))
+      stripped_.push_back(a);
   if (stripped_.empty()) return;
   const double* rows = crack_row_.data();  // R_a, summed by assemble_nodal just before
   const int n_stripped = static_cast<int>(stripped_.size());

@@ -366,6 +366,8 @@ class Simulation {
   void left_out_momentum(int a, double out[3]);
   void finish_node_sums(const NodeParts& parts, int k, bool crack_rows);
   void ensure_transpose() { if (transpose_built_for_ != layout_) build_transpose(); }
+  // At most stranded_intact_points intact points have a shape function at node a (add_crack_mass).
+  bool held_by_few_intact_points(int a);
 
   int n_nodes_, n_points_, n_all_ = 0;
   std::vector<Material> materials_;
