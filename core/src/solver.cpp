@@ -1981,9 +1981,10 @@ void Simulation::add_crack_mass(double spacing) {
   // of the whole body. Such a node stands for no resolved material (the mass lumped from the points is
   // what is left of a crack face), so it gets the inertia that brings its plain Gershgorin row R_a /
   // m_a down to the step the spacing allows (fraction crack_step_fraction of it, the contact springs'
-  // share left free), never more than the mass it had at t = 0, and only next to failed points or
-  // with less than stranded_mass_fraction of that mass left. The added mass has no weight (gravity
-  // acts on the points) and carries momentum like the rest.
+  // share left free), never more than the mass it had at t = 0, and only next to failed points, with
+  // less than stranded_mass_fraction of that mass left, or with less than stranded_support_fraction
+  // of it and held by few intact points. The added mass has no weight (gravity acts on the points)
+  // and carries momentum like the rest.
   const double dt = settings_.cfl * spacing;
   if (!std::isfinite(dt)) return;
   const double target2 = std::pow(2.0 * crack_step_fraction / dt, 2) - contact_omega2();

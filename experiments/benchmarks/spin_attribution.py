@@ -54,8 +54,8 @@ MMAP = re.compile(r"PERF_RECORD_MMAP2? \d+/\d+: \[0x([0-9a-f]+)\(0x[0-9a-f]+\) @
 def module_mapping(perf_data: Path, core: Path | None) -> tuple[int, int, Path] | None:
     """(load address, file offset, path) of the extension module's code, from the profile's mmap events.
 
-    perf script prints run-time addresses; addr2line wants the module's own. The code segment sits at
-    the same offset in the file as in the module's address space (checked by link_offset)."""
+    perf script prints run-time addresses; addr2line wants the module's own, which link_offset finds
+    for the code segment at that file offset."""
     text = subprocess.run(["perf", "script", "-i", str(perf_data), "--show-mmap-events", "-F", "tid"],
                           capture_output=True, text=True, check=True).stdout
     for line in text.splitlines():
@@ -102,7 +102,6 @@ def main() -> None:
         raise SystemExit("spin_attribution: the profile has no mapping of the extension module"
                          + (f" {args.core}" if args.core else " (otmfrac/_core...so); pass --core"))
     start, file_offset, core = mapping
-    code_begin = start
     to_module = link_offset(core, file_offset) - start
     frames: list[str | None] = []
     worker_total = 0
@@ -115,7 +114,7 @@ def main() -> None:
         i = bisect.bisect_left(main_times, stamp)
         j = min((k for k in (i - 1, i) if 0 <= k < len(main_samples)), key=lambda k: abs(main_times[k] - stamp))
         inside = [ip for ip, where in main_samples[j][2] if where.endswith(f"({core})")]
-        frames.append(f"{int(inside[0], 16) + to_module:x}" if inside and int(inside[0], 16) >= code_begin else None)
+        frames.append(f"{int(inside[0], 16) + to_module:x}" if inside and int(inside[0], 16) >= start else None)
     waiting = len(frames)
     print(f"worker {worker_tid}: {worker_total} samples, {waiting} waiting in libgomp "
           f"({100.0 * waiting / max(1, worker_total):.1f} %); main {main_tid} meanwhile outside the module "
