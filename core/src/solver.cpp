@@ -958,22 +958,27 @@ const Simulation::NodeParts& Simulation::node_parts() {
   const std::vector<int>& node_part = parts_.node_part;
   std::vector<std::vector<int>> lists(count);
   std::vector<std::vector<std::uint8_t>> owns(count);
-  std::vector<int> stamp(count, -1);
+  // The owner (the part that updates the point: its gather walks all of the point's entries) is the
+  // part with most of its candidates. The part of its first candidate had been the owner: in the paper's
+  // half model one part then owned 5 % to 9 % more entries than the other (the node order runs along the
+  // cut), and the gather's busy times differed by 12-16 % (docs/performance.md "Twenty-second part").
+  std::vector<int> hits(count, 0);
   parts_.shared.assign(n_all_, 0);
   parts_.shared_points.clear();
   for (int p = 0; p < n_all_; ++p) {
-    const int owner = off[p + 1] > off[p] ? node_part[idx[off[p]]] : 0;
-    lists[owner].push_back(p);
-    owns[owner].push_back(1);
-    stamp[owner] = p;
-    if (p >= n_points_) continue;
-    for (int e = off[p]; e < off[p + 1]; ++e) {
-      const int r = node_part[idx[e]];
-      if (stamp[r] == p) continue;
-      stamp[r] = p;
+    for (int e = off[p]; e < off[p + 1]; ++e) ++hits[node_part[idx[e]]];
+    int owner = 0;
+    for (int r = 1; r < count; ++r)
+      if (hits[r] > hits[owner]) owner = r;
+    for (int r = 0; r < count; ++r) {
+      // A tracer carries nothing to the nodes: only its owner visits it.
+      const bool visits = r == owner || (hits[r] > 0 && p < n_points_);
+      hits[r] = 0;
+      if (!visits) continue;
       lists[r].push_back(p);
-      owns[r].push_back(0);
-      if (!parts_.shared[p]) parts_.shared_points.push_back(p);
+      owns[r].push_back(r == owner);
+      if (r == owner || parts_.shared[p]) continue;
+      parts_.shared_points.push_back(p);
       parts_.shared[p] = 1;
     }
   }
