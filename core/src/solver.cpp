@@ -960,8 +960,8 @@ const Simulation::NodeParts& Simulation::node_parts() {
   std::vector<std::vector<std::uint8_t>> owns(count);
   // The owner (the part that updates the point: its gather walks all of the point's entries) is the
   // part with most of its candidates. The part of its first candidate had been the owner: in the paper's
-  // half model one part then owned 5 % to 9 % more entries than the other (the node order runs along the
-  // cut), and the gather's busy times differed by 12-16 % (docs/performance.md "Twenty-second part").
+  // half model one part then owned 5 % to 9 % more entries than the other (a point's first candidate is
+  // its lowest-numbered node, which lies more often on one side of the cut), and the slower part's gather took 1.11-1.16 times the mean (docs/performance.md "Twenty-second part").
   std::vector<int> hits(count, 0);
   parts_.shared.assign(n_all_, 0);
   parts_.shared_points.clear();
