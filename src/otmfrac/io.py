@@ -13,7 +13,6 @@ import shlex
 import socket
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -170,8 +169,10 @@ def atomic_write(path: str | os.PathLike, write) -> Path:
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
+    # The name is chosen before the file exists and the file is made inside the try: a Ctrl-C between
+    # making it and entering the try (mkstemp's file, then os.close) had left it behind now and then.
+    # The process id keeps two processes writing beside each other apart.
+    tmp = str(folder / f".{path.name}.{os.getpid()}.tmp")
     try:
         write(tmp)
         os.replace(tmp, path)
