@@ -459,7 +459,7 @@ PYBIND11_MODULE(_core, m) {
              for (std::size_t i = 0; i < t.size(); ++i) out.mutable_data()[i] = t[i];
              return out;
            },
-           "(2, parts) seconds each node part's thread was busy since the parts were cut: row 0 the point "
+           "(2, blocks) seconds each point block's thread was busy since initialise: row 0 the point "
            "update (gather), row 1 the shape functions with the nodal sums")
       .def_property_readonly("node_x", [](py::object o) {
         auto& s = o.cast<Simulation&>();

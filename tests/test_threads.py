@@ -56,8 +56,8 @@ def _run(threads: int, resolve_strain: float | None = None):
 def test_one_and_two_threads_give_bitwise_the_same_run():
     # Thresholds 1, 1: every loop of the kernel runs in parallel at two threads, however few its
     # items (by default loops below 8,192 or 65,536 items run on one thread, see otm/parallel.hpp).
-    # Three threads as well (more than this machine's cores, which only costs time): the nodes are then
-    # cut into three parts by an uneven bisection (one part, then two), a case two threads never reach.
+    # Three threads as well (more than this machine's cores, which only costs time): the passes over
+    # the point blocks still run on two, every other loop on three, a case two threads never reach.
     before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
     core.set_parallel_thresholds(1, 1)
     try:
@@ -77,8 +77,10 @@ def test_one_and_two_threads_give_bitwise_the_same_run():
 
 
 def test_node_parts_busy_time_is_each_threads_share_of_its_phase():
-    # Simulation.part_seconds (the benchmark's imbalance figure): per node part, the time its thread was
-    # busy in the point update (row 0) and in the shape-function pass with the nodal sums (row 1). Each
+    # Simulation.part_seconds (the benchmark's imbalance figure): per point block (two, whatever the
+    # thread count, once the body is large enough to run in parallel: the thresholds at 1 make this
+    # small bar so), the time its thread was busy in the point update (row 0) and in the shape-function
+    # pass with the nodal sums (row 1); a third thread has no block of its own. Each
     # thread's busy time lies inside its phase's timed region, so no entry exceeds that phase's timer
     # (rows swapped, the shape pass's time would exceed the gather's timer several times), and every
     # part did work.
@@ -90,7 +92,7 @@ def test_node_parts_busy_time_is_each_threads_share_of_its_phase():
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)
     busy, timers = run["part_seconds"], run["timers"]
-    assert busy.shape == (2, 3)
+    assert busy.shape == (2, 2)
     assert (busy > 0).all()
     assert busy[0].max() <= timers["gather"]
     assert busy[1].max() <= timers["shape_functions"]

@@ -177,12 +177,10 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 #endif
 }
 
-// One point's terms of assemble_nodal, into the sums of the nodes of part k (acc: node_acc_stride
+// One point's terms of assemble_nodal, into the sums of its block (acc: node_acc_stride
 // doubles per node: m, q, f, then the crack's Gershgorin row): m_p N, m_p N v_p, -V_p sigma_p grad N
 // and, when crack_rows, |grad N| gsum_p (|grad N| from gnorm when the shape functions cached it,
 // else from the entry, by entry_gradient_norm); by_crack (or null): 1 at the nodes of a failed point.
-// part (node -> part) is null for a point that only part k's nodes support (not shared: all its
-// candidates are there), which then adds every entry without looking its node's part up.
 // c: the point's carry row. In lanes, the mass and momentum as
 // m_p N (1, v_p) and the force as V_p times the columns of sigma combined with grad N: each element is
 // the scalar expression of before, in its order (the same bits; lane 3 of the force adds an exact
@@ -190,7 +188,7 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 static_assert(Simulation::node_acc_stride == 8, "scatter_point adds a node's sums as two rows of four");
 
 OTM_AVX2_CLONES
-void scatter_point(const double* nd, const int* node, const int* part, int k, int begin, int end, const double* c,
+void scatter_point(const double* nd, const int* node, int begin, int end, const double* c,
                    const double* gnorm, bool crack_rows, bool momentum, double* acc, double* lagged_row,
                    std::uint8_t* by_crack) {
   const double* sg = c + 5;
@@ -210,7 +208,6 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
   for (int e = begin; e < end; ++e) {
     prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
     const int a = node[e];
-    if (part && part[a] != k) continue;
     if (mark) by_crack[a] = 1;
     const double* ne = &nd[4 * static_cast<std::size_t>(e)];
     const double w = c[0] * ne[0];
@@ -242,10 +239,10 @@ void scatter_point(const double* nd, const int* node, const int* part, int k, in
 }
 
 // One point's momentum m_p N_ap v_p into the sums q_a (the first three of node_acc_stride doubles per
-// node) of the nodes of part k (part null as in scatter_point); mv = (m_p, v_p). In lanes as (q, spare) += w (v_p, 0): each of the three
+// node) of its block; mv = (m_p, v_p). In lanes as (q, spare) += w (v_p, 0): each of the three
 // is the scalar sum of before, and the fourth lane, which the gather never reads, adds a zero.
 OTM_AVX2_CLONES
-void scatter_momentum(const double* nd, const int* node, const int* part, int k, int begin, int end, const double mv[4],
+void scatter_momentum(const double* nd, const int* node, int begin, int end, const double mv[4],
                       double* acc) {
 #ifdef OTM_FOUR_LANES
   using Row = lanes::Four;
@@ -253,7 +250,6 @@ void scatter_momentum(const double* nd, const int* node, const int* part, int k,
 #endif
   for (int e = begin; e < end; ++e) {
     const int a = node[e];
-    if (part && part[a] != k) continue;
     const double w = mv[0] * nd[Simulation::nd_stride * static_cast<std::size_t>(e)];
     double* q = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
 #ifdef OTM_FOUR_LANES
@@ -851,187 +847,73 @@ int Simulation::shape_entry(int p, int a) const {
   return it != last && *it == a ? static_cast<int>(it - &shape_node_[0]) : -1;
 }
 
-// Node parts for the nodal sums. A node's sums run over its points in ascending order (so the bits
-// do not depend on the thread count); a node-major gather does that but reads each entry's N, grad N
-// and point data at scattered addresses. Here each thread owns a part of the nodes with about equal
-// entry counts and walks, in ascending order, the points that touch its part, adding only into its
-// own nodes: the entries are read in sequence, the node sums stay in cache, nothing races, and every
-// node sees its points in the same order as a sequential pass. Points beside a part boundary are
-// walked by both threads (each adds its own nodes' terms; the part of the first entry updates the
-// point), so the parts are cut by planes where the fewest points straddle them: recursive
-// bisection at the load's median, along the axis that cuts the fewest points (cutting the node order
-// in half instead had 29 % of the paper beam's points on both sides, a plane across its depth 7 %).
-namespace {
+// Point blocks for the nodal sums. Each node's sums (mass, momentum, force, the crack's rows) must
+// not depend on the thread count, so their order of additions is fixed by the points alone: the
+// points and tracers are cut into sum_blocks() ranges of their index (two once a body is large
+// enough to run in parallel, one below), each block adds its points' terms in ascending order into
+// sums of its own, and every node then adds the blocks' sums in block order. A thread walks one
+// block's points and entries in memory order and writes only that block's sums: nothing races and no
+// point is walked twice. The points are ordered along a Hilbert curve (otmfrac.discretise.ordering),
+// whose first split runs across the beam's length, so the two halves of the index are two compact
+// halves of the body. (Node parts had been cut before, each thread summing the nodes of one part and
+// walking every point that touches them; the points beside the cut, 8-14 % of the paper's half model,
+// were walked by both, and on one thread the two parts' work took 6-11 % longer than one part's:
+// docs/performance.md "Twenty-second part".) Nodes that points of both blocks touch get the
+// blocks' sums added, the others the one block's sum unchanged (x + 0 = x: a sum from +0 is never -0).
+int Simulation::sum_blocks() const { return n_all_ >= parallel_thresholds.heavy ? 2 : 1; }
 
-// Points with support nodes (among those in `in_set`) on both sides of `side`.
-long straddling_points(const int* off, const int* idx, int n_points, const std::vector<std::uint8_t>& in_set,
-                       const std::vector<std::uint8_t>& side) {
-  long count = 0;
-  for (int p = 0; p < n_points; ++p) {
-    bool left = false, right = false;
-    for (int e = off[p]; e < off[p + 1]; ++e) {
-      const int a = idx[e];
-      if (!in_set[a]) continue;
-      (side[a] ? right : left) = true;
-    }
-    count += left && right;
-  }
-  return count;
-}
-
-// Labels nodes[] with parts first .. first + parts - 1 (recursive coordinate bisection by load).
-void bisect(std::vector<int> nodes, int parts, int first, const double* x, const std::vector<long>& load,
-            const int* off, const int* idx, int n_points, int n_nodes, std::vector<int>& part) {
-  if (parts == 1 || nodes.size() < 2) {
-    for (int a : nodes) part[a] = first;
-    return;
-  }
-  const int left_parts = parts / 2;
-  long total = 0;
-  for (int a : nodes) total += load[a];
-  const long target = total * left_parts / parts;
-  std::vector<std::uint8_t> in_set(n_nodes, 0), side(n_nodes, 0);
-  for (int a : nodes) in_set[a] = 1;
-  std::vector<int> best_left, best_right;
-  long best = -1;
-  for (int d = 0; d < 3; ++d) {
-    std::vector<int> order = nodes;
-    std::stable_sort(order.begin(), order.end(), [&](int i, int j) { return x[3 * i + d] < x[3 * j + d]; });
-    std::size_t cut = 0;
-    for (long seen = 0; cut < order.size() && seen < target; ++cut) seen += load[order[cut]];
-    cut = std::max<std::size_t>(1, std::min(cut, order.size() - 1));
-    for (std::size_t i = 0; i < order.size(); ++i) side[order[i]] = i >= cut;
-    const long straddle = straddling_points(off, idx, n_points, in_set, side);
-    if (best < 0 || straddle < best) {
-      best = straddle;
-      best_left.assign(order.begin(), order.begin() + cut);
-      best_right.assign(order.begin() + cut, order.end());
-    }
-  }
-  std::sort(best_left.begin(), best_left.end());
-  std::sort(best_right.begin(), best_right.end());
-  bisect(std::move(best_left), left_parts, first, x, load, off, idx, n_points, n_nodes, part);
-  bisect(std::move(best_right), parts - left_parts, first + left_parts, x, load, off, idx, n_points, n_nodes, part);
-}
-
-}  // namespace
-
-const Simulation::NodeParts& Simulation::node_parts() {
-  int count = 1;
+int Simulation::block_threads() const {
 #ifdef OTM_HAVE_OPENMP
-  if (n_all_ >= parallel_thresholds.heavy) count = std::max(1, omp_get_max_threads());
+  return std::max(1, std::min(sum_blocks(), omp_get_max_threads()));  // never more than the threads asked for
+#else
+  return 1;
 #endif
-  count = std::min(count, std::max(1, n_nodes_));
-  if (parts_.layout == layout_ && parts_.count == count) return parts_;
-  const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
-  // A node's load is the number of shape functions it carries (the entries every pass walks; every
-  // caller runs after the shape functions of the current layout).
-  std::vector<long> load(n_nodes_, 0);
-  for (int p = 0; p < n_points_; ++p)  // tracers carry nothing to the nodes
-    for (int e = off[p]; e < shape_end_[p]; ++e) ++load[shape_node_[e]];
-  // The parts are cut for this thread count from the supports of the moment, and cut again at a
-  // support rebuild when their loads have drifted apart by more than a tenth: a crack changes where
-  // the shape functions are (the broken paper beam's parts, cut at t = 0, walked 862k and 506k
-  // entries). The sums are right whatever the parts, so this changes no bits.
-  bool recut = parts_.count != count || parts_.node_part.size() != static_cast<std::size_t>(n_nodes_);
-  if (!recut && count > 1) {
-    std::vector<long> part_load(count, 0);
-    for (int a = 0; a < n_nodes_; ++a) part_load[parts_.node_part[a]] += load[a];
-    const auto [lightest, heaviest] = std::minmax_element(part_load.begin(), part_load.end());
-    recut = *heaviest > 1.1 * static_cast<double>(*lightest);
-  }
-  if (recut) {
-    std::vector<int> all(n_nodes_);
-    std::iota(all.begin(), all.end(), 0);
-    parts_.node_part.assign(n_nodes_, 0);
-    bisect(std::move(all), count, 0, nx_.data(), load, off, idx, n_points_, n_nodes_, parts_.node_part);
-    parts_.part_begin.assign(count + 1, 0);
-    for (int a = 0; a < n_nodes_; ++a) ++parts_.part_begin[parts_.node_part[a] + 1];
-    for (int k = 0; k < count; ++k) parts_.part_begin[k + 1] += parts_.part_begin[k];
-    parts_.part_nodes.resize(n_nodes_);
-    std::vector<int> fill(parts_.part_begin.begin(), parts_.part_begin.end() - 1);
-    for (int a = 0; a < n_nodes_; ++a) parts_.part_nodes[fill[parts_.node_part[a]]++] = a;
-    parts_.count = count;
-    part_seconds_.assign(2 * static_cast<std::size_t>(count), 0.0);
-  }
-  const std::vector<int>& node_part = parts_.node_part;
-  std::vector<std::vector<int>> lists(count);
-  std::vector<std::vector<std::uint8_t>> owns(count);
-  // The owner (the part that updates the point: its gather walks all of the point's entries) is the
-  // part with most of its candidates. The part of its first candidate had been the owner: in the paper's
-  // half model one part then owned 5 % to 9 % more entries than the other (a point's first candidate is
-  // its lowest-numbered node, which lies more often on one side of the cut), and the slower part's gather took 1.11-1.16 times the mean (docs/performance.md "Twenty-second part").
-  std::vector<int> hits(count, 0);
-  parts_.shared.assign(n_all_, 0);
-  parts_.shared_points.clear();
-  for (int p = 0; p < n_all_; ++p) {
-    for (int e = off[p]; e < off[p + 1]; ++e) ++hits[node_part[idx[e]]];
-    int owner = 0;
-    for (int r = 1; r < count; ++r)
-      if (hits[r] > hits[owner]) owner = r;
-    for (int r = 0; r < count; ++r) {
-      // A tracer carries nothing to the nodes: only its owner visits it.
-      const bool visits = r == owner || (hits[r] > 0 && p < n_points_);
-      hits[r] = 0;
-      if (!visits) continue;
-      lists[r].push_back(p);
-      owns[r].push_back(r == owner);
-      if (r == owner || parts_.shared[p]) continue;
-      parts_.shared_points.push_back(p);
-      parts_.shared[p] = 1;
-    }
-  }
-  parts_.slot_begin.assign(count + 1, 0);
-  parts_.slot_point.clear();
-  parts_.slot_owns.clear();
-  for (int r = 0; r < count; ++r) {  // each list got its points in ascending order
-    parts_.slot_point.insert(parts_.slot_point.end(), lists[r].begin(), lists[r].end());
-    parts_.slot_owns.insert(parts_.slot_owns.end(), owns[r].begin(), owns[r].end());
-    parts_.slot_begin[r + 1] = static_cast<int>(parts_.slot_point.size());
-  }
-  parts_.layout = layout_;
-  return parts_;
+}
+
+int Simulation::block_begin(int k) const {
+  const int blocks = sum_blocks();
+  if (k >= blocks) return n_all_;  // the tracers (which carry nothing to the nodes) go to the last block
+  return static_cast<int>(static_cast<long>(n_points_) * k / blocks);
 }
 
 void Simulation::update_points(double dt) {
   PhaseTimer t{timers_, phase_gather};
-  const NodeParts& R = node_parts();
+  gathered_layout_ = layout_;
+  const int blocks = sum_blocks();
   const int* off = supports_.offsets();
   const int* end = shape_end_.data();
   const int* node = shape_node_.data();
   const double inv_dt = 1.0 / dt;
+  const std::size_t block_stride = node_acc_stride * static_cast<std::size_t>(n_nodes_);
   q_old_.resize(3 * n_nodes_);
-  node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
+  node_acc_.resize(block_stride * blocks);
+  if (part_seconds_.size() != 2 * static_cast<std::size_t>(blocks)) part_seconds_.assign(2 * blocks, 0.0);
   if (!momentum_left_out_.empty())
     for (int p = 0; p < n_points_; ++p) momentum_left_out_[p] = keep_predicted_[p] && !failed_[p] && !must_solve_[p];
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
+#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
-  for (int k = 0; k < R.count; ++k) {
-    const Clock::time_point part_start = Clock::now();
-    const int* part = R.node_part.data();
-    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j)
-      for (int d = 0; d < 3; ++d) node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j]) + d] = 0.0;
-    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
-      const int p = R.slot_point[s];
-      if (is_debris(p)) continue;  // (no node moves it: below)
-      const bool owns = R.slot_owns[s] != 0;
-      // A visitor (a part that sums some of the point's nodes but does not update the point) needs
-      // only its velocity, for the momentum it carries to those nodes: none when the point keeps its
-      // N, as most do between solves (leaves_out_momentum), and then it has nothing to do here.
-      if (!owns && leaves_out_momentum(p)) continue;
-      double rows[12];  // a visitor that needs the velocity gets the rows at the same price
-      const bool mapped = maps_gradients(p);
-      // A kept point's rows sum u_a (x) g_a from zero: dF = I + (sum u_a (x) g_a) Q.
-      displacement_rows(nd_.data(), node, off[p], end[p], ndx_.data(), mapped ? 0.0 : 1.0, rows);
-      const double ux = rows[0], uy = rows[4], uz = rows[8];
-      Eigen::Matrix3d dF;
-      for (int i = 0; i < 3; ++i)
-        for (int j = 0; j < 3; ++j) dF(i, j) = rows[4 * i + 1 + j];
-      if (mapped) dF = Eigen::Matrix3d::Identity() + dF * mat3(&gradient_map_[9 * static_cast<std::size_t>(p)]);
-      const double vx = ux * inv_dt, vy = uy * inv_dt, vz = uz * inv_dt;
-      if (owns) {
+  {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static, 1)
+#endif
+    for (int k = 0; k < blocks; ++k) {
+      const Clock::time_point block_start = Clock::now();
+      double* acc = block_sums(k);
+      for (int a = 0; a < n_nodes_; ++a)
+        for (int d = 0; d < 3; ++d) acc[node_acc_stride * static_cast<std::size_t>(a) + d] = 0.0;
+      for (int p = block_begin(k); p < block_begin(k + 1); ++p) {
+        if (is_debris(p)) continue;  // (no node moves it: below)
+        double rows[12];
+        const bool mapped = maps_gradients(p);
+        // A kept point's rows sum u_a (x) g_a from zero: dF = I + (sum u_a (x) g_a) Q.
+        displacement_rows(nd_.data(), node, off[p], end[p], ndx_.data(), mapped ? 0.0 : 1.0, rows);
+        const double ux = rows[0], uy = rows[4], uz = rows[8];
+        Eigen::Matrix3d dF;
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) dF(i, j) = rows[4 * i + 1 + j];
+        if (mapped) dF = Eigen::Matrix3d::Identity() + dF * mat3(&gradient_map_[9 * static_cast<std::size_t>(p)]);
+        const double vx = ux * inv_dt, vy = uy * inv_dt, vz = uz * inv_dt;
         px_[3 * p] += ux;
         px_[3 * p + 1] += uy;
         px_[3 * p + 2] += uz;
@@ -1047,18 +929,26 @@ void Simulation::update_points(double dt) {
           F = Fn;
           if (p < n_points_) pV_[p] *= dF.determinant();
         }
+        if (p >= n_points_) continue;  // tracers carry no mass
+        // A point that keeps its N, as most do between solves, carries no momentum here
+        // (leaves_out_momentum).
+        if (leaves_out_momentum(p)) continue;
+        const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
+        scatter_momentum(nd_.data(), node, off[p], end[p], mv, acc);
       }
-      if (p >= n_points_) continue;  // tracers carry no mass
-      if (leaves_out_momentum(p)) continue;
-      const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
-      scatter_momentum(nd_.data(), node, R.shared[p] ? part : nullptr, k, off[p], end[p], mv, node_acc_.data());
+      part_seconds_[k] += std::chrono::duration<double>(Clock::now() - block_start).count();
     }
-    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
-      const int a = R.part_nodes[j];
-      const double* q = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
-      for (int d = 0; d < 3; ++d) q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q[d];
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static)
+#endif
+    for (int a = 0; a < n_nodes_; ++a) {
+      const std::size_t i = node_acc_stride * static_cast<std::size_t>(a);
+      for (int d = 0; d < 3; ++d) {
+        double q = node_acc_[i + d];
+        for (int k = 1; k < blocks; ++k) q += node_acc_[block_stride * k + i + d];
+        q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q;
+      }
     }
-    part_seconds_[k] += std::chrono::duration<double>(Clock::now() - part_start).count();
   }
   // Debris moves as the nodes do, with gravity its only force: the kick over dtbar, the drift over dt.
   // Its F and volume stay (it has failed: no stress).
@@ -1110,16 +1000,21 @@ void Simulation::assemble_nodal() {
   const bool crack_rows = crack_mass_active();
   const bool cached = gnorm_step_ == step_;
   fill_carry();
-  const NodeParts& R = node_parts();
+  const int blocks = sum_blocks();
   begin_node_sums(crack_rows);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
+#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
-  for (int k = 0; k < R.count; ++k) {
-    clear_node_sums(R, k, crack_rows);
-    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s)
-      sum_point_into_part(R, k, R.slot_point[s], cached, crack_rows, !leaves_out_momentum(R.slot_point[s]));
-    finish_node_sums(R, k, crack_rows);
+  {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static, 1)
+#endif
+    for (int k = 0; k < blocks; ++k) {
+      clear_block_sums(k, crack_rows);
+      for (int p = block_begin(k); p < block_begin(k + 1); ++p)
+        sum_point_into_block(k, p, cached, crack_rows, !leaves_out_momentum(p));
+    }
+    finish_node_sums(crack_rows);
   }
 }
 
@@ -1142,28 +1037,32 @@ double Simulation::crack_point_sum(int p) const {
   return failed_[p] ? 0.0 : gnorm_sum_[p] * pV_[p] * p_wave_modulus(p) * gradient_bound2(p);
 }
 
-void Simulation::begin_node_sums(bool crack_rows) {
+void Simulation::begin_node_sums(bool crack_rows, bool lagged_rows) {
+  const std::size_t blocks = static_cast<std::size_t>(sum_blocks());
   q_new_.resize(3 * n_nodes_);
   if (crack_rows) crack_row_.resize(n_nodes_);
   if (crack_rows) by_crack_.resize(n_nodes_);
-  node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
+  if (crack_rows) by_crack_acc_.resize(blocks * n_nodes_);
+  if (lagged_rows) lagged_row_.resize(n_nodes_);
+  if (lagged_rows) lagged_acc_.resize(blocks * n_nodes_);
+  node_acc_.resize(blocks * node_acc_stride * n_nodes_);
 }
 
-void Simulation::clear_node_sums(const NodeParts& R, int k, bool crack_rows) {
-  for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
-    double* acc = &node_acc_[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j])];
-    std::fill(acc, acc + node_acc_stride, 0.0);
-    if (crack_rows) by_crack_[R.part_nodes[j]] = 0;
-  }
+void Simulation::clear_block_sums(int k, bool crack_rows, bool lagged_rows) {
+  double* acc = block_sums(k);
+  std::fill(acc, acc + node_acc_stride * static_cast<std::size_t>(n_nodes_), 0.0);
+  const std::size_t first = static_cast<std::size_t>(n_nodes_) * k;
+  if (crack_rows) std::fill(&by_crack_acc_[first], &by_crack_acc_[first] + n_nodes_, std::uint8_t{0});
+  if (lagged_rows) std::fill(&lagged_acc_[first], &lagged_acc_[first] + n_nodes_, 0.0);
 }
 
-void Simulation::sum_point_into_part(const NodeParts& R, int k, int p, bool cached, bool crack_rows, bool momentum,
-                                     bool lagged_rows) {
+void Simulation::sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum, bool lagged_rows) {
   if (p >= n_points_) return;  // tracers carry no mass and no stress
-  scatter_point(nd_.data(), shape_node_.data(), R.shared[p] ? R.node_part.data() : nullptr, k, supports_.offsets()[p], shape_end_[p],
+  const std::size_t first = static_cast<std::size_t>(n_nodes_) * k;
+  scatter_point(nd_.data(), shape_node_.data(), supports_.offsets()[p], shape_end_[p],
                 &carry_[carry_stride * static_cast<std::size_t>(p)], cached ? gnorm_.data() : nullptr, crack_rows,
-                momentum, node_acc_.data(), lagged_rows && cached ? lagged_row_.data() : nullptr,
-                crack_rows ? by_crack_.data() : nullptr);
+                momentum, block_sums(k), lagged_rows && cached ? &lagged_acc_[first] : nullptr,
+                crack_rows ? &by_crack_acc_[first] : nullptr);
 }
 
 void Simulation::restore_old_momentum(int p, int first_entry) {
@@ -1193,46 +1092,60 @@ void Simulation::left_out_momentum(int a, double out[3]) {
   }
 }
 
-void Simulation::finish_node_sums(const NodeParts& R, int k, bool crack_rows) {
+void Simulation::finish_node_sums(bool crack_rows, bool lagged_rows) {
   const Eigen::Vector3d g = gravity_;
-  for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
-    const int a = R.part_nodes[j];
-    const double* sum = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
+  const int blocks = sum_blocks();
+  const std::size_t block_stride = node_acc_stride * static_cast<std::size_t>(n_nodes_);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static)
+#endif
+  for (int a = 0; a < n_nodes_; ++a) {
+    double sum[node_acc_stride];
+    const double* first = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
+    std::copy(first, first + node_acc_stride, sum);
+    for (int k = 1; k < blocks; ++k)
+      for (int i = 0; i < node_acc_stride; ++i) sum[i] += first[block_stride * k + i];
     nm_[a] = sum[0];
     for (int d = 0; d < 3; ++d) {
       q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : sum[1 + d];
       nf_[3 * a + d] = has_gravity_ ? sum[4 + d] + sum[0] * g[d] : sum[4 + d];
     }
-    if (crack_rows) crack_row_[a] = sum[7];
+    if (crack_rows) {
+      crack_row_[a] = sum[7];
+      std::uint8_t marked = 0;
+      for (int k = 0; k < blocks; ++k) marked |= by_crack_acc_[static_cast<std::size_t>(n_nodes_) * k + a];
+      by_crack_[a] = marked;
+    }
+    if (lagged_rows) {
+      double row = lagged_acc_[a];
+      for (int k = 1; k < blocks; ++k) row += lagged_acc_[static_cast<std::size_t>(n_nodes_) * k + a];
+      lagged_row_[a] = row;
+    }
   }
 }
 
-// The shape-function pass that also sums what assemble_nodal sums. Each thread's part of the nodes
-// needs, in ascending order, the entries of every point that touches it (node_parts): the points
-// inside one part are solved by that part's thread right before their terms are added, while their
-// entries are still in cache; the points shared by two parts are solved first, by whichever thread
-// is free, and both parts then add them in their place in the order. So every node adds the same
-// terms in the same order as the separate passes (the same bits, tests/test_skin.py), and the
-// entries of the points inside a part (85 % of them in the paper's half model) are not read a second
-// time from memory (docs/performance.md "Tenth part"). A point that the crack isolates (its solve
-// fails or its gradients blow up beside the crack) is known as soon as it is solved, before any part
-// adds it: its force and crack row are left out as for any failed point, and it fails after the pass.
+// The shape-function pass that also sums what assemble_nodal sums. Each block's thread walks its
+// points in ascending order, solves each (or keeps its shape functions) and adds its terms at once,
+// while its entries are still in cache; so every node adds the same terms in the same order as the
+// separate passes (the same bits, tests/test_skin.py) and no entry is read a second time from memory
+// (docs/performance.md "Tenth part"). A point that the crack isolates (its solve fails or its
+// gradients blow up beside the crack) is known as soon as it is solved, before its block adds it: its
+// force and crack row are left out as for any failed point, and it fails after the pass.
 bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
-  if (parts_.layout != layout_) {
-    // The candidate lists were rebuilt this step: the parts are cut from the new shape functions.
+  if (gathered_layout_ != layout_) {
+    // The candidate lists were rebuilt this step (after the gather).
     compute_shape_functions(true, error);
     if (error.happened) return false;
     assemble_nodal();
     return true;
   }
-  const NodeParts& R = node_parts();
+  const int blocks = sum_blocks();
   PhaseTimer t{timers_, phase_shape};
   const bool keep_norms = begin_shape_pass();
   const bool crack_rows = crack_mass_active();  // implies keep_norms
   const bool lagged_rows = crack_rows && keep_norms && lagged_rows_wanted();
   // The carry rows' volume and stress come with each solve (settle), the crack rows too.
-  begin_node_sums(crack_rows);
-  if (lagged_rows) lagged_row_.assign(n_nodes_, 0.0);  // each part then adds into its own nodes only
+  begin_node_sums(crack_rows, lagged_rows);
   const LmeSettings failed_lme = failed_point_settings();
   if (solve_claim_size_ != n_all_) {
     solve_claim_.reset(new std::atomic<std::uint8_t>[n_all_]);
@@ -1257,31 +1170,21 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     c[15] = lagged_rows && !cut_off ? lagged_point_sum(p) : 0.0;
   };
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel num_threads(R.count) reduction(+ : newton, solves) if (R.count > 1)
+#pragma omp parallel num_threads(block_threads()) reduction(+ : newton, solves) if (block_threads() > 1)
 #endif
   {
     const Clock::time_point thread_start = Clock::now();
     std::vector<int> bad_local, isolated_local;
-    const int n_shared = static_cast<int>(R.shared_points.size());
 #ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(static) nowait
+#pragma omp for schedule(static)
 #endif
     for (int p = 0; p < n_all_; ++p) solve_claim_[p].store(claim_free, std::memory_order_relaxed);
-    // (The barrier of the next loop: every claim is free before any is taken.)
-#ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(dynamic, 64)
-#endif
-    for (int i = 0; i < n_shared; ++i) {
-      const int p = R.shared_points[i];
-      const LmeResult r = refresh_point(p, failed_lme, keep_norms, newton, solves);
-      settle(p, r, bad_local, isolated_local);
-    }
-    // (The loop's barrier: every shared point is solved before a part adds it.)
-    // A part's own points cost what their Newton solves cost, which the parts' entry counts do not
-    // balance (the broken beam's failed points solve in a few iterations, and they lie on one side):
-    // a thread done with its part solves the other parts' own points from their ends, and each point
-    // goes to whichever thread claims it first. A solve gives the same bits on either thread and the
-    // sums keep their order, so the claims change only who waits.
+    // (The loop's barrier: every claim is free before any is taken.)
+    // A block's points cost what their Newton solves cost, which the blocks' sizes do not balance (the
+    // broken beam's failed points solve in a few iterations, and they lie on one side): a thread done
+    // with its block solves the other blocks' points from their ends, and each point goes to whichever
+    // thread claims it first. A solve gives the same bits on either thread and the sums keep their
+    // order, so the claims change only who waits.
     auto claim = [&](int p) {
       std::uint8_t free = claim_free;
       return solve_claim_[p].compare_exchange_strong(free, claim_solving, std::memory_order_acq_rel);
@@ -1294,36 +1197,32 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(static, 1) nowait
 #endif
-    for (int k = 0; k < R.count; ++k) {
-      clear_node_sums(R, k, crack_rows);
-      for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
-        const int p = R.slot_point[s];
-        if (R.slot_owns[s] && !R.shared[p]) {
-          if (claim(p))
-            solve_claimed(p);
-          else
-            while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
-            }
-        }
-        sum_point_into_part(R, k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows);
+    for (int k = 0; k < blocks; ++k) {
+      clear_block_sums(k, crack_rows, lagged_rows);
+      for (int p = block_begin(k); p < block_begin(k + 1); ++p) {
+        if (claim(p))
+          solve_claimed(p);
+        else
+          while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
+          }
+        sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows);
       }
-      finish_node_sums(R, k, crack_rows);
     }
 #ifdef OTM_HAVE_OPENMP
     const int me = omp_get_thread_num();
+    const int team = omp_get_num_threads();
 #else
-    const int me = 0;
+    const int me = 0, team = 1;
 #endif
-    for (int j = 1; j < R.count; ++j) {
-      const int k = (me + j) % R.count;
-      for (int s = R.slot_begin[k + 1] - 1; s >= R.slot_begin[k]; --s) {
-        const int p = R.slot_point[s];
-        if (!R.slot_owns[s] || R.shared[p]) continue;
-        if (!claim(p)) break;  // its thread has come this far
-        solve_claimed(p);
+    if (team > 1)
+      for (int j = 1; j < blocks; ++j) {
+        const int k = (me + j) % blocks;
+        for (int p = block_begin(k + 1) - 1; p >= block_begin(k); --p) {
+          if (!claim(p)) break;  // its thread has come this far
+          solve_claimed(p);
+        }
       }
-    }
-    part_seconds_[R.count + me] += std::chrono::duration<double>(Clock::now() - thread_start).count();
+    part_seconds_[blocks + me] += std::chrono::duration<double>(Clock::now() - thread_start).count();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
 #endif
@@ -1331,6 +1230,10 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
       bad.insert(bad.end(), bad_local.begin(), bad_local.end());
       isolated.insert(isolated.end(), isolated_local.begin(), isolated_local.end());
     }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp barrier
+#endif
+    finish_node_sums(crack_rows, lagged_rows);
   }
   newton_sum_ += newton;
   newton_count_ += n_all_;
@@ -1717,40 +1620,41 @@ double Simulation::lagged_omega2_bound() {
 }
 
 void Simulation::gershgorin_row_sums(bool mass_scaled) {
-  // Point-major over the node parts (as assemble_nodal): each node adds its points' terms in
-  // ascending point order whatever the thread count. Each part takes the sums of the points it walks
-  // as it walks them (a point beside a part boundary is summed by both; that costs less than a pass
-  // of its own over all the entries).
-  const NodeParts& R = node_parts();
+  // Point-major over the point blocks (as assemble_nodal, whose crack rows are these sums with the
+  // plain point sums: the same order of additions, the same bits).
+  const int blocks = sum_blocks();
   const int* off = supports_.offsets();
   const int* end = shape_end_.data();
   const int* node = shape_node_.data();
   const bool cached = gnorm_step_ == step_;
+  const std::size_t block_stride = node_acc_stride * static_cast<std::size_t>(n_nodes_);
   row_acc_.resize(n_nodes_);
-  node_acc_.resize(node_acc_stride * static_cast<std::size_t>(n_nodes_));
-  double* sum = node_acc_.data();
+  node_acc_.resize(block_stride * blocks);
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static, 1) num_threads(R.count) if (R.count > 1)
+#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
-  for (int k = 0; k < R.count; ++k) {
-    const int* part = R.node_part.data();
-    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j)
-      sum[node_acc_stride * static_cast<std::size_t>(R.part_nodes[j])] = 0.0;
-    for (int s = R.slot_begin[k]; s < R.slot_begin[k + 1]; ++s) {
-      const int p = R.slot_point[s];
-      if (p >= n_points_) continue;
-      const double point_sum = gershgorin_point_sum(p, mass_scaled);
-      if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
-      const bool shared = R.shared[p];  // (else all its nodes are the part's)
-      for (int e = off[p]; e < end[p]; ++e) {
-        const int a = node[e];
-        if (shared && part[a] != k) continue;
-        sum[node_acc_stride * static_cast<std::size_t>(a)] += gradient_norm(e, cached) * point_sum;
+  {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static, 1)
+#endif
+    for (int k = 0; k < blocks; ++k) {
+      double* sum = block_sums(k);
+      for (int a = 0; a < n_nodes_; ++a) sum[node_acc_stride * static_cast<std::size_t>(a)] = 0.0;
+      for (int p = block_begin(k); p < std::min(block_begin(k + 1), n_points_); ++p) {
+        const double point_sum = gershgorin_point_sum(p, mass_scaled);
+        if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
+        for (int e = off[p]; e < end[p]; ++e)
+          sum[node_acc_stride * static_cast<std::size_t>(node[e])] += gradient_norm(e, cached) * point_sum;
       }
     }
-    for (int j = R.part_begin[k]; j < R.part_begin[k + 1]; ++j) {
-      const int a = R.part_nodes[j];
-      row_acc_[a] = sum[node_acc_stride * static_cast<std::size_t>(a)];
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static)
+#endif
+    for (int a = 0; a < n_nodes_; ++a) {
+      const std::size_t i = node_acc_stride * static_cast<std::size_t>(a);
+      double row = node_acc_[i];
+      for (int k = 1; k < blocks; ++k) row += node_acc_[block_stride * k + i];
+      row_acc_[a] = row;
     }
   }
 }

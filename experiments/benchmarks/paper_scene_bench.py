@@ -258,9 +258,9 @@ def main() -> None:
         print("  thread round trip (ns): {:.0f} before, {:.0f} after the timed steps".format(*r["round_trips"]),
               flush=True)
         if r["parts"] is not None and r["parts"].shape[1] > 1:
-            # Busy time of each part's thread over the timed steps: the slowest over the mean is what the
-            # passes over the node parts lose to imbalance.
-            print("  node parts' busy time (ms/step, per thread): " + "; ".join(
+            # Busy time of each block's thread over the timed steps: the slowest over the mean is what the
+            # passes over the point blocks lose to imbalance.
+            print("  point blocks' busy time (ms/step, per thread): " + "; ".join(
                 f"{name} " + " / ".join(f"{1e3 * v / r['steps']:.2f}" for v in row)
                 + f" (slowest / mean {row.max() / row.mean():.3f})"
                 for name, row in zip(("gather", "shape functions"), r["parts"])), flush=True)

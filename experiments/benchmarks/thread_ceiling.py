@@ -27,8 +27,8 @@ mostly memory traffic), so its speed-up is to be read against the ceilings of th
 kernel pairs' above all, which are what two cores give this workload when the two streams share
 nothing but the machine, and then nothing but the process (session 26: both 1.9-2.0x, on a day the copy
 ceiling read anywhere from 1.00x to 2.13x; so what one simulation misses of 2x on two threads is in how
-it splits its own work: the points both node parts walk, its serial code, its waits, the data its
-threads pass to each other).
+it splits its own work: its serial code, its waits, the data its threads pass to each other, and until
+session 29 the points both node parts walked).
 Medians over the repeats are printed at the end. A benchmark: it asserts nothing.
 """
 from __future__ import annotations

@@ -206,9 +206,9 @@ class Simulation {
     return b;
   }
   std::array<double, n_phases> timers() const { return timers_; }
-  // Seconds each node part's thread was busy in the two passes over the parts (row 0: the point
-  // update, phase gather; row 1: the shape functions with the nodal sums), since the parts were last
-  // cut; their spread is the load imbalance of the two threads (docs/performance.md).
+  // Seconds each point block's thread was busy in the two passes over the blocks (row 0: the point
+  // update, phase gather; row 1: the shape functions with the nodal sums), since initialise; their
+  // spread is the load imbalance of the two threads (docs/performance.md).
   const std::vector<double>& part_seconds() const { return part_seconds_; }
   double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
   // Shape-function solves per point and tracer per step since t = 0 (1 unless resolve_strain > 0;
@@ -334,25 +334,17 @@ class Simulation {
   // terms added to them, and the part's nodes' results.
   void fill_carry();
   double crack_point_sum(int p) const;
-  void begin_node_sums(bool crack_rows);
-  // Point-major nodal sums without races: node parts, one per thread, and the points that touch each.
-  struct NodeParts {
-    long layout = -1;
-    int count = 0;
-    std::vector<int> node_part;           // per node: the part (thread) that sums it
-    std::vector<int> part_begin;          // count + 1: part k's nodes are part_nodes[part_begin[k] ..]
-    std::vector<int> part_nodes;          // ascending within each part
-    std::vector<int> slot_begin;          // count + 1: part k's points are slots slot_begin[k] .. slot_begin[k+1] - 1
-    std::vector<int> slot_point;          // ascending within each part
-    std::vector<std::uint8_t> slot_owns;  // 1 in the one part that updates the point
-    std::vector<int> shared_points;       // ascending: the material points in more than one part's slots
-    std::vector<std::uint8_t> shared;     // per point and tracer: 1 for the shared points
-  };
-  const NodeParts& node_parts();
-  void clear_node_sums(const NodeParts& parts, int k, bool crack_rows);
+  // Point-major nodal sums without races (solver.cpp, "Point blocks"): the points and tracers in
+  // sum_blocks() ranges of their index, block k from block_begin(k); each block adds its points'
+  // terms into sums of its own, which the nodes then add up in block order.
+  int sum_blocks() const;
+  int block_threads() const;  // the threads of a pass over the blocks
+  int block_begin(int k) const;
+  void begin_node_sums(bool crack_rows, bool lagged_rows = false);
+  void clear_block_sums(int k, bool crack_rows, bool lagged_rows = false);
+  double* block_sums(int k) { return &node_acc_[node_acc_stride * static_cast<std::size_t>(n_nodes_) * k]; }
   // momentum: whether p's momentum counts (false when it leaves_out_momentum).
-  void sum_point_into_part(const NodeParts& parts, int k, int p, bool cached, bool crack_rows, bool momentum = true,
-                           bool lagged_rows = false);
+  void sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum = true, bool lagged_rows = false);
   // A point that keeps its N carries the same momentum to its nodes under the old and the new N, so
   // the re-lumping l += q_new - q_old (advance) needs neither term: both sums leave it out (the
   // gather, before the shape functions, by the decision keep_shape_functions made a step before).
@@ -364,7 +356,9 @@ class Simulation {
   void restore_old_momentum(int p, int first_entry);
   // sum over p left out at node a of m_p N_ap v_p (the remap of a node that lost most of its mass).
   void left_out_momentum(int a, double out[3]);
-  void finish_node_sums(const NodeParts& parts, int k, bool crack_rows);
+  // The blocks' sums into nm_, q_new_, nf_ (and crack_row_, by_crack_, lagged_row_ as asked): a
+  // work-sharing loop over the nodes, so called by every thread inside a parallel region, or alone.
+  void finish_node_sums(bool crack_rows, bool lagged_rows = false);
   void ensure_transpose() { if (transpose_built_for_ != layout_) build_transpose(); }
   // At most stranded_intact_points intact points have a shape function at node a (add_crack_mass).
   bool held_by_few_intact_points(int a);
@@ -437,13 +431,15 @@ class Simulation {
   int shape_entry(int p, int a) const;  // the entry of node a among p's shape functions, -1 if none
   // node -> points whose candidates hold it (for the loops over a few nodes' points; ensure_transpose)
   std::vector<int> t_offsets_, t_points_;
-  NodeParts parts_;
-  std::vector<double> part_seconds_;  // 2 x parts_.count, row-major (part_seconds)
+  std::vector<double> part_seconds_;  // 2 x sum_blocks(), row-major (part_seconds)
+  long gathered_layout_ = -1;  // the layout of the last update_points: the lists were rebuilt after it
+  std::vector<double> lagged_acc_;  // per block and node: its points' terms of lagged_row_
+  std::vector<std::uint8_t> by_crack_acc_;  // per block and node: a failed point of the block is there
   // Per point and tracer, in shape_functions_and_nodal_sums: whether its solve is free, taken, done.
   static constexpr std::uint8_t claim_free = 0, claim_solving = 1, claim_done = 2;
   std::unique_ptr<std::atomic<std::uint8_t>[]> solve_claim_;
   int solve_claim_size_ = 0;
-  std::vector<double, CacheAligned<double>> node_acc_;
+  std::vector<double, CacheAligned<double>> node_acc_;  // per block: node_acc_stride doubles per node
   long transpose_built_for_ = -1;
   long layout_ = 0;  // bumped whenever the candidate lists change
   std::vector<double> radius_;
