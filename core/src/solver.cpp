@@ -644,7 +644,7 @@ bool Simulation::keep_shape_functions(int p, bool keep_norms, LmeResult& result)
   // the nodes it was lumped to instead of following the crack faces apart, which changes the crack
   // (docs/lme.md "Kept shape functions": at 2 mm the dissipated energy rose by 14 %).
   // The strain test of the step before decides (keep_predicted_): the gather had to know which
-  // points keep before any part added their momentum (restore_old_momentum). A point thus solves
+  // points keep before any block added their momentum (restore_old_momentum). A point thus solves
   // one step after its strain passed resolve_strain, at most one step's strain (~1e-6) later.
   if (!keeps_shape_functions() || p >= n_points_ || !keep_predicted_[p] || failed_[p] || must_solve_[p]) return false;
   const std::size_t q = 9 * static_cast<std::size_t>(p);
