@@ -1141,6 +1141,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   }
   const int blocks = sum_blocks();
   PhaseTimer t{timers_, phase_shape};
+  if (part_seconds_.size() != 2 * static_cast<std::size_t>(blocks)) part_seconds_.assign(2 * blocks, 0.0);
   const bool keep_norms = begin_shape_pass();
   const bool crack_rows = crack_mass_active();  // implies keep_norms
   const bool lagged_rows = crack_rows && keep_norms && lagged_rows_wanted();
