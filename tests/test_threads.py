@@ -80,14 +80,15 @@ def test_node_parts_busy_time_is_each_threads_share_of_its_phase():
     # Simulation.part_seconds (the benchmark's imbalance figure): per point block (two, whatever the
     # thread count, once the body is large enough to run in parallel: the thresholds at 1 make this
     # small bar so), the time its thread was busy in the point update (row 0) and in the shape-function
-    # pass with the nodal sums (row 1); a third thread has no block of its own. Each
+    # pass with the nodal sums (row 1). Two threads, one per block (a third would have no block of its
+    # own, and on this two-core machine its idle spinning slows the passes over the blocks). Each
     # thread's busy time lies inside its phase's timed region, so no entry exceeds that phase's timer
     # (rows swapped, the shape pass's time would exceed the gather's timer several times), and every
     # part did work.
     before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
     core.set_parallel_thresholds(1, 1)
     try:
-        run = _run(3)
+        run = _run(2)
     finally:
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)
