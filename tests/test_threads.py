@@ -76,7 +76,7 @@ def test_one_and_two_threads_give_bitwise_the_same_run():
         assert np.array_equal(one[key], two[key], equal_nan=True), key
 
 
-def test_node_parts_busy_time_is_each_threads_share_of_its_phase():
+def test_point_blocks_busy_time_is_each_threads_share_of_its_phase():
     # Simulation.part_seconds (the benchmark's imbalance figure): per point block (two, whatever the
     # thread count, once the body is large enough to run in parallel: the thresholds at 1 make this
     # small bar so), the time its thread was busy in the point update (row 0) and in the shape-function

@@ -330,8 +330,8 @@ class Simulation {
   void assemble_nodal();  // nm_, q_new_ and nf_ in one pass
   // The pieces assemble_nodal and shape_functions_and_nodal_sums share: each point's volume, stress
   // and crack row term into its carry row (assemble_nodal; the shape-function pass writes them as it
-  // solves); that term from the cached norms; the node sums' storage; a part's sums zeroed, one point's
-  // terms added to them, and the part's nodes' results.
+  // solves); that term from the cached norms; the node sums' storage; a block's sums zeroed, one
+  // point's terms added to them, and the nodes' results from the blocks' sums.
   void fill_carry();
   double crack_point_sum(int p) const;
   // Point-major nodal sums without races (solver.cpp, "Point blocks"): the points and tracers in
