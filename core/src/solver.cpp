@@ -263,6 +263,13 @@ void scatter_momentum(const double* nd, const int* node, int begin, int end, con
   }
 }
 
+// x[0] + x[stride] + ... over the point blocks, in block order: a node's sum from its blocks' sums.
+inline double over_blocks(const double* x, std::size_t stride, int blocks) {
+  double sum = x[0];
+  for (int k = 1; k < blocks; ++k) sum += x[stride * k];
+  return sum;
+}
+
 inline Eigen::Map<const Eigen::Vector3d> vec3(const double* p) { return Eigen::Map<const Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Vector3d> vec3(double* p) { return Eigen::Map<Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(double* p) {
@@ -902,7 +909,7 @@ void Simulation::update_points(double dt) {
       double* acc = block_sums(k);
       for (int a = 0; a < n_nodes_; ++a)
         for (int d = 0; d < 3; ++d) acc[node_acc_stride * static_cast<std::size_t>(a) + d] = 0.0;
-      for (int p = block_begin(k); p < block_begin(k + 1); ++p) {
+      for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
         if (is_debris(p)) continue;  // (no node moves it: below)
         double rows[12];
         const bool mapped = maps_gradients(p);
@@ -943,11 +950,8 @@ void Simulation::update_points(double dt) {
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
       const std::size_t i = node_acc_stride * static_cast<std::size_t>(a);
-      for (int d = 0; d < 3; ++d) {
-        double q = node_acc_[i + d];
-        for (int k = 1; k < blocks; ++k) q += node_acc_[block_stride * k + i + d];
-        q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : q;
-      }
+      for (int d = 0; d < 3; ++d)
+        q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : over_blocks(&node_acc_[i + d], block_stride, blocks);
     }
   }
   // Debris moves as the nodes do, with gravity its only force: the kick over dtbar, the drift over dt.
@@ -1011,7 +1015,7 @@ void Simulation::assemble_nodal() {
 #endif
     for (int k = 0; k < blocks; ++k) {
       clear_block_sums(k, crack_rows);
-      for (int p = block_begin(k); p < block_begin(k + 1); ++p)
+      for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p)
         sum_point_into_block(k, p, cached, crack_rows, !leaves_out_momentum(p));
     }
     finish_node_sums(crack_rows);
@@ -1102,9 +1106,7 @@ void Simulation::finish_node_sums(bool crack_rows, bool lagged_rows) {
   for (int a = 0; a < n_nodes_; ++a) {
     double sum[node_acc_stride];
     const double* first = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
-    std::copy(first, first + node_acc_stride, sum);
-    for (int k = 1; k < blocks; ++k)
-      for (int i = 0; i < node_acc_stride; ++i) sum[i] += first[block_stride * k + i];
+    for (int i = 0; i < node_acc_stride; ++i) sum[i] = over_blocks(first + i, block_stride, blocks);
     nm_[a] = sum[0];
     for (int d = 0; d < 3; ++d) {
       q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : sum[1 + d];
@@ -1116,11 +1118,7 @@ void Simulation::finish_node_sums(bool crack_rows, bool lagged_rows) {
       for (int k = 0; k < blocks; ++k) marked |= by_crack_acc_[static_cast<std::size_t>(n_nodes_) * k + a];
       by_crack_[a] = marked;
     }
-    if (lagged_rows) {
-      double row = lagged_acc_[a];
-      for (int k = 1; k < blocks; ++k) row += lagged_acc_[static_cast<std::size_t>(n_nodes_) * k + a];
-      lagged_row_[a] = row;
-    }
+    if (lagged_rows) lagged_row_[a] = over_blocks(&lagged_acc_[a], n_nodes_, blocks);
   }
 }
 
@@ -1200,7 +1198,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
 #endif
     for (int k = 0; k < blocks; ++k) {
       clear_block_sums(k, crack_rows, lagged_rows);
-      for (int p = block_begin(k); p < block_begin(k + 1); ++p) {
+      for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
         if (claim(p))
           solve_claimed(p);
         else
@@ -1218,7 +1216,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     if (team > 1)
       for (int j = 1; j < blocks; ++j) {
         const int k = (me + j) % blocks;
-        for (int p = block_begin(k + 1) - 1; p >= block_begin(k); --p) {
+        for (int p = block_begin(k + 1) - 1, first = block_begin(k); p >= first; --p) {
           if (!claim(p)) break;  // its thread has come this far
           solve_claimed(p);
         }
@@ -1641,7 +1639,7 @@ void Simulation::gershgorin_row_sums(bool mass_scaled) {
     for (int k = 0; k < blocks; ++k) {
       double* sum = block_sums(k);
       for (int a = 0; a < n_nodes_; ++a) sum[node_acc_stride * static_cast<std::size_t>(a)] = 0.0;
-      for (int p = block_begin(k); p < std::min(block_begin(k + 1), n_points_); ++p) {
+      for (int p = block_begin(k), last = std::min(block_begin(k + 1), n_points_); p < last; ++p) {
         const double point_sum = gershgorin_point_sum(p, mass_scaled);
         if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
         for (int e = off[p]; e < end[p]; ++e)
@@ -1652,10 +1650,7 @@ void Simulation::gershgorin_row_sums(bool mass_scaled) {
 #pragma omp for schedule(static)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
-      const std::size_t i = node_acc_stride * static_cast<std::size_t>(a);
-      double row = node_acc_[i];
-      for (int k = 1; k < blocks; ++k) row += node_acc_[block_stride * k + i];
-      row_acc_[a] = row;
+      row_acc_[a] = over_blocks(&node_acc_[node_acc_stride * static_cast<std::size_t>(a)], block_stride, blocks);
     }
   }
 }
