@@ -7,6 +7,7 @@
 #include <pybind11/stl.h>
 
 #include <cmath>
+#include <optional>
 #include <sstream>
 
 #ifdef OTM_HAVE_OPENMP
@@ -91,16 +92,21 @@ PYBIND11_MODULE(_core, m) {
     (void)n;
 #endif
   });
-  m.def("set_parallel_thresholds", [](int heavy, int cheap) {
-    // Loops over fewer items run on one thread (otm/parallel.hpp); for tests and benchmarks.
-    if (heavy < 1 || cheap < 1)
+  m.def("set_parallel_thresholds", [](int heavy, int cheap, std::optional<int> block_points) {
+    // Loops over fewer items run on one thread, and the nodal sums' point blocks hold at least
+    // block_points points (otm/parallel.hpp); for tests and benchmarks. None keeps block_points.
+    const int points = block_points.value_or(otm::parallel_thresholds.block_points);
+    if (heavy < 1 || cheap < 1 || points < 1)
       throw py::value_error("set_parallel_thresholds: heavy = " + std::to_string(heavy) + ", cheap = " +
-                            std::to_string(cheap) + "; expected integers >= 1");
+                            std::to_string(cheap) + ", block_points = " + std::to_string(points) +
+                            "; expected integers >= 1");
     otm::parallel_thresholds.heavy = heavy;
     otm::parallel_thresholds.cheap = cheap;
-  }, py::arg("heavy"), py::arg("cheap"));
+    otm::parallel_thresholds.block_points = points;
+  }, py::arg("heavy"), py::arg("cheap"), py::arg("block_points") = py::none());
   m.def("get_parallel_thresholds", []() {
-    return py::make_tuple(otm::parallel_thresholds.heavy, otm::parallel_thresholds.cheap);
+    return py::make_tuple(otm::parallel_thresholds.heavy, otm::parallel_thresholds.cheap,
+                          otm::parallel_thresholds.block_points);
   });
   m.def("thread_round_trip_ns", [](int round_trips, double max_seconds) {
     // otm/parallel.hpp: where the host put the two vCPUs, for the benchmarks' records.
@@ -459,8 +465,9 @@ PYBIND11_MODULE(_core, m) {
              for (std::size_t i = 0; i < t.size(); ++i) out.mutable_data()[i] = t[i];
              return out;
            },
-           "(2, blocks) seconds each point block's thread was busy since initialise: row 0 the point "
-           "update (gather), row 1 the shape functions with the nodal sums")
+           "(2, threads) seconds each thread of the passes over the point blocks was busy in them since "
+           "initialise (or since that team's size changed): row 0 the point update (gather), row 1 the "
+           "shape functions with the nodal sums")
       .def_property_readonly("node_x", [](py::object o) {
         auto& s = o.cast<Simulation&>();
         initialised(s, "node_x");

@@ -1,11 +1,11 @@
 """Results do not depend on the number of OpenMP threads (issue 6).
 
-Every parallel loop of the kernel writes per point or per node; sums over a node's points run in
-ascending point order (each thread walks the points that touch its own part of the nodes, so with two
-threads the points beside the parts' boundary are walked twice and must add each term exactly once), the
-contact totals are summed in node order after the
-parallel pass, and the remaining reductions are min / max (exact in any order). So one and two threads
-must give bitwise the same run, and the test compares with array_equal, not a tolerance.
+Every parallel loop of the kernel writes per point or per node; sums over a node's points run over
+point blocks whose number is set by the body alone (otm/parallel.hpp), each block in ascending point
+order, and the node adds its blocks' sums in block order, whichever thread walked which block; the
+contact totals are summed in node order after the parallel pass, and the remaining reductions are
+min / max (exact in any order). So one, two and three threads must give bitwise the same run, and the
+test compares with array_equal, not a tolerance.
 """
 from __future__ import annotations
 
@@ -53,11 +53,15 @@ def _run(threads: int, resolve_strain: float | None = None):
             "rebuilds": sim.support_rebuilds, "part_seconds": sim.part_seconds(), "timers": sim.timers()}
 
 
+KEYS = ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x")
+
+
 def test_one_and_two_threads_give_bitwise_the_same_run():
     # Thresholds 1, 1: every loop of the kernel runs in parallel at two threads, however few its
     # items (by default loops below 8,192 or 65,536 items run on one thread, see otm/parallel.hpp).
-    # Three threads as well (more than this machine's cores, which only costs time): the passes over
-    # the point blocks still run on two, every other loop on three, a case two threads never reach.
+    # Three threads as well (more than this machine's cores, which only costs time): the bar's 8,640
+    # points make two point blocks of the default 4,096 points or more, so the passes over the blocks
+    # still run on two, every other loop on three, a case two threads never reach.
     before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
     core.set_parallel_thresholds(1, 1)
     try:
@@ -65,23 +69,63 @@ def test_one_and_two_threads_give_bitwise_the_same_run():
     finally:
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)
-    for key in ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x"):
+    assert three["part_seconds"].shape == (2, 2)  # two blocks: the block passes' team stays at two
+    for key in KEYS:
         assert np.array_equal(one[key], three[key], equal_nan=True), key
     # The run must exercise what it claims to: points eroded (not all) and the plate in contact.
     assert 0 < one["n_failed"] < one["failed"].size // 2
     assert np.abs(one["impulses"][1]).max() > 0  # the plate (rigid body 1) took an impulse
     assert one["step"] == two["step"]
-    for key in ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x"):
+    for key in KEYS:
         # equal_nan: failed points cut off from every node may carry NaN in F in both runs alike
         assert np.array_equal(one[key], two[key], equal_nan=True), key
 
 
+def test_more_point_blocks_than_threads_give_bitwise_the_same_run():
+    # Blocks of at least 1,000 points cut the bar's 8,640 into eight, so that two threads take four
+    # blocks each and three threads take two, three and three (thread_blocks), with the solves of
+    # the others' blocks claimed from their ends: the case of a machine with more cores than this
+    # one's two, and of a team that does not divide the blocks. Bitwise the same for 1, 2 and 3
+    # threads. Against two blocks the run differs only in the order of the nodal sums' additions, so
+    # it must agree to what round-off does to it: the same points failed, the plate where it was to
+    # 1e-12 m, its impulse to 1e-7 and 99 % of the nodes' velocities to 1e-6 of the largest speed
+    # (measured: 1e-14 m, 1.3e-9, 2e-9; one against two blocks 6.5e-9 and 9e-9). Not every node: the
+    # few beside the crack whose mass is nearly all cut away amplify round-off (one node's velocity
+    # differed by 0.011 m/s of 6.2, and by 0.018 between one and two blocks).
+    before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
+    try:
+        core.set_parallel_thresholds(1, 1)
+        two_blocks = _run(1)
+        core.set_parallel_thresholds(1, 1, 1000)
+        one, two, three = _run(1), _run(2), _run(3)
+    finally:
+        core.set_num_threads(before)
+        core.set_parallel_thresholds(*thresholds)
+    assert three["part_seconds"].shape == (2, 3)  # eight blocks: every thread of three had blocks
+    assert (three["part_seconds"] > 0).all()
+    for run in (two, three):
+        for key in KEYS:
+            assert np.array_equal(one[key], run[key], equal_nan=True), key
+    assert np.array_equal(one["failed"], two_blocks["failed"])
+    assert np.abs(one["rigid_x"] - two_blocks["rigid_x"]).max() < 1e-12
+    assert np.allclose(one["impulses"], two_blocks["impulses"], rtol=1e-7, atol=0.0)
+    speed_change = np.abs(one["node_v"] - two_blocks["node_v"]).max(axis=1)
+    assert np.quantile(speed_change, 0.99) < 1e-6 * np.abs(two_blocks["node_v"]).max()
+
+
+def test_parallel_thresholds_refuse_what_they_cannot_use():
+    before = core.get_parallel_thresholds()
+    with pytest.raises(ValueError, match=r"block_points = 0; expected integers >= 1"):
+        core.set_parallel_thresholds(8192, 65536, 0)
+    assert core.get_parallel_thresholds() == before
+
+
 def test_point_blocks_busy_time_is_each_threads_share_of_its_phase():
-    # Simulation.part_seconds (the benchmark's imbalance figure): per point block (two, whatever the
-    # thread count, once the body is large enough to run in parallel: the thresholds at 1 make this
-    # small bar so), the time its thread was busy in the point update (row 0) and in the shape-function
-    # pass with the nodal sums (row 1). Two threads, one per block (a third would have no block of its
-    # own, and on this two-core machine its idle spinning slows the passes over the blocks). Each
+    # Simulation.part_seconds (the benchmark's imbalance figure): per thread of the passes over the
+    # point blocks (this bar has two blocks once the thresholds at 1 let it run in parallel), the time
+    # it was busy in the point update (row 0) and in the shape-function pass with the nodal sums
+    # (row 1). Two threads, one block each (on this two-core machine a third thread's spinning would
+    # make the timers a matter of chance). Each
     # thread's busy time lies inside its phase's timed region, so no entry exceeds that phase's timer
     # (rows swapped, the shape pass's time would exceed the gather's timer several times), and every
     # part did work.

@@ -178,7 +178,8 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 }
 
 // One point's terms of assemble_nodal, into the sums of its block (acc: node_acc_stride
-// doubles per node: m, q, f, then the crack's Gershgorin row): m_p N, m_p N v_p, -V_p sigma_p grad N
+// doubles per row, node a's row slot[a]: m, q, f, then the crack's Gershgorin row; lagged_row and
+// by_crack by the same rows): m_p N, m_p N v_p, -V_p sigma_p grad N
 // and, when crack_rows, |grad N| gsum_p (|grad N| from gnorm when the shape functions cached it,
 // else from the entry, by entry_gradient_norm); by_crack (or null): 1 at the nodes of a failed point.
 // c: the point's carry row. In lanes, the mass and momentum as
@@ -188,7 +189,7 @@ void displacement_rows(const double* nd, const int* node, int begin, int end, co
 static_assert(Simulation::node_acc_stride == 8, "scatter_point adds a node's sums as two rows of four");
 
 OTM_AVX2_CLONES
-void scatter_point(const double* nd, const int* node, int begin, int end, const double* c,
+void scatter_point(const double* nd, const int* node, const int* slot, int begin, int end, const double* c,
                    const double* gnorm, bool crack_rows, bool momentum, double* acc, double* lagged_row,
                    std::uint8_t* by_crack) {
   const double* sg = c + 5;
@@ -207,7 +208,7 @@ void scatter_point(const double* nd, const int* node, int begin, int end, const 
 #endif
   for (int e = begin; e < end; ++e) {
     prefetch(&nd[4 * static_cast<std::size_t>(e + nd_prefetch_entries)]);
-    const int a = node[e];
+    const int a = slot[node[e]];
     if (mark) by_crack[a] = 1;
     const double* ne = &nd[4 * static_cast<std::size_t>(e)];
     const double w = c[0] * ne[0];
@@ -239,17 +240,17 @@ void scatter_point(const double* nd, const int* node, int begin, int end, const 
 }
 
 // One point's momentum m_p N_ap v_p into the sums q_a (the first three of node_acc_stride doubles per
-// node) of its block; mv = (m_p, v_p). In lanes as (q, spare) += w (v_p, 0): each of the three
+// row, node a's row slot[a]) of its block; mv = (m_p, v_p). In lanes as (q, spare) += w (v_p, 0): each of the three
 // is the scalar sum of before, and the fourth lane, which the gather never reads, adds a zero.
 OTM_AVX2_CLONES
-void scatter_momentum(const double* nd, const int* node, int begin, int end, const double mv[4],
+void scatter_momentum(const double* nd, const int* node, const int* slot, int begin, int end, const double mv[4],
                       double* acc) {
 #ifdef OTM_FOUR_LANES
   using Row = lanes::Four;
   const Row v = {mv[1], mv[2], mv[3], 0.0};
 #endif
   for (int e = begin; e < end; ++e) {
-    const int a = node[e];
+    const int a = slot[node[e]];
     const double w = mv[0] * nd[Simulation::nd_stride * static_cast<std::size_t>(e)];
     double* q = &acc[static_cast<std::size_t>(Simulation::node_acc_stride) * a];
 #ifdef OTM_FOUR_LANES
@@ -263,10 +264,13 @@ void scatter_momentum(const double* nd, const int* node, int begin, int end, con
   }
 }
 
-// x[0] + x[stride] + ... over the point blocks, in block order: a node's sum from its blocks' sums.
-inline double over_blocks(const double* x, std::size_t stride, int blocks) {
-  double sum = x[0];
-  for (int k = 1; k < blocks; ++k) sum += x[stride * k];
+// Element i of a node's rows (stride doubles each) added in block order: the node's sum from its
+// blocks' sums. A block that holds no row of the node would have added +0, which changes no sum
+// (a block's sum starts from +0 and so is never -0); a node no block holds sums to +0.
+inline double over_blocks(const double* acc, std::size_t stride, const int* rows, int n, int i) {
+  if (n == 0) return 0.0;
+  double sum = acc[stride * static_cast<std::size_t>(rows[0]) + i];
+  for (int j = 1; j < n; ++j) sum += acc[stride * static_cast<std::size_t>(rows[j]) + i];
   return sum;
 }
 
@@ -856,18 +860,29 @@ int Simulation::shape_entry(int p, int a) const {
 
 // Point blocks for the nodal sums. Each node's sums (mass, momentum, force, the crack's rows) must
 // not depend on the thread count, so their order of additions is fixed by the points alone: the
-// points and tracers are cut into sum_blocks() ranges of their index (two once a body is large
-// enough to run in parallel, one below), each block adds its points' terms in ascending order into
-// sums of its own, and every node then adds the blocks' sums in block order. A thread walks one
-// block's points and entries in memory order and writes only that block's sums: nothing races and no
-// point is walked twice. The points are ordered along a Hilbert curve (otmfrac.discretise.ordering),
-// whose first split runs across the beam's length, so the two halves of the index are two compact
-// halves of the body. (Node parts had been cut before, each thread summing the nodes of one part and
-// walking every point that touches them; the points beside the cut, 8-14 % of the paper's half model,
-// were walked by both, and on one thread the two parts' work took 6-11 % longer than one part's:
-// docs/performance.md "Twenty-second part".) Nodes that points of both blocks touch get the
-// blocks' sums added, the others the one block's sum unchanged (x + 0 = x: a sum from +0 is never -0).
-int Simulation::sum_blocks() const { return n_all_ >= parallel_thresholds.heavy ? 2 : 1; }
+// points and tracers are cut into sum_blocks() ranges of their index (a number set by the body's size
+// alone, otm/parallel.hpp: one below 8,192 points, two up to 16,383, eight for the paper's half model
+// of 40k), each block adds its points' terms in ascending order into sums of its own, and every node
+// then adds the blocks' sums in block order. A thread takes a run of consecutive blocks
+// (thread_blocks: the same ones in every pass, so a point's data stay with one core), walks their
+// points and entries in memory order and writes only their sums: nothing races and no point is
+// walked twice. The points are ordered along a Hilbert curve (otmfrac.discretise.ordering), so the
+// blocks, and any run of them, are compact pieces of the body. A block's sums hold a row only for the
+// nodes its points' candidates hold (ensure_block_slots: for the paper's half model about 2,000 of
+// its 8,827 nodes per block of eight, where full rows per block would have cost 2-10 % of the step on
+// one thread): zeroing and adding up the blocks then costs about what two blocks of full rows did,
+// and a node's sum adds only the blocks that touch it, which gives the bits of adding every block
+// (x + 0 = x: a sum from +0 is never -0). (Node parts had been cut before, each thread summing the
+// nodes of one part and walking every point that touches them; the points beside the cut, 8-14 % of
+// the paper's half model, were walked by both: docs/performance.md "Twenty-second part". Then two
+// blocks of full rows, which left a third core idle in these passes: "Twenty-third part".)
+int Simulation::sum_blocks() const {
+  if (n_all_ < parallel_thresholds.heavy) return 1;
+  const long per_block = std::max(1, parallel_thresholds.block_points);
+  int blocks = 2;
+  while (blocks < max_sum_blocks && static_cast<long>(n_all_) >= 2L * blocks * per_block) blocks *= 2;
+  return blocks;
+}
 
 int Simulation::block_threads() const {
 #ifdef OTM_HAVE_OPENMP
@@ -883,6 +898,83 @@ int Simulation::block_begin(int k) const {
   return static_cast<int>(static_cast<long>(n_points_) * k / blocks);
 }
 
+void Simulation::thread_blocks(int blocks, int& first, int& last) {
+#ifdef OTM_HAVE_OPENMP
+  const int me = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+  const int me = 0, team = 1;
+#endif
+  first = static_cast<int>(static_cast<long>(blocks) * me / team);
+  last = static_cast<int>(static_cast<long>(blocks) * (me + 1) / team);
+}
+
+void Simulation::ensure_block_slots() {
+  const int blocks = sum_blocks();
+  const std::size_t N = static_cast<std::size_t>(n_nodes_);
+  if (slots_layout_ == layout_ && block_slot_begin_.size() == static_cast<std::size_t>(blocks) + 1 &&
+      block_slot_.size() == N * blocks)
+    return;
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  block_slot_.assign(N * blocks, -1);
+  block_slot_begin_.assign(blocks + 1, 0);
+  // Rows in the order the block's points first reach their nodes (what the points' entries hold is a
+  // subset of their candidates: carry_shape_functions), so that nearby points write nearby rows.
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
+#endif
+  {
+    int first, last;
+    thread_blocks(blocks, first, last);
+    for (int k = first; k < last; ++k) {
+      int* slot = &block_slot_[N * k];
+      int rows = 0;
+      for (int p = block_begin(k), end = std::min(block_begin(k + 1), n_points_); p < end; ++p)
+        for (int c = off[p]; c < off[p + 1]; ++c)
+          if (slot[idx[c]] < 0) slot[idx[c]] = rows++;
+      block_slot_begin_[k + 1] = rows;
+    }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp barrier
+#pragma omp single
+#endif
+    for (int k = 0; k < blocks; ++k) block_slot_begin_[k + 1] += block_slot_begin_[k];
+    for (int k = first; k < last; ++k) {
+      int* slot = &block_slot_[N * k];
+      for (std::size_t a = 0; a < N; ++a)
+        if (slot[a] >= 0) slot[a] += block_slot_begin_[k];
+    }
+  }
+  node_slot_offsets_.assign(N + 1, 0);
+  for (std::size_t a = 0; a < N; ++a) {
+    int n = 0;
+    for (int k = 0; k < blocks; ++k) n += block_slot_[N * k + a] >= 0;
+    node_slot_offsets_[a + 1] = node_slot_offsets_[a] + n;
+  }
+  node_slots_.resize(node_slot_offsets_[N]);
+  for (std::size_t a = 0; a < N; ++a) {
+    int j = node_slot_offsets_[a];
+    for (int k = 0; k < blocks; ++k)
+      if (block_slot_[N * k + a] >= 0) node_slots_[j++] = block_slot_[N * k + a];
+  }
+  slots_layout_ = layout_;
+}
+
+void Simulation::prepare_part_seconds() {
+  const std::size_t size = 2 * static_cast<std::size_t>(block_threads());
+  if (part_seconds_.size() != size) part_seconds_.assign(size, 0.0);
+}
+
+void Simulation::add_part_seconds(int row, double seconds) {
+#ifdef OTM_HAVE_OPENMP
+  const std::size_t me = static_cast<std::size_t>(omp_get_thread_num());
+#else
+  const std::size_t me = 0;
+#endif
+  const std::size_t team = part_seconds_.size() / 2;
+  if (me < team) part_seconds_[row * team + me] += seconds;
+}
+
 void Simulation::update_points(double dt) {
   PhaseTimer t{timers_, phase_gather};
   gathered_layout_ = layout_;
@@ -891,24 +983,24 @@ void Simulation::update_points(double dt) {
   const int* end = shape_end_.data();
   const int* node = shape_node_.data();
   const double inv_dt = 1.0 / dt;
-  const std::size_t block_stride = node_acc_stride * static_cast<std::size_t>(n_nodes_);
   q_old_.resize(3 * n_nodes_);
-  node_acc_.resize(block_stride * blocks);
-  if (part_seconds_.size() != 2 * static_cast<std::size_t>(blocks)) part_seconds_.assign(2 * blocks, 0.0);
+  ensure_block_slots();
+  node_acc_.resize(node_acc_stride * static_cast<std::size_t>(block_slot_begin_[blocks]));
+  double* acc = node_acc_.data();
+  prepare_part_seconds();
   if (!momentum_left_out_.empty())
     for (int p = 0; p < n_points_; ++p) momentum_left_out_[p] = keep_predicted_[p] && !failed_[p] && !must_solve_[p];
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
   {
-#ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(static, 1)
-#endif
-    for (int k = 0; k < blocks; ++k) {
-      const Clock::time_point block_start = Clock::now();
-      double* acc = block_sums(k);
-      for (int a = 0; a < n_nodes_; ++a)
-        for (int d = 0; d < 3; ++d) acc[node_acc_stride * static_cast<std::size_t>(a) + d] = 0.0;
+    const Clock::time_point thread_start = Clock::now();
+    int first_block, last_block;
+    thread_blocks(blocks, first_block, last_block);
+    for (int k = first_block; k < last_block; ++k) {
+      const int* slot = block_slot(k);
+      for (int r = block_slot_begin_[k]; r < block_slot_begin_[k + 1]; ++r)
+        for (int d = 0; d < 3; ++d) acc[node_acc_stride * static_cast<std::size_t>(r) + d] = 0.0;
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
         if (is_debris(p)) continue;  // (no node moves it: below)
         double rows[12];
@@ -941,17 +1033,19 @@ void Simulation::update_points(double dt) {
         // (leaves_out_momentum).
         if (leaves_out_momentum(p)) continue;
         const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
-        scatter_momentum(nd_.data(), node, off[p], end[p], mv, acc);
+        scatter_momentum(nd_.data(), node, slot, off[p], end[p], mv, acc);
       }
-      part_seconds_[k] += std::chrono::duration<double>(Clock::now() - block_start).count();
     }
+    add_part_seconds(0, std::chrono::duration<double>(Clock::now() - thread_start).count());
 #ifdef OTM_HAVE_OPENMP
+#pragma omp barrier
 #pragma omp for schedule(static)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
-      const std::size_t i = node_acc_stride * static_cast<std::size_t>(a);
+      const int* rows = &node_slots_[node_slot_offsets_[a]];
+      const int n = node_slot_offsets_[a + 1] - node_slot_offsets_[a];
       for (int d = 0; d < 3; ++d)
-        q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : over_blocks(&node_acc_[i + d], block_stride, blocks);
+        q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : over_blocks(acc, node_acc_stride, rows, n, d);
     }
   }
   // Debris moves as the nodes do, with gravity its only force: the kick over dtbar, the drift over dt.
@@ -1010,14 +1104,16 @@ void Simulation::assemble_nodal() {
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
   {
-#ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(static, 1)
-#endif
-    for (int k = 0; k < blocks; ++k) {
+    int first_block, last_block;
+    thread_blocks(blocks, first_block, last_block);
+    for (int k = first_block; k < last_block; ++k) {
       clear_block_sums(k, crack_rows);
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p)
         sum_point_into_block(k, p, cached, crack_rows, !leaves_out_momentum(p));
     }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp barrier
+#endif
     finish_node_sums(crack_rows);
   }
 }
@@ -1042,31 +1138,31 @@ double Simulation::crack_point_sum(int p) const {
 }
 
 void Simulation::begin_node_sums(bool crack_rows, bool lagged_rows) {
-  const std::size_t blocks = static_cast<std::size_t>(sum_blocks());
+  ensure_block_slots();
+  const std::size_t rows = static_cast<std::size_t>(block_slot_begin_.back());
   q_new_.resize(3 * n_nodes_);
   if (crack_rows) crack_row_.resize(n_nodes_);
   if (crack_rows) by_crack_.resize(n_nodes_);
-  if (crack_rows) by_crack_acc_.resize(blocks * n_nodes_);
+  if (crack_rows) by_crack_acc_.resize(rows);
   if (lagged_rows) lagged_row_.resize(n_nodes_);
-  if (lagged_rows) lagged_acc_.resize(blocks * n_nodes_);
-  node_acc_.resize(blocks * node_acc_stride * n_nodes_);
+  if (lagged_rows) lagged_acc_.resize(rows);
+  node_acc_.resize(node_acc_stride * rows);
 }
 
 void Simulation::clear_block_sums(int k, bool crack_rows, bool lagged_rows) {
-  double* acc = block_sums(k);
-  std::fill(acc, acc + node_acc_stride * static_cast<std::size_t>(n_nodes_), 0.0);
-  const std::size_t first = static_cast<std::size_t>(n_nodes_) * k;
-  if (crack_rows) std::fill(&by_crack_acc_[first], &by_crack_acc_[first] + n_nodes_, std::uint8_t{0});
-  if (lagged_rows) std::fill(&lagged_acc_[first], &lagged_acc_[first] + n_nodes_, 0.0);
+  const std::size_t first = static_cast<std::size_t>(block_slot_begin_[k]);
+  const std::size_t last = static_cast<std::size_t>(block_slot_begin_[k + 1]);
+  std::fill(node_acc_.data() + node_acc_stride * first, node_acc_.data() + node_acc_stride * last, 0.0);
+  if (crack_rows) std::fill(by_crack_acc_.data() + first, by_crack_acc_.data() + last, std::uint8_t{0});
+  if (lagged_rows) std::fill(lagged_acc_.data() + first, lagged_acc_.data() + last, 0.0);
 }
 
 void Simulation::sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum, bool lagged_rows) {
   if (p >= n_points_) return;  // tracers carry no mass and no stress
-  const std::size_t first = static_cast<std::size_t>(n_nodes_) * k;
-  scatter_point(nd_.data(), shape_node_.data(), supports_.offsets()[p], shape_end_[p],
+  scatter_point(nd_.data(), shape_node_.data(), block_slot(k), supports_.offsets()[p], shape_end_[p],
                 &carry_[carry_stride * static_cast<std::size_t>(p)], cached ? gnorm_.data() : nullptr, crack_rows,
-                momentum, block_sums(k), lagged_rows && cached ? &lagged_acc_[first] : nullptr,
-                crack_rows ? &by_crack_acc_[first] : nullptr);
+                momentum, node_acc_.data(), lagged_rows && cached ? lagged_acc_.data() : nullptr,
+                crack_rows ? by_crack_acc_.data() : nullptr);
 }
 
 void Simulation::restore_old_momentum(int p, int first_entry) {
@@ -1098,15 +1194,15 @@ void Simulation::left_out_momentum(int a, double out[3]) {
 
 void Simulation::finish_node_sums(bool crack_rows, bool lagged_rows) {
   const Eigen::Vector3d g = gravity_;
-  const int blocks = sum_blocks();
-  const std::size_t block_stride = node_acc_stride * static_cast<std::size_t>(n_nodes_);
+  const double* acc = node_acc_.data();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(static)
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double sum[node_acc_stride];
-    const double* first = &node_acc_[node_acc_stride * static_cast<std::size_t>(a)];
-    for (int i = 0; i < node_acc_stride; ++i) sum[i] = over_blocks(first + i, block_stride, blocks);
+    const int* rows = &node_slots_[node_slot_offsets_[a]];
+    const int n = node_slot_offsets_[a + 1] - node_slot_offsets_[a];
+    for (int i = 0; i < node_acc_stride; ++i) sum[i] = over_blocks(acc, node_acc_stride, rows, n, i);
     nm_[a] = sum[0];
     for (int d = 0; d < 3; ++d) {
       q_new_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : sum[1 + d];
@@ -1115,10 +1211,10 @@ void Simulation::finish_node_sums(bool crack_rows, bool lagged_rows) {
     if (crack_rows) {
       crack_row_[a] = sum[7];
       std::uint8_t marked = 0;
-      for (int k = 0; k < blocks; ++k) marked |= by_crack_acc_[static_cast<std::size_t>(n_nodes_) * k + a];
+      for (int j = 0; j < n; ++j) marked |= by_crack_acc_[rows[j]];
       by_crack_[a] = marked;
     }
-    if (lagged_rows) lagged_row_[a] = over_blocks(&lagged_acc_[a], n_nodes_, blocks);
+    if (lagged_rows) lagged_row_[a] = over_blocks(lagged_acc_.data(), 1, rows, n, 0);
   }
 }
 
@@ -1139,7 +1235,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
   }
   const int blocks = sum_blocks();
   PhaseTimer t{timers_, phase_shape};
-  if (part_seconds_.size() != 2 * static_cast<std::size_t>(blocks)) part_seconds_.assign(2 * blocks, 0.0);
+  prepare_part_seconds();
   const bool keep_norms = begin_shape_pass();
   const bool crack_rows = crack_mass_active();  // implies keep_norms
   const bool lagged_rows = crack_rows && keep_norms && lagged_rows_wanted();
@@ -1181,7 +1277,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     // (The loop's barrier: every claim is free before any is taken.)
     // A block's points cost what their Newton solves cost, which the blocks' sizes do not balance (the
     // broken beam's failed points solve in a few iterations, and they lie on one side): a thread done
-    // with its block solves the other blocks' points from their ends, and each point goes to whichever
+    // with its blocks solves the other blocks' points from their ends, and each point goes to whichever
     // thread claims it first. A solve gives the same bits on either thread and the sums keep their
     // order, so the claims change only who waits.
     auto claim = [&](int p) {
@@ -1193,10 +1289,9 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
       settle(p, r, bad_local, isolated_local);
       solve_claim_[p].store(claim_done, std::memory_order_release);
     };
-#ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(static, 1) nowait
-#endif
-    for (int k = 0; k < blocks; ++k) {
+    int first_block, last_block;
+    thread_blocks(blocks, first_block, last_block);
+    for (int k = first_block; k < last_block; ++k) {
       clear_block_sums(k, crack_rows, lagged_rows);
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
         if (claim(p))
@@ -1207,21 +1302,17 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
         sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows);
       }
     }
-#ifdef OTM_HAVE_OPENMP
-    const int me = omp_get_thread_num();
-    const int team = omp_get_num_threads();
-#else
-    const int me = 0, team = 1;
-#endif
-    if (team > 1)
-      for (int j = 1; j < blocks; ++j) {
-        const int k = (me + j) % blocks;
+    // The other threads' blocks, from the one after this thread's last (its own are all claimed).
+    if (last_block - first_block < blocks)
+      for (int j = 0; j < blocks; ++j) {
+        const int k = (last_block + j) % blocks;
+        if (k >= first_block && k < last_block) continue;
         for (int p = block_begin(k + 1) - 1, first = block_begin(k); p >= first; --p) {
           if (!claim(p)) break;  // its thread has come this far
           solve_claimed(p);
         }
       }
-    part_seconds_[blocks + me] += std::chrono::duration<double>(Clock::now() - thread_start).count();
+    add_part_seconds(1, std::chrono::duration<double>(Clock::now() - thread_start).count());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
 #endif
@@ -1626,31 +1717,34 @@ void Simulation::gershgorin_row_sums(bool mass_scaled) {
   const int* end = shape_end_.data();
   const int* node = shape_node_.data();
   const bool cached = gnorm_step_ == step_;
-  const std::size_t block_stride = node_acc_stride * static_cast<std::size_t>(n_nodes_);
   row_acc_.resize(n_nodes_);
-  node_acc_.resize(block_stride * blocks);
+  ensure_block_slots();
+  node_acc_.resize(node_acc_stride * static_cast<std::size_t>(block_slot_begin_[blocks]));
+  double* sum = node_acc_.data();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
   {
-#ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(static, 1)
-#endif
-    for (int k = 0; k < blocks; ++k) {
-      double* sum = block_sums(k);
-      for (int a = 0; a < n_nodes_; ++a) sum[node_acc_stride * static_cast<std::size_t>(a)] = 0.0;
+    int first_block, last_block;
+    thread_blocks(blocks, first_block, last_block);
+    for (int k = first_block; k < last_block; ++k) {
+      const int* slot = block_slot(k);
+      for (int r = block_slot_begin_[k]; r < block_slot_begin_[k + 1]; ++r)
+        sum[node_acc_stride * static_cast<std::size_t>(r)] = 0.0;
       for (int p = block_begin(k), last = std::min(block_begin(k + 1), n_points_); p < last; ++p) {
         const double point_sum = gershgorin_point_sum(p, mass_scaled);
         if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
         for (int e = off[p]; e < end[p]; ++e)
-          sum[node_acc_stride * static_cast<std::size_t>(node[e])] += gradient_norm(e, cached) * point_sum;
+          sum[node_acc_stride * static_cast<std::size_t>(slot[node[e]])] += gradient_norm(e, cached) * point_sum;
       }
     }
 #ifdef OTM_HAVE_OPENMP
+#pragma omp barrier
 #pragma omp for schedule(static)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
-      row_acc_[a] = over_blocks(&node_acc_[node_acc_stride * static_cast<std::size_t>(a)], block_stride, blocks);
+      const int n = node_slot_offsets_[a + 1] - node_slot_offsets_[a];
+      row_acc_[a] = over_blocks(sum, node_acc_stride, &node_slots_[node_slot_offsets_[a]], n, 0);
     }
   }
 }

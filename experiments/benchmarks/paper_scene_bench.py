@@ -258,8 +258,8 @@ def main() -> None:
         print("  thread round trip (ns): {:.0f} before, {:.0f} after the timed steps".format(*r["round_trips"]),
               flush=True)
         if r["parts"] is not None and r["parts"].shape[1] > 1:
-            # Busy time of each block's thread over the timed steps: the slowest over the mean is what the
-            # passes over the point blocks lose to imbalance.
+            # Busy time of each thread of the passes over the point blocks over the timed steps: the
+            # slowest over the mean is what those passes lose to imbalance.
             print("  point blocks' busy time (ms/step, per thread): " + "; ".join(
                 f"{name} " + " / ".join(f"{1e3 * v / r['steps']:.2f}" for v in row)
                 + f" (slowest / mean {row.max() / row.mean():.3f})"

@@ -12,10 +12,19 @@ namespace otm {
 struct ParallelThresholds {
   int heavy = 8192;
   int cheap = 65536;
+  // The nodal sums run over blocks of the point index (solver.cpp, "Point blocks"): one block below
+  // heavy points, else the largest power of two of blocks with at least block_points points each
+  // (two at least, at most max_sum_blocks). The blocks, and so the order of the sums' additions, depend
+  // on the body and these two numbers only, never on the threads; a pass over them uses at most one
+  // thread per block.
+  int block_points = 4096;
 };
+inline constexpr int max_sum_blocks = 64;
 
 // Process-wide; changed only by tests (tests/test_threads.py sets 1, 1 so that every loop of a small
-// scene runs in parallel) and benchmarks, never during a step.
+// scene runs in parallel, and a small block_points so that it has more blocks than threads) and
+// benchmarks, never during a step. heavy and block_points change the blocks, and with them the
+// round-off of the nodal sums.
 inline ParallelThresholds parallel_thresholds;
 
 // The time (ns) a cache line takes to go from one OpenMP thread to another and back, the median of

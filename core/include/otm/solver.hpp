@@ -206,9 +206,9 @@ class Simulation {
     return b;
   }
   std::array<double, n_phases> timers() const { return timers_; }
-  // Seconds each point block's thread was busy in the two passes over the blocks (row 0: the point
-  // update, phase gather; row 1: the shape functions with the nodal sums), since initialise; their
-  // spread is the load imbalance of the two threads (docs/performance.md).
+  // Seconds each thread of the passes over the point blocks was busy in them (row 0: the point
+  // update, phase gather; row 1: the shape functions with the nodal sums), since initialise or since
+  // that team's size changed; their spread is the load imbalance of the threads (docs/performance.md).
   const std::vector<double>& part_seconds() const { return part_seconds_; }
   double newton_mean() const { return newton_count_ ? double(newton_sum_) / double(newton_count_) : 0.0; }
   // Shape-function solves per point and tracer per step since t = 0 (1 unless resolve_strain > 0;
@@ -336,13 +336,19 @@ class Simulation {
   double crack_point_sum(int p) const;
   // Point-major nodal sums without races (solver.cpp, "Point blocks"): the points and tracers in
   // sum_blocks() ranges of their index, block k from block_begin(k); each block adds its points'
-  // terms into sums of its own, which the nodes then add up in block order.
+  // terms into sums of its own, one row per node its points' candidates hold (the slot of node a in
+  // block k: block_slot(k)[a]), which the nodes then add up in block order. A thread of a pass over
+  // the blocks takes the blocks from thread_blocks(); ensure_block_slots numbers the rows.
   int sum_blocks() const;
   int block_threads() const;  // the threads of a pass over the blocks
   int block_begin(int k) const;
+  static void thread_blocks(int blocks, int& first, int& last);  // the calling thread's blocks
+  void ensure_block_slots();
+  const int* block_slot(int k) const { return &block_slot_[static_cast<std::size_t>(n_nodes_) * k]; }
+  void prepare_part_seconds();
+  void add_part_seconds(int row, double seconds);
   void begin_node_sums(bool crack_rows, bool lagged_rows = false);
   void clear_block_sums(int k, bool crack_rows, bool lagged_rows = false);
-  double* block_sums(int k) { return &node_acc_[node_acc_stride * static_cast<std::size_t>(n_nodes_) * k]; }
   // momentum: whether p's momentum counts (false when it leaves_out_momentum).
   void sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum = true, bool lagged_rows = false);
   // A point that keeps its N carries the same momentum to its nodes under the old and the new N, so
@@ -431,15 +437,20 @@ class Simulation {
   int shape_entry(int p, int a) const;  // the entry of node a among p's shape functions, -1 if none
   // node -> points whose candidates hold it (for the loops over a few nodes' points; ensure_transpose)
   std::vector<int> t_offsets_, t_points_;
-  std::vector<double> part_seconds_;  // 2 x sum_blocks(), row-major (part_seconds)
+  std::vector<double> part_seconds_;  // 2 x block_threads(), row-major (part_seconds)
   long gathered_layout_ = -1;  // the layout of the last update_points: the lists were rebuilt after it
-  std::vector<double> lagged_acc_;  // per block and node: its points' terms of lagged_row_
-  std::vector<std::uint8_t> by_crack_acc_;  // per block and node: a failed point of the block is there
+  std::vector<double> lagged_acc_;  // per block slot: its points' terms of lagged_row_
+  std::vector<std::uint8_t> by_crack_acc_;  // per block slot: a failed point of the block is there
+  // The blocks' rows (ensure_block_slots): block_slot_ is blocks x n_nodes, the row of node a in block
+  // k's sums or -1; block k's rows are block_slot_begin_[k] .. [k + 1]; node a's rows, in block order,
+  // are node_slots_[node_slot_offsets_[a] .. [a + 1]]; built for the candidate lists of slots_layout_.
+  std::vector<int> block_slot_, block_slot_begin_, node_slot_offsets_, node_slots_;
+  long slots_layout_ = -1;
   // Per point and tracer, in shape_functions_and_nodal_sums: whether its solve is free, taken, done.
   static constexpr std::uint8_t claim_free = 0, claim_solving = 1, claim_done = 2;
   std::unique_ptr<std::atomic<std::uint8_t>[]> solve_claim_;
   int solve_claim_size_ = 0;
-  std::vector<double, CacheAligned<double>> node_acc_;  // per block: node_acc_stride doubles per node
+  std::vector<double, CacheAligned<double>> node_acc_;  // node_acc_stride doubles per block slot
   long transpose_built_for_ = -1;
   long layout_ = 0;  // bumped whenever the candidate lists change
   std::vector<double> radius_;
