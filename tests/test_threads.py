@@ -82,11 +82,11 @@ def test_one_and_two_threads_give_bitwise_the_same_run():
 
 
 def test_more_point_blocks_than_threads_give_bitwise_the_same_run():
-    # Blocks of at least 1,000 points cut the bar's 8,640 into eight, so that two threads take four
-    # blocks each and three threads take two, three and three (thread_blocks), with the solves of
-    # the others' blocks claimed from their ends: the case of a machine with more cores than this
-    # one's two, and of a team that does not divide the blocks. Bitwise the same for 1, 2 and 3
-    # threads. Against two blocks the run differs only in the order of the nodal sums' additions, so
+    # Blocks of at least 1,000 points cut the bar's 8,640 into eight, so that two threads own four
+    # blocks each and three threads two, three and three (thread_blocks), take what is left of each
+    # other's runs and claim the solves of the blocks in progress from their ends: the case of a
+    # machine with more cores than this one's two, and of a team that does not divide the blocks.
+    # Bitwise the same for 1, 2 and 3 threads, whichever thread summed which block. Against two blocks the run differs only in the order of the nodal sums' additions, so
     # it must agree to what round-off does to it: the same points failed, the plate where it was to
     # 1e-12 m, its impulse to 1e-7 and 99 % of the nodes' velocities to 1e-6 of the largest speed
     # (measured: 1e-14 m, 1.3e-9, 2e-9; one against two blocks 6.5e-9 and 9e-9). Not every node: the
@@ -101,8 +101,7 @@ def test_more_point_blocks_than_threads_give_bitwise_the_same_run():
     finally:
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)
-    assert three["part_seconds"].shape == (2, 3)  # eight blocks: every thread of three had blocks
-    assert (three["part_seconds"] > 0).all()
+    assert three["part_seconds"].shape == (2, 3)  # eight blocks: a team of three in their passes
     for run in (two, three):
         for key in KEYS:
             assert np.array_equal(one[key], run[key], equal_nan=True), key
@@ -124,11 +123,11 @@ def test_point_blocks_busy_time_is_each_threads_share_of_its_phase():
     # Simulation.part_seconds (the benchmark's imbalance figure): per thread of the passes over the
     # point blocks (this bar has two blocks once the thresholds at 1 let it run in parallel), the time
     # it was busy in the point update (row 0) and in the shape-function pass with the nodal sums
-    # (row 1). Two threads, one block each (on this two-core machine a third thread's spinning would
-    # make the timers a matter of chance). Each
-    # thread's busy time lies inside its phase's timed region, so no entry exceeds that phase's timer
-    # (rows swapped, the shape pass's time would exceed the gather's timer several times), and every
-    # part did work.
+    # (row 1). Two threads, each owning one block (it may take the other's when that one's thread
+    # starts late; on this two-core machine a third thread's spinning would make the timers a matter
+    # of chance). Each thread's busy time lies inside its phase's timed region, so no entry exceeds
+    # that phase's timer (rows swapped, the shape pass's time would exceed the gather's timer several
+    # times), and every thread was timed.
     before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
     core.set_parallel_thresholds(1, 1)
     try:

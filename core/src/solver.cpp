@@ -863,11 +863,12 @@ int Simulation::shape_entry(int p, int a) const {
 // points and tracers are cut into sum_blocks() ranges of their index (a number set by the body's size
 // alone, otm/parallel.hpp: one below 8,192 points, two up to 16,383, eight for the paper's half model
 // of 40k), each block adds its points' terms in ascending order into sums of its own, and every node
-// then adds the blocks' sums in block order. A thread takes a run of consecutive blocks
-// (thread_blocks: the same ones in every pass, so a point's data stay with one core), walks their
-// points and entries in memory order and writes only their sums: nothing races and no point is
-// walked twice. The points are ordered along a Hilbert curve (otmfrac.discretise.ordering), so the
-// blocks, and any run of them, are compact pieces of the body. A block's sums hold a row only for the
+// then adds the blocks' sums in block order. A thread owns a run of consecutive blocks
+// (thread_blocks: the same ones in every pass, so a point's data stay with one core unless another
+// thread takes over the run's last blocks, take_blocks), walks their points and entries in memory
+// order and writes only their sums: nothing races and no point is walked twice. The points are
+// ordered along a Hilbert curve (otmfrac.discretise.ordering), so the blocks, and any run of them,
+// are compact pieces of the body. A block's sums hold a row only for the
 // nodes its points' candidates hold (ensure_block_slots: for the paper's half model about 2,000 of
 // its 8,827 nodes per block of eight, where full rows per block would have cost 2-10 % of the step on
 // one thread): zeroing and adding up the blocks then costs about what two blocks of full rows did,
@@ -906,6 +907,44 @@ void Simulation::thread_blocks(int blocks, int& first, int& last) {
 #endif
   first = static_cast<int>(static_cast<long>(blocks) * me / team);
   last = static_cast<int>(static_cast<long>(blocks) * (me + 1) / team);
+}
+
+void Simulation::begin_block_claims() {
+  const int blocks = sum_blocks();
+  if (block_claim_size_ != blocks) {
+    block_claim_.reset(new std::atomic<std::uint8_t>[blocks]);
+    block_claim_size_ = blocks;
+  }
+  for (int k = 0; k < blocks; ++k) block_claim_[k].store(0, std::memory_order_relaxed);
+}
+
+// A thread sums its own run of blocks in ascending order; done with it, it takes, from the end of
+// each other thread's run, the blocks that no thread has started: when the host slows one vCPU (its
+// busy time in a pass has read up to 1.6 times the other's) or one run holds more solves, the other
+// thread takes over its last blocks instead of waiting. A block is summed by the one thread that
+// claims it, in its points' order, so which thread that is changes no bit. (Called by every thread of
+// a region, after begin_block_claims before it: the region's entry orders the resets before the
+// claims.)
+template <class Body>
+void Simulation::take_blocks(Body&& body) {
+  const int blocks = block_claim_size_;
+  auto take = [&](int k) { return block_claim_[k].exchange(1, std::memory_order_relaxed) == 0; };
+  int first, last;
+  thread_blocks(blocks, first, last);
+  for (int k = first; k < last; ++k)
+    if (take(k)) body(k);
+#ifdef OTM_HAVE_OPENMP
+  const int me = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+  const int me = 0, team = 1;
+#endif
+  for (int j = 1; j < team; ++j) {
+    const int other = (me + j) % team;
+    const int other_first = static_cast<int>(static_cast<long>(blocks) * other / team);
+    const int other_last = static_cast<int>(static_cast<long>(blocks) * (other + 1) / team);
+    for (int k = other_last - 1; k >= other_first; --k)
+      if (take(k)) body(k);
+  }
 }
 
 void Simulation::ensure_block_slots() {
@@ -993,14 +1032,13 @@ void Simulation::update_points(double dt) {
   prepare_part_seconds();
   if (!momentum_left_out_.empty())
     for (int p = 0; p < n_points_; ++p) momentum_left_out_[p] = keep_predicted_[p] && !failed_[p] && !must_solve_[p];
+  begin_block_claims();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
   {
     const Clock::time_point thread_start = Clock::now();
-    int first_block, last_block;
-    thread_blocks(blocks, first_block, last_block);
-    for (int k = first_block; k < last_block; ++k) {
+    take_blocks([&](int k) {
       const int* slot = block_slot(k);
       for (int r = block_slot_begin_[k]; r < block_slot_begin_[k + 1]; ++r)
         for (int d = 0; d < 3; ++d) acc[node_acc_stride * static_cast<std::size_t>(r) + d] = 0.0;
@@ -1038,7 +1076,7 @@ void Simulation::update_points(double dt) {
         const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
         scatter_momentum(nd_.data(), node, slot, off[p], end[p], mv, acc);
       }
-    }
+    });
     add_part_seconds(0, std::chrono::duration<double>(Clock::now() - thread_start).count());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp barrier
@@ -1101,19 +1139,17 @@ void Simulation::assemble_nodal() {
   const bool crack_rows = crack_mass_active();
   const bool cached = gnorm_step_ == step_;
   fill_carry();
-  const int blocks = sum_blocks();
   begin_node_sums(crack_rows);
+  begin_block_claims();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
   {
-    int first_block, last_block;
-    thread_blocks(blocks, first_block, last_block);
-    for (int k = first_block; k < last_block; ++k) {
+    take_blocks([&](int k) {
       clear_block_sums(k, crack_rows);
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p)
         sum_point_into_block(k, p, cached, crack_rows, !leaves_out_momentum(p));
-    }
+    });
 #ifdef OTM_HAVE_OPENMP
 #pragma omp barrier
 #endif
@@ -1267,6 +1303,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     c[14] = crack_rows && !cut_off ? crack_point_sum(p) : 0.0;
     c[15] = lagged_rows && !cut_off ? lagged_point_sum(p) : 0.0;
   };
+  begin_block_claims();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) reduction(+ : newton, solves) if (block_threads() > 1)
 #endif
@@ -1292,9 +1329,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
       settle(p, r, bad_local, isolated_local);
       solve_claim_[p].store(claim_done, std::memory_order_release);
     };
-    int first_block, last_block;
-    thread_blocks(blocks, first_block, last_block);
-    for (int k = first_block; k < last_block; ++k) {
+    take_blocks([&](int k) {
       clear_block_sums(k, crack_rows, lagged_rows);
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
         if (claim(p))
@@ -1304,8 +1339,11 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
           }
         sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows);
       }
-    }
-    // The other threads' blocks, from the one after this thread's last (its own are all claimed).
+    });
+    // Then the solves of the blocks still being summed, from their ends, starting after this thread's
+    // own run (its blocks, and any it took, are all claimed).
+    int first_block, last_block;
+    thread_blocks(blocks, first_block, last_block);
     if (last_block - first_block < blocks)
       for (int j = 0; j < blocks; ++j) {
         const int k = (last_block + j) % blocks;
@@ -1724,13 +1762,12 @@ void Simulation::gershgorin_row_sums(bool mass_scaled) {
   ensure_block_slots();
   node_acc_.resize(node_acc_stride * static_cast<std::size_t>(block_slot_begin_[blocks]));
   double* sum = node_acc_.data();
+  begin_block_claims();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
   {
-    int first_block, last_block;
-    thread_blocks(blocks, first_block, last_block);
-    for (int k = first_block; k < last_block; ++k) {
+    take_blocks([&](int k) {
       const int* slot = block_slot(k);
       for (int r = block_slot_begin_[k]; r < block_slot_begin_[k + 1]; ++r)
         sum[node_acc_stride * static_cast<std::size_t>(r)] = 0.0;
@@ -1740,7 +1777,7 @@ void Simulation::gershgorin_row_sums(bool mass_scaled) {
         for (int e = off[p]; e < end[p]; ++e)
           sum[node_acc_stride * static_cast<std::size_t>(slot[node[e]])] += gradient_norm(e, cached) * point_sum;
       }
-    }
+    });
 #ifdef OTM_HAVE_OPENMP
 #pragma omp barrier
 #pragma omp for schedule(static)

@@ -342,7 +342,12 @@ class Simulation {
   int sum_blocks() const;
   int block_threads() const;  // the threads of a pass over the blocks
   int block_begin(int k) const;
-  static void thread_blocks(int blocks, int& first, int& last);  // the calling thread's blocks
+  static void thread_blocks(int blocks, int& first, int& last);  // the calling thread's own run
+  // body(k) for every block the calling thread claims: its own run, then what is left of the others'
+  // (solver.cpp); the claims are reset by begin_block_claims before each parallel region.
+  void begin_block_claims();
+  template <class Body>
+  void take_blocks(Body&& body);
   void ensure_block_slots();
   const int* block_slot(int k) const { return &block_slot_[static_cast<std::size_t>(n_nodes_) * k]; }
   void prepare_part_seconds();
@@ -446,6 +451,8 @@ class Simulation {
   // are node_slots_[node_slot_offsets_[a] .. [a + 1]]; built for the candidate lists of slots_layout_.
   std::vector<int> block_slot_, block_slot_begin_, node_slot_offsets_, node_slots_;
   long slots_layout_ = -1;
+  std::unique_ptr<std::atomic<std::uint8_t>[]> block_claim_;  // per block, in a pass: taken
+  int block_claim_size_ = 0;
   // Per point and tracer, in shape_functions_and_nodal_sums: whether its solve is free, taken, done.
   static constexpr std::uint8_t claim_free = 0, claim_solving = 1, claim_done = 2;
   std::unique_ptr<std::atomic<std::uint8_t>[]> solve_claim_;
