@@ -9,6 +9,10 @@ test compares with array_equal, not a tolerance.
 """
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -156,3 +160,20 @@ def test_thread_round_trip_is_a_time_and_bad_input_is_named():
         core.thread_round_trip_ns(1000, -1.0)
     with pytest.raises(ValueError, match=r"max_seconds = (nan|inf)"):
         core.thread_round_trip_ns(1000, float("nan"))
+
+
+@pytest.mark.parametrize("modes, message", [
+    (["--mode", "threads=2"], "--mode given 1 time(s); expected at least two modes to compare"),
+    (["--mode", "thread=1", "--mode", "threads=2"], "--mode 'thread=1': expected KEY=N with KEY one of threads, block_points"),
+    (["--mode", "threads=0", "--mode", "threads=2"], "--mode 'threads=0': expected KEY=N"),
+    (["--mode", "threads=1", "--mode", "threads=2", "--chunk", "0"], "--chunk 0"),
+])
+def test_interleaved_benchmark_refuses_what_it_cannot_run_before_building_anything(modes, message):
+    # experiments/benchmarks/interleaved_ab.py alternates settings of one running simulation (its
+    # numbers are reported in docs/performance.md, never asserted); a mode it cannot apply must be
+    # named with the value and what was expected, with argparse's exit status 2, within seconds: before
+    # it meshes the paper scene (about ten seconds) or loads a state.
+    script = Path(__file__).resolve().parents[1] / "experiments" / "benchmarks" / "interleaved_ab.py"
+    done = subprocess.run([sys.executable, str(script), *modes], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr

@@ -920,8 +920,8 @@ void Simulation::begin_block_claims() {
 
 // A thread sums its own run of blocks in ascending order; done with it, it takes, from the end of
 // each other thread's run, the blocks that no thread has started: when the host slows one vCPU (its
-// busy time in a pass has read up to 1.6 times the other's) or one run holds more solves, the other
-// thread takes over its last blocks instead of waiting. A block is summed by the one thread that
+// busy time in the gather read 1.35 and 1.62 times the other's in two runs of session 30) or one
+// run holds more solves, the other thread takes over its last blocks instead of waiting. A block is summed by the one thread that
 // claims it, in its points' order, so which thread that is changes no bit. (Called by every thread of
 // a region, after begin_block_claims before it: the region's entry orders the resets before the
 // claims.)
