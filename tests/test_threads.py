@@ -167,6 +167,7 @@ def test_thread_round_trip_is_a_time_and_bad_input_is_named():
     (["--mode", "thread=1", "--mode", "threads=2"], "--mode 'thread=1': expected KEY=N with KEY one of threads, block_points"),
     (["--mode", "threads=0", "--mode", "threads=2"], "--mode 'threads=0': expected KEY=N"),
     (["--mode", "threads=1", "--mode", "threads=2", "--chunk", "0"], "--chunk 0"),
+    (["--mode", "threads=1", "--mode", "threads=2", "--scale", "-1"], "--scale -1.0"),
 ])
 def test_interleaved_benchmark_refuses_what_it_cannot_run_before_building_anything(modes, message):
     # experiments/benchmarks/interleaved_ab.py alternates settings of one running simulation (its

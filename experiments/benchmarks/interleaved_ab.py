@@ -3,11 +3,13 @@
     python experiments/benchmarks/interleaved_ab.py --mode threads=1 --mode threads=2
         [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--core PATH/_core...so]
     python experiments/benchmarks/interleaved_ab.py --threads 2 --mode block_points=20082 --mode block_points=4096
+    python experiments/benchmarks/interleaved_ab.py --full --scale 0.48 --start 0 --mode threads=1 --mode threads=2
 
 The host of this project's machine changes its speed by a factor of two within minutes, so two
 runs one after the other (ab_builds.py, thread_ceiling.py) can differ by more than what is compared.
-Here one simulation of the paper scene (half model at the paper's resolution, from the saved state at
---start, as paper_scene_bench.py builds it) advances in chunks of --chunk steps, each chunk under one
+Here one simulation of the paper scene (half model at the paper's resolution, or with --full the
+whole beam, and with --scale S every mesh length times S; from the saved state at --start, or from
+t = 0 with --start 0, as paper_scene_bench.py builds it) advances in chunks of --chunk steps, each chunk under one
 mode, the modes in turn and their order reversed every other round; one step before each chunk is
 left untimed (the point blocks' rows are rebuilt there when block_points changes). Each round gives
 every mode's ms per step a few tenths of a second apart, so that a slow spell falls on all of them:
@@ -47,7 +49,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", dest="modes", type=parse_mode, action="append", required=True, metavar="KEY=N")
     ap.add_argument("--threads", type=int, default=1, help="threads where no mode sets them")
-    ap.add_argument("--start", type=float, default=5e-5, metavar="T", help="simulated start time (s), > 0")
+    ap.add_argument("--start", type=float, default=5e-5, metavar="T", help="simulated start time (s), >= 0")
+    ap.add_argument("--full", action="store_true", help="the full model instead of the half")
+    ap.add_argument("--scale", type=float, default=1.0, metavar="S",
+                    help="the paper's mesh lengths times S (0.63 and 0.48 give about 2.5x and 4x the points)")
     ap.add_argument("--state", type=Path, default=None, metavar="FILE.npz",
                     help="the state at --start, kept and reused as paper_scene_bench.py does")
     ap.add_argument("--rounds", type=int, default=12)
@@ -56,16 +61,16 @@ def main() -> None:
     args = ap.parse_args()
     if len(args.modes) < 2:
         ap.error(f"--mode given {len(args.modes)} time(s); expected at least two modes to compare")
-    if not args.start > 0.0 or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
-        ap.error(f"--start {args.start}, --rounds {args.rounds}, --chunk {args.chunk}, --threads {args.threads}: "
-                 "expected a time > 0 and integers >= 1")
+    if not (args.start >= 0.0 and args.scale > 0.0) or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
+        ap.error(f"--start {args.start}, --scale {args.scale}, --rounds {args.rounds}, --chunk {args.chunk}, "
+                 f"--threads {args.threads}: expected a time >= 0, a scale > 0 and integers >= 1")
     if args.state is not None and args.state.suffix != ".npz":
         ap.error(f"--state: got {str(args.state)!r}; expected a .npz file")
     core = bench.load_core(args.core)
     heavy, cheap, block_points = core.get_parallel_thresholds()
     import otmfrac
 
-    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(1.0) + bench.HALF_MODEL_OVERRIDES)
+    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(args.scale) + ([] if args.full else bench.HALF_MODEL_OVERRIDES))
     core.set_num_threads(args.threads)
     sim = bench.prepare(scene, 5, args.start, args.state)
 
