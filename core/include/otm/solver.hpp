@@ -338,7 +338,8 @@ class Simulation {
   // sum_blocks() ranges of their index, block k from block_begin(k); each block adds its points'
   // terms into sums of its own, one row per node its points' candidates hold (the slot of node a in
   // block k: block_slot(k)[a]), which the nodes then add up in block order. A thread of a pass over
-  // the blocks takes the blocks from thread_blocks(); ensure_block_slots numbers the rows.
+  // the blocks takes them by take_blocks (its own run from thread_blocks, then what is left of the
+  // others'); ensure_block_slots numbers the rows.
   int sum_blocks() const;
   int block_threads() const;  // the threads of a pass over the blocks
   int block_begin(int k) const;
