@@ -33,7 +33,7 @@ def _run(threads: int, resolve_strain: float | None = None):
     core.set_num_threads(threads)
     lme = {} if resolve_strain is None else {"lme": {"resolve_strain": resolve_strain}}
     scene = otmfrac.scene.scene_from_mapping({
-        "name": "threads", "end_time": 1.5e-5, **lme,
+        "name": "threads", "end_time": 1.5e-5, "gravity": True, **lme,
         "materials": {"c": {"density": 2368.0, "youngs_modulus": 31e9, "poisson_ratio": 0.2,
                             "fracture": {"model": "eigenerosion", "energy": 100.0,
                                          "region": {"min": [-0.02, -1, -1], "max": [0.02, 1, 1]}}}},
@@ -54,10 +54,13 @@ def _run(threads: int, resolve_strain: float | None = None):
     return {"node_x": sim.node_x.copy(), "node_v": sim.node_v.copy(), "point_F": sim.point_F.copy(),
             "failed": sim.point_failed.copy(), "impulses": np.asarray(sim.take_impulses()),
             "rigid_x": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step,
-            "rebuilds": sim.support_rebuilds, "part_seconds": sim.part_seconds(), "timers": sim.timers()}
+            "rebuilds": sim.support_rebuilds, "part_seconds": sim.part_seconds(), "timers": sim.timers(),
+            "energies": np.array(list(sim.energies().values()))}
 
 
-KEYS = ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x")
+# energies: the balance's sums over nodes and points (kinetic, strain, and gravity's work, which is why
+# the bar has gravity) run over fixed ranges in parallel.
+KEYS = ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x", "energies")
 
 
 def test_one_and_two_threads_give_bitwise_the_same_run():

@@ -2516,31 +2516,55 @@ Energies Simulation::energies() const {
   Energies e;
   // Velocity at the integer time: the half-step momentum plus half a kick of the current force.
   const double half = 0.5 * dt_prev_;
-  double ke = 0.0;
-  for (int a = 0; a < n_nodes_; ++a) {
-    if (nm_[a] <= mass_floor_) continue;
-    for (int d = 0; d < 3; ++d) {
-      if (fixed_[a] & (1u << d)) continue;
-      const double l = nl_[3 * a + d] + half * nf_[3 * a + d];
-      ke += 0.5 * l * l / nm_[a];
+  // Every step's balance check reads these sums over all nodes and points; serial, they were the
+  // largest piece the second thread waited for (1.7 % of its time in the full model's first steps,
+  // docs/performance.md "Twenty-third part"). They run over the point blocks and as many equal ranges
+  // of the nodes, each range summed in index order and the ranges' sums added in order: the same bits
+  // for any thread count (one block: the serial sums' bits).
+  const int ranges = sum_blocks();
+  double sums[max_sum_blocks][5];
+  const bool gravity = has_gravity_;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) num_threads(block_threads()) if (block_threads() > 1)
+#endif
+  for (int k = 0; k < ranges; ++k) {
+    double ke = 0.0;
+    for (int a = static_cast<int>(static_cast<long>(n_nodes_) * k / ranges),
+             last = static_cast<int>(static_cast<long>(n_nodes_) * (k + 1) / ranges);
+         a < last; ++a) {
+      if (nm_[a] <= mass_floor_) continue;
+      for (int d = 0; d < 3; ++d) {
+        if (fixed_[a] & (1u << d)) continue;
+        const double l = nl_[3 * a + d] + half * nf_[3 * a + d];
+        ke += 0.5 * l * l / nm_[a];
+      }
     }
+    double strain = 0.0;
+    // Exact work of gravity on the material points (their masses are fixed): g . sum_p m_p (x_p - X_p).
+    Eigen::Vector3d mass_moment = Eigen::Vector3d::Zero();
+    for (int p = block_begin(k), last = std::min(block_begin(k + 1), n_points_); p < last; ++p) {
+      if (!failed_[p]) strain += pV0_[p] * w_[p];
+      if (gravity) mass_moment += pm_[p] * (vec3(&px_[3 * p]) - vec3(&pX0_[3 * p]));
+    }
+    sums[k][0] = ke;
+    sums[k][1] = strain;
+    for (int d = 0; d < 3; ++d) sums[k][2 + d] = mass_moment[d];
+  }
+  double ke = 0.0, strain = 0.0;
+  Eigen::Vector3d mass_moment = Eigen::Vector3d::Zero();
+  for (int k = 0; k < ranges; ++k) {
+    ke += sums[k][0];
+    strain += sums[k][1];
+    for (int d = 0; d < 3; ++d) mass_moment[d] += sums[k][2 + d];
   }
   e.kinetic = ke + debris_kinetic_energy(half);
-  double strain = 0.0;
-  for (int p = 0; p < n_points_; ++p)
-    if (!failed_[p]) strain += pV0_[p] * w_[p];
   e.strain = strain;
   e.contact = contact_energy_;
   e.contact_dissipation = contact_dissipation_;
   e.remap = remap_energy_;
   e.fracture = fracture_energy_;
   double work = prescribed_work_;
-  if (has_gravity_) {
-    // Exact work of gravity on the material points (their masses are fixed) and the free rigid bodies.
-    Eigen::Vector3d mass_moment = Eigen::Vector3d::Zero();
-    for (int p = 0; p < n_points_; ++p) mass_moment += pm_[p] * (vec3(&px_[3 * p]) - vec3(&pX0_[3 * p]));
-    work += gravity_.dot(mass_moment);
-  }
+  if (has_gravity_) work += gravity_.dot(mass_moment);  // (and the free rigid bodies' below)
   for (std::size_t r = 0; r < rigid_.size(); ++r) {
     if (!rigid_[r].is_free()) continue;
     Eigen::Vector3d v = rigid_[r].velocity + half * (rigid_force_[r] / rigid_[r].mass + (has_gravity_ ? gravity_ : Eigen::Vector3d::Zero()));
