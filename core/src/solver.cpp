@@ -274,6 +274,22 @@ inline double over_blocks(const double* acc, std::size_t stride, const int* rows
   return sum;
 }
 
+// Where run k of n items cut into `runs` runs of (nearly) equal length begins; k = runs gives n. The
+// point blocks, the threads' runs of blocks and the energies' node ranges are all cut so.
+inline int run_begin(int n, int k, int runs) { return static_cast<int>(static_cast<long>(n) * k / runs); }
+
+// The calling thread's number in its OpenMP team and the team's size (0 and 1 outside a parallel
+// region or without OpenMP).
+inline void team_place(int& me, int& team) {
+#ifdef OTM_HAVE_OPENMP
+  me = omp_get_thread_num();
+  team = omp_get_num_threads();
+#else
+  me = 0;
+  team = 1;
+#endif
+}
+
 inline Eigen::Map<const Eigen::Vector3d> vec3(const double* p) { return Eigen::Map<const Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Vector3d> vec3(double* p) { return Eigen::Map<Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(double* p) {
@@ -896,17 +912,14 @@ int Simulation::block_threads() const {
 int Simulation::block_begin(int k) const {
   const int blocks = sum_blocks();
   if (k >= blocks) return n_all_;  // the tracers (which carry nothing to the nodes) go to the last block
-  return static_cast<int>(static_cast<long>(n_points_) * k / blocks);
+  return run_begin(n_points_, k, blocks);
 }
 
 void Simulation::thread_blocks(int blocks, int& first, int& last) {
-#ifdef OTM_HAVE_OPENMP
-  const int me = omp_get_thread_num(), team = omp_get_num_threads();
-#else
-  const int me = 0, team = 1;
-#endif
-  first = static_cast<int>(static_cast<long>(blocks) * me / team);
-  last = static_cast<int>(static_cast<long>(blocks) * (me + 1) / team);
+  int me, team;
+  team_place(me, team);
+  first = run_begin(blocks, me, team);
+  last = run_begin(blocks, me + 1, team);
 }
 
 void Simulation::begin_block_claims() {
@@ -929,20 +942,13 @@ template <class Body>
 void Simulation::take_blocks(Body&& body) {
   const int blocks = block_claim_size_;
   auto take = [&](int k) { return block_claim_[k].exchange(1, std::memory_order_relaxed) == 0; };
-  int first, last;
-  thread_blocks(blocks, first, last);
-  for (int k = first; k < last; ++k)
+  int me, team;
+  team_place(me, team);
+  for (int k = run_begin(blocks, me, team); k < run_begin(blocks, me + 1, team); ++k)
     if (take(k)) body(k);
-#ifdef OTM_HAVE_OPENMP
-  const int me = omp_get_thread_num(), team = omp_get_num_threads();
-#else
-  const int me = 0, team = 1;
-#endif
   for (int j = 1; j < team; ++j) {
     const int other = (me + j) % team;
-    const int other_first = static_cast<int>(static_cast<long>(blocks) * other / team);
-    const int other_last = static_cast<int>(static_cast<long>(blocks) * (other + 1) / team);
-    for (int k = other_last - 1; k >= other_first; --k)
+    for (int k = run_begin(blocks, other + 1, team) - 1; k >= run_begin(blocks, other, team); --k)
       if (take(k)) body(k);
   }
 }
@@ -1008,13 +1014,10 @@ void Simulation::prepare_part_seconds() {
 }
 
 void Simulation::add_part_seconds(int row, double seconds) {
-#ifdef OTM_HAVE_OPENMP
-  const std::size_t me = static_cast<std::size_t>(omp_get_thread_num());
-#else
-  const std::size_t me = 0;
-#endif
-  const std::size_t team = part_seconds_.size() / 2;
-  if (me < team) part_seconds_[row * team + me] += seconds;
+  int me, team;
+  team_place(me, team);
+  const std::size_t threads = part_seconds_.size() / 2;
+  if (static_cast<std::size_t>(me) < threads) part_seconds_[row * threads + me] += seconds;
 }
 
 void Simulation::update_points(double dt) {
@@ -1040,8 +1043,7 @@ void Simulation::update_points(double dt) {
     const Clock::time_point thread_start = Clock::now();
     take_blocks([&](int k) {
       const int* slot = block_slot(k);
-      for (int r = block_slot_begin_[k]; r < block_slot_begin_[k + 1]; ++r)
-        for (int d = 0; d < 3; ++d) acc[node_acc_stride * static_cast<std::size_t>(r) + d] = 0.0;
+      clear_block_sums(k, false);  // (a row is one cache line: its momentum alone costs the same)
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
         if (is_debris(p)) continue;  // (no node moves it: below)
         double rows[12];
@@ -1083,8 +1085,8 @@ void Simulation::update_points(double dt) {
 #pragma omp for schedule(static)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
-      const int* rows = &node_slots_[node_slot_offsets_[a]];
-      const int n = node_slot_offsets_[a + 1] - node_slot_offsets_[a];
+      int n;
+      const int* rows = node_rows(a, n);
       for (int d = 0; d < 3; ++d)
         q_old_[3 * a + d] = (fixed_[a] & (1u << d)) ? 0.0 : over_blocks(acc, node_acc_stride, rows, n, d);
     }
@@ -1239,8 +1241,8 @@ void Simulation::finish_node_sums(bool crack_rows, bool lagged_rows) {
 #endif
   for (int a = 0; a < n_nodes_; ++a) {
     double sum[node_acc_stride];
-    const int* rows = &node_slots_[node_slot_offsets_[a]];
-    const int n = node_slot_offsets_[a + 1] - node_slot_offsets_[a];
+    int n;
+    const int* rows = node_rows(a, n);
     for (int i = 0; i < node_acc_stride; ++i) sum[i] = over_blocks(acc, node_acc_stride, rows, n, i);
     nm_[a] = sum[0];
     for (int d = 0; d < 3; ++d) {
@@ -1769,8 +1771,7 @@ void Simulation::gershgorin_row_sums(bool mass_scaled) {
   {
     take_blocks([&](int k) {
       const int* slot = block_slot(k);
-      for (int r = block_slot_begin_[k]; r < block_slot_begin_[k + 1]; ++r)
-        sum[node_acc_stride * static_cast<std::size_t>(r)] = 0.0;
+      clear_block_sums(k, false);
       for (int p = block_begin(k), last = std::min(block_begin(k + 1), n_points_); p < last; ++p) {
         const double point_sum = gershgorin_point_sum(p, mass_scaled);
         if (point_sum == 0.0) continue;  // a failed point (or one without gradients): adds nothing
@@ -1783,8 +1784,9 @@ void Simulation::gershgorin_row_sums(bool mass_scaled) {
 #pragma omp for schedule(static)
 #endif
     for (int a = 0; a < n_nodes_; ++a) {
-      const int n = node_slot_offsets_[a + 1] - node_slot_offsets_[a];
-      row_acc_[a] = over_blocks(sum, node_acc_stride, &node_slots_[node_slot_offsets_[a]], n, 0);
+      int n;
+      const int* rows = node_rows(a, n);
+      row_acc_[a] = over_blocks(sum, node_acc_stride, rows, n, 0);
     }
   }
 }
@@ -2529,9 +2531,7 @@ Energies Simulation::energies() const {
 #endif
   for (int k = 0; k < ranges; ++k) {
     double ke = 0.0;
-    for (int a = static_cast<int>(static_cast<long>(n_nodes_) * k / ranges),
-             last = static_cast<int>(static_cast<long>(n_nodes_) * (k + 1) / ranges);
-         a < last; ++a) {
+    for (int a = run_begin(n_nodes_, k, ranges), last = run_begin(n_nodes_, k + 1, ranges); a < last; ++a) {
       if (nm_[a] <= mass_floor_) continue;
       for (int d = 0; d < 3; ++d) {
         if (fixed_[a] & (1u << d)) continue;

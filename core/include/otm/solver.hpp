@@ -351,6 +351,11 @@ class Simulation {
   void take_blocks(Body&& body);
   void ensure_block_slots();
   const int* block_slot(int k) const { return &block_slot_[static_cast<std::size_t>(n_nodes_) * k]; }
+  // Node a's rows in the blocks' sums, in block order; n of them.
+  const int* node_rows(int a, int& n) const {
+    n = node_slot_offsets_[a + 1] - node_slot_offsets_[a];
+    return node_slots_.data() + node_slot_offsets_[a];
+  }
   void prepare_part_seconds();
   void add_part_seconds(int row, double seconds);
   void begin_node_sums(bool crack_rows, bool lagged_rows = false);
