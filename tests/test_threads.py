@@ -93,12 +93,14 @@ def test_more_point_blocks_than_threads_give_bitwise_the_same_run():
     # blocks each and three threads two, three and three (thread_blocks), take what is left of each
     # other's runs and claim the solves of the blocks in progress from their ends: the case of a
     # machine with more cores than this one's two, and of a team that does not divide the blocks.
-    # Bitwise the same for 1, 2 and 3 threads, whichever thread summed which block. Against two blocks the run differs only in the order of the nodal sums' additions, so
-    # it must agree to what round-off does to it: the same points failed, the plate where it was to
-    # 1e-12 m, its impulse to 1e-7 and 99 % of the nodes' velocities to 1e-6 of the largest speed
-    # (measured: 1e-14 m, 1.3e-9, 2e-9; one against two blocks 6.5e-9 and 9e-9). Not every node: the
-    # few beside the crack whose mass is nearly all cut away amplify round-off (one node's velocity
-    # differed by 0.011 m/s of 6.2, and by 0.018 between one and two blocks).
+    # Bitwise the same for 1, 2 and 3 threads, whichever thread summed which block. Against two
+    # blocks the run differs only in the order of the nodal sums' additions, so it must agree to what
+    # round-off does to it: the same points failed, the plate where it was to 1e-12 m, its impulse to
+    # 1e-7 and 99 % of the nodes' velocities to 1e-6 of the largest speed (measured: 0 m, 1.7e-16 and
+    # 2e-14, the largest node's change 1e-7; one against two blocks 7e-18 m, 6.7e-13 and 6.2e-13). Not
+    # every node: the few beside the crack whose mass is nearly all cut away amplify round-off (in the
+    # same bar without gravity one node's velocity differed by 0.011 m/s of 6.2, and by 0.018 between
+    # one and two blocks, while the 99th percentile stayed at 2e-9).
     before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
     try:
         core.set_parallel_thresholds(1, 1)
