@@ -169,8 +169,9 @@ def test_thread_round_trip_is_a_time_and_bad_input_is_named():
 
 @pytest.mark.parametrize("modes, message", [
     (["--mode", "threads=2"], "--mode given 1 time(s); expected at least two modes to compare"),
-    (["--mode", "thread=1", "--mode", "threads=2"], "--mode 'thread=1': expected KEY=N with KEY one of threads, block_points"),
+    (["--mode", "thread=1", "--mode", "threads=2"], "--mode 'thread=1': expected KEY=N with KEY one of threads, block_points, cheap"),
     (["--mode", "threads=0", "--mode", "threads=2"], "--mode 'threads=0': expected KEY=N"),
+    (["--mode", "cheap=2", "--mode", "cheap=2"], "--mode: cheap=2, cheap=2: expected every mode once"),
     (["--mode", "threads=1", "--mode", "threads=2", "--chunk", "0"], "--chunk 0"),
     (["--mode", "threads=1", "--mode", "threads=2", "--scale", "-1"], "--scale -1.0"),
 ])

@@ -1,7 +1,7 @@
 """Two or more settings of one running simulation, alternated in chunks of steps in one process.
 
     python experiments/benchmarks/interleaved_ab.py --mode threads=1 --mode threads=2
-        [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--core PATH/_core...so]
+        [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--seed 0] [--core PATH/_core...so]
     python experiments/benchmarks/interleaved_ab.py --threads 2 --mode block_points=20082 --mode block_points=4096
     python experiments/benchmarks/interleaved_ab.py --full --scale 0.48 --start 0 --mode threads=1 --mode threads=2
 
@@ -10,21 +10,31 @@ runs one after the other (ab_builds.py, thread_ceiling.py) can differ by more th
 Here one simulation of the paper scene (half model at the paper's resolution, or with --full the
 whole beam, and with --scale S every mesh length times S; from the saved state at --start, or from
 t = 0 with --start 0, as paper_scene_bench.py builds it) advances in chunks of --chunk steps, each chunk under one
-mode, the modes in turn and their order reversed every other round; one step before each chunk is
-left untimed (the point blocks' rows are rebuilt there when block_points changes). Each round gives
-every mode's ms per step a few tenths of a second apart, so that a slow spell falls on all of them:
-printed are each mode's median and the median and quartiles over the rounds of its ratio to the
-first mode's time of the same round.
+mode, every mode once per round in an order drawn at random for that round (--seed); one step before each chunk is
+left untimed (the point blocks' rows are rebuilt there when block_points changes), and every step of a chunk
+is timed on its own.
+
+The order is random because the step is not: every 80-130 steps a support-list rebuild or a new
+reference of the erosion lists makes one or two steps cost several times the others (5-7 % of the run's
+time, from the moving, cracked and broken states alike). With the order of the modes reversed every other
+round (this script until session 31), rounds of two modes and 20-25 steps repeat every four chunks,
+about the period of those steps, so they fell on one mode again and again: two identical settings read
+0.88-0.94 from the broken state. Printed per mode are the median step and, over the rounds, the median
+and quartiles of its ratio to the first mode in the same round, for two statistics of a chunk: its
+median step (the typical step, which the few expensive steps do not move) and its mean step (all the
+work, expensive steps included: noisier, since a chunk holds one of them or none).
 
 Modes: threads=N (the OpenMP threads of the steps: the second thread's gain without the minutes
 between two runs), block_points=N (the point blocks' size, otm/parallel.hpp; it changes their number
 and so the round-off of the nodal sums: the runs part in their last bits, which over a few hundred
-steps moves no cost). All modes run the same simulation, so the state moves on through the rounds.
+steps moves no cost), cheap=N (the size from which the loops of a few nanoseconds per item get a
+team, otm/parallel.hpp: the same bits). All modes run the same simulation, so the state moves on through the rounds.
 A benchmark: it asserts nothing.
 """
 from __future__ import annotations
 
 import argparse
+import random
 import statistics
 import sys
 import time
@@ -34,7 +44,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import paper_scene_bench as bench  # noqa: E402  (beside this file)
 
-MODE_KEYS = ("threads", "block_points")
+MODE_KEYS = ("threads", "block_points", "cheap")
 
 
 def parse_mode(text: str) -> tuple[str, int]:
@@ -57,6 +67,7 @@ def main() -> None:
                     help="the state at --start, kept and reused as paper_scene_bench.py does")
     ap.add_argument("--rounds", type=int, default=12)
     ap.add_argument("--chunk", type=int, default=25, help="timed steps per mode and round")
+    ap.add_argument("--seed", type=int, default=0, help="of the rounds' random orders")
     ap.add_argument("--core", default=None, help="path of another build of otmfrac._core")
     args = ap.parse_args()
     if len(args.modes) < 2:
@@ -64,6 +75,9 @@ def main() -> None:
     if not (args.start >= 0.0 and args.scale > 0.0) or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
         ap.error(f"--start {args.start}, --scale {args.scale}, --rounds {args.rounds}, --chunk {args.chunk}, "
                  f"--threads {args.threads}: expected a time >= 0, a scale > 0 and integers >= 1")
+    names = [f"{k}={v}" for k, v in args.modes]
+    if len(set(names)) < len(names):
+        ap.error(f"--mode: {', '.join(names)}: expected every mode once")
     if args.state is not None and args.state.suffix != ".npz":
         ap.error(f"--state: got {str(args.state)!r}; expected a .npz file")
     core = bench.load_core(args.core)
@@ -76,29 +90,37 @@ def main() -> None:
 
     def apply(mode: tuple[str, int]) -> None:
         core.set_num_threads(mode[1] if mode[0] == "threads" else args.threads)
-        core.set_parallel_thresholds(heavy, cheap, mode[1] if mode[0] == "block_points" else block_points)
+        core.set_parallel_thresholds(heavy, mode[1] if mode[0] == "cheap" else cheap,
+                                     mode[1] if mode[0] == "block_points" else block_points)
 
-    names = [f"{k}={v}" for k, v in args.modes]
-    times: dict[str, list[float]] = {name: [] for name in names}
+    # Per mode and round, the ms of each timed step.
+    steps_ms: dict[str, list[list[float]]] = {name: [] for name in names}
+    order_of_rounds = random.Random(args.seed)
     try:
-        for r in range(args.rounds):
+        for _ in range(args.rounds):
             order = list(zip(names, args.modes))
-            for name, mode in (order if r % 2 == 0 else order[::-1]):
+            order_of_rounds.shuffle(order)
+            for name, mode in order:
                 apply(mode)
-                sim.advance(sim.time + sim.dt_next * 1.5)  # untimed: a rebuild of the blocks' rows lands here
-                step0, t0 = sim.step, time.perf_counter()
-                sim.advance(sim.time + sim.dt_next * (args.chunk - 0.5))
-                times[name].append(1e3 * (time.perf_counter() - t0) / (sim.step - step0))
+                sim.advance(sim.time + sim.dt_next * 0.5)  # untimed: a rebuild of the blocks' rows lands here
+                chunk = []
+                for _ in range(args.chunk):
+                    t0 = time.perf_counter()
+                    sim.advance(sim.time + sim.dt_next * 0.5)  # one step
+                    chunk.append(1e3 * (time.perf_counter() - t0))
+                steps_ms[name].append(chunk)
     finally:
         core.set_parallel_thresholds(heavy, cheap, block_points)
     first = names[0]
-    print(f"{args.rounds} rounds of {args.chunk} steps per mode from t = {args.start:g} s "
-          f"(to t = {sim.time * 1e3:.4f} ms, {sim.n_points} points)", flush=True)
+    print(f"{args.rounds} rounds of {args.chunk} steps per mode in random order (seed {args.seed}) from t = "
+          f"{args.start:g} s (to t = {sim.time * 1e3:.4f} ms, {sim.n_points} points)", flush=True)
     for name in names:
-        ratios = [a / b for a, b in zip(times[name], times[first])]
-        q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
-        print(f"  {name}: median {statistics.median(times[name]):.2f} ms/step; over {first} per round: "
-              f"median {statistics.median(ratios):.3f}, quartiles {q[0]:.3f}-{q[2]:.3f}", flush=True)
+        line = [f"  {name}: median step {statistics.median(t for c in steps_ms[name] for t in c):.2f} ms;"]
+        for label, of_chunk in (("chunks' median step", statistics.median), ("chunks' mean step", statistics.fmean)):
+            ratios = [of_chunk(a) / of_chunk(b) for a, b in zip(steps_ms[name], steps_ms[first])]
+            q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
+            line.append(f"over {first} by {label}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f})")
+        print(" ".join(line[:1]) + " " + "; ".join(line[1:]), flush=True)
 
 
 if __name__ == "__main__":
