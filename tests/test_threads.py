@@ -65,7 +65,7 @@ KEYS = ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x", "energie
 
 def test_one_and_two_threads_give_bitwise_the_same_run():
     # Thresholds 1, 1: every loop of the kernel runs in parallel at two threads, however few its
-    # items (by default loops below 8,192 or 65,536 items run on one thread, see otm/parallel.hpp).
+    # items (by default loops below 8,192 items run on one thread, see otm/parallel.hpp).
     # Three threads as well (more than this machine's cores, which only costs time): the bar's 8,640
     # points make two point blocks of the default 4,096 points or more, so the passes over the blocks
     # still run on two, every other loop on three, a case two threads never reach.
@@ -124,7 +124,7 @@ def test_more_point_blocks_than_threads_give_bitwise_the_same_run():
 def test_parallel_thresholds_refuse_what_they_cannot_use():
     before = core.get_parallel_thresholds()
     with pytest.raises(ValueError, match=r"block_points = 0; expected integers >= 1"):
-        core.set_parallel_thresholds(8192, 65536, 0)
+        core.set_parallel_thresholds(8192, 8192, 0)
     assert core.get_parallel_thresholds() == before
 
 

@@ -79,6 +79,9 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     const int p = candidates_[i];
     if (!failed[p]) w_max = std::max(w_max, tensile_energy[p]);
   }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : ratio_bound) if (n >= parallel_thresholds.heavy)
+#endif
   for (int i = 0; i < n; ++i) ratio_bound = std::max(ratio_bound, constant_[i] * epsilon_[i] * w_max / critical_[i]);
   max_ratio_ = 0.0;
   if (ratio_bound < 1.0) {
@@ -160,30 +163,39 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   const int dims[3] = {bound_grid_.dim(0), bound_grid_.dim(1), bound_grid_.dim(2)};
   block_max_ = cell_max_;
   block_sum_ = cell_sum_;
-  std::vector<double> line, line_sum;
+  // Each line along the axis is its own running max (and sum), so the lines of a pass are split among
+  // the threads: the same numbers in any split (serial, the passes were 0.5 % of the cracked step
+  // while the other thread waited). Some 60 ns per cell over the three passes: a team from heavy / 8.
   for (int axis = 0; axis < 3; ++axis) {
     const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
-    line.resize(dims[axis]);
-    line_sum.resize(dims[axis]);
-    for (int u = 0; u < dims[a1]; ++u)
-      for (int v = 0; v < dims[a2]; ++v) {
-        int c[3];
-        c[a1] = u;
-        c[a2] = v;
-        for (int w = 0; w < dims[axis]; ++w) {
-          c[axis] = w;
-          line[w] = block_max_[bound_grid_.cell_index(c[0], c[1], c[2])];
-          line_sum[w] = block_sum_[bound_grid_.cell_index(c[0], c[1], c[2])];
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel if (cells >= parallel_thresholds.heavy / 8)
+#endif
+    {
+      std::vector<double> line(dims[axis]), line_sum(dims[axis]);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static)
+#endif
+      for (int u = 0; u < dims[a1]; ++u)
+        for (int v = 0; v < dims[a2]; ++v) {
+          int c[3];
+          c[a1] = u;
+          c[a2] = v;
+          for (int w = 0; w < dims[axis]; ++w) {
+            c[axis] = w;
+            line[w] = block_max_[bound_grid_.cell_index(c[0], c[1], c[2])];
+            line_sum[w] = block_sum_[bound_grid_.cell_index(c[0], c[1], c[2])];
+          }
+          for (int w = 0; w < dims[axis]; ++w) {
+            double m = line[w], t = line_sum[w];
+            if (w > 0) m = std::max(m, line[w - 1]), t += line_sum[w - 1];
+            if (w + 1 < dims[axis]) m = std::max(m, line[w + 1]), t += line_sum[w + 1];
+            c[axis] = w;
+            block_max_[bound_grid_.cell_index(c[0], c[1], c[2])] = m;
+            block_sum_[bound_grid_.cell_index(c[0], c[1], c[2])] = t;
+          }
         }
-        for (int w = 0; w < dims[axis]; ++w) {
-          double m = line[w], t = line_sum[w];
-          if (w > 0) m = std::max(m, line[w - 1]), t += line_sum[w - 1];
-          if (w + 1 < dims[axis]) m = std::max(m, line[w + 1]), t += line_sum[w + 1];
-          c[axis] = w;
-          block_max_[bound_grid_.cell_index(c[0], c[1], c[2])] = m;
-          block_sum_[bound_grid_.cell_index(c[0], c[1], c[2])] = t;
-        }
-      }
+    }
   }
   double max_ratio = 0.0;
 #ifdef OTM_HAVE_OPENMP

@@ -142,19 +142,30 @@ void CellGrid::assign_cells(const double* x, int n, double cell_size) {
     inv_cell_ = 1.0 / cell_size;
     return;
   }
+  // The box in parallel (eigen-erosion builds this grid over its candidates at every step; serial, the
+  // box was the larger part of it while the other thread waited); a minimum is exact in any order. A
+  // non-finite position is named afterwards, the first in index order, as a serial scan would.
   double lo[3], hi[3];
   for (int k = 0; k < 3; ++k) lo[k] = hi[k] = x[k];
+  bool finite = true;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(min : lo[:3]) reduction(max : hi[:3]) reduction(&& : finite) \
+    if (n >= parallel_thresholds.heavy)
+#endif
   for (int i = 0; i < n; ++i) {
     const double* p = x + 3 * static_cast<size_t>(i);
-    if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2])) {
-      throw_invalid("CellGrid::build: point " + std::to_string(i) + " has a non-finite position " +
-                    vec3(p));
-    }
+    finite = finite && std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]);
     for (int k = 0; k < 3; ++k) {
       lo[k] = std::min(lo[k], p[k]);
       hi[k] = std::max(hi[k], p[k]);
     }
   }
+  if (!finite)
+    for (int i = 0; i < n; ++i) {
+      const double* p = x + 3 * static_cast<size_t>(i);
+      if (!std::isfinite(p[0]) || !std::isfinite(p[1]) || !std::isfinite(p[2]))
+        throw_invalid("CellGrid::build: point " + std::to_string(i) + " has a non-finite position " + vec3(p));
+    }
   // Bound the number of cells by a few per point, so a tiny cell_size over a large box
   // cannot blow up memory or the O(cells) sweep.
   const double cap = std::max(64.0, 4.0 * n);
@@ -364,15 +375,36 @@ void SupportLists::prune_spheres(int first_sphere) {
     point_grid_stale_ = false;
   }
   point_mark_.resize(n_points_, 0);
+  // While a crack runs, a step's new spheres are looked up by both threads (serial, this search was
+  // 0.9 % of the cracked step's samples with the other thread waiting): the thread that marks a point
+  // first lists it, so every point near a new sphere is listed once whichever thread found it.
   std::vector<int> near_points;
-  for (int s = first_sphere; s < n_spheres(); ++s)
-    point_grid_X0_.for_each_within(&sphere_centre_[3 * static_cast<size_t>(s)], reach_max_ + sphere_radius_[s],
-                                   [&](int p, double) {
-                                     if (!point_mark_[p]) {
-                                       point_mark_[p] = 1;
-                                       near_points.push_back(p);
-                                     }
-                                   });
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel if (n_new >= 2 && n_points_ >= parallel_thresholds.heavy)
+#endif
+  {
+    std::vector<int> found;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(dynamic, 1) nowait
+#endif
+    for (int s = first_sphere; s < n_spheres(); ++s)
+      point_grid_X0_.for_each_within(&sphere_centre_[3 * static_cast<size_t>(s)], reach_max_ + sphere_radius_[s],
+                                     [&](int p, double) {
+                                       std::uint8_t was;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp atomic capture
+#endif
+                                       {
+                                         was = point_mark_[p];
+                                         point_mark_[p] = 1;
+                                       }
+                                       if (!was) found.push_back(p);
+                                     });
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical
+#endif
+    near_points.insert(near_points.end(), found.begin(), found.end());
+  }
   // In ascending order (the order of pruned_points_). While a crack runs, thousands of points are
   // near the new spheres at a step, and their serial sort was 0.7 % of the cracked step's samples
   // with the other thread waiting: a scan of the marks gives the same list in less time then.

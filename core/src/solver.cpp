@@ -290,6 +290,39 @@ inline void team_place(int& me, int& team) {
 #endif
 }
 
+// The i < n for which listed(i) is true, ascending, into out: with `parallel`, each thread lists its
+// static share (shares: one list per thread, kept between calls), and the shares follow the thread
+// numbers, so their lists one after another are ascending: the list a serial scan makes, without a
+// serial pass over every item. listed(i) may write item i's own data.
+template <class Listed>
+void list_ascending(int n, bool parallel, std::vector<std::vector<int>>& shares, std::vector<int>& out,
+                    Listed listed) {
+  int used = 1;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel if (parallel)
+#endif
+  {
+    int me, team;
+    team_place(me, team);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp single
+#endif
+    {
+      used = team;
+      if (shares.size() < static_cast<std::size_t>(team)) shares.resize(team);
+    }
+    std::vector<int>& mine = shares[me];
+    mine.clear();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static)
+#endif
+    for (int i = 0; i < n; ++i)
+      if (listed(i)) mine.push_back(i);
+  }
+  out.clear();
+  for (int t = 0; t < used; ++t) out.insert(out.end(), shares[t].begin(), shares[t].end());
+}
+
 inline Eigen::Map<const Eigen::Vector3d> vec3(const double* p) { return Eigen::Map<const Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Vector3d> vec3(double* p) { return Eigen::Map<Eigen::Vector3d>(p); }
 inline Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> mat3(double* p) {
@@ -1564,22 +1597,17 @@ void Simulation::contact_forces() {
     // (the contact phase was 2 % of the paper run's step, three bodies times every node).
     double box_lo[3], box_hi[3];
     const bool boxed = body.bounding_box(box_lo, box_hi);
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
-#endif
-    for (int a = 0; a < n_nodes_; ++a) {
-      contact_spring_[a] = 0.0;
-      for (int d = 0; d < 3; ++d) contact_force_[3 * a + d] = 0.0;
-      if (zeta > 0.0)
-        for (int d = 0; d < 3; ++d) contact_damp_[3 * a + d] = 0.0;
-      if (nm_[a] <= mass_floor_) continue;
+    // The touching nodes in node order (list_ascending): the totals below add exactly what a sum over
+    // every node adds (the others' zeros change no bit) without a serial pass over all nodes.
+    list_ascending(n_nodes_, n_nodes_ >= parallel_thresholds.cheap, index_shares_, contact_hits_, [&](int a) {
+      if (nm_[a] <= mass_floor_) return false;
       const double* xa = &nx_[3 * a];
       if (boxed && (xa[0] < box_lo[0] || xa[0] > box_hi[0] || xa[1] < box_lo[1] || xa[1] > box_hi[1] ||
                     xa[2] < box_lo[2] || xa[2] > box_hi[2]))
-        continue;
+        return false;
       Eigen::Vector3d n;
       const double depth = body.penetration(vec3(xa), n);
-      if (depth <= 0.0) continue;
+      if (depth <= 0.0) return false;
       if (!(contact_mass_[a] > 0.0)) contact_mass_[a] = std::min(m0_[a], nm_[a]);  // a contact begins
       contact_touch_[a] = 1;
       const double k = kappa * contact_mass_[a] / (dt * dt);
@@ -1597,9 +1625,10 @@ void Simulation::contact_forces() {
         contact_force_[3 * a + d] = f[d];
       }
       contact_spring_[a] = 0.5 * k * depth * depth;
-    }
+      return true;
+    });
     double fx = 0.0, fy = 0.0, fz = 0.0, energy = 0.0;
-    for (int a = 0; a < n_nodes_; ++a) {  // zeros where not in contact: adding them changes no bit
+    for (int a : contact_hits_) {
       fx += contact_force_[3 * a];
       fy += contact_force_[3 * a + 1];
       fz += contact_force_[3 * a + 2];
@@ -1614,6 +1643,9 @@ void Simulation::contact_forces() {
     contact_energy_ += energy;
   }
   if (!rigid_.empty()) {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) if (n_nodes_ >= parallel_thresholds.cheap)
+#endif
     for (int a = 0; a < n_nodes_; ++a)
       if (!contact_touch_[a]) contact_mass_[a] = 0.0;  // off every rigid body: the contact has ended
     contact_mass_ratio_ = contact_mass_ratio(nm_);
@@ -1703,11 +1735,10 @@ double Simulation::lagged_omega2_bound() {
   //   row_a <= w_a (r lagged_row_[a] + sum_p |grad N_ap| max(0, P_p - r Q_p)),
   // and the largest of that bounds the exact bound from above.
   const double r = lagged_mass_ratio_allowance;
-  lagged_fast_nodes_.clear();
-  for (int a = 0; a < n_nodes_; ++a) {
+  list_ascending(n_nodes_, n_nodes_ >= parallel_thresholds.cheap, index_shares_, lagged_fast_nodes_, [&](int a) {
     const double w = inv_root_mass_[a];
-    if (w != 0.0 && !(w <= r * lagged_inv_root_mass_[a])) lagged_fast_nodes_.push_back(a);
-  }
+    return w != 0.0 && !(w <= r * lagged_inv_root_mass_[a]);
+  });
   lagged_excess_.assign(n_nodes_, 0.0);
   if (!lagged_fast_nodes_.empty()) {
     // The points at those nodes, ascending (a fixed order of the sums) from their flags: the broken
@@ -1717,16 +1748,16 @@ double Simulation::lagged_omega2_bound() {
     lagged_point_flag_.resize(n_points_, 0);
     for (int a : lagged_fast_nodes_)
       for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) lagged_point_flag_[t_points_[j]] = 1;
-    lagged_points_.clear();
-    for (int p = 0; p < n_points_; ++p)
-      if (lagged_point_flag_[p]) {
-        lagged_point_flag_[p] = 0;
-        if (!failed_[p]) lagged_points_.push_back(p);
-      }
+    list_ascending(n_points_, n_points_ >= parallel_thresholds.cheap, index_shares_, lagged_points_, [&](int p) {
+      if (!lagged_point_flag_[p]) return false;
+      lagged_point_flag_[p] = 0;
+      return !failed_[p];
+    });
     const int n_lagged = static_cast<int>(lagged_points_.size());
     lagged_point_excess_.resize(n_lagged);
+    // (In chunks: the points at the fast nodes lie together, and their supports differ in size.)
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) if (n_lagged >= parallel_thresholds.heavy / 8)
+#pragma omp parallel for schedule(dynamic, 32) if (n_lagged >= parallel_thresholds.heavy / 8)
 #endif
     for (int i = 0; i < n_lagged; ++i) {
       const int p = lagged_points_[i];
@@ -1969,8 +2000,10 @@ double Simulation::spacing_step() {
       dt_upper = std::min(dt_upper, ph_[p] * stretch_upper_[p] / c);
   }
   const double reach = std::min(dt, dt_upper);
+  // The few points made exact here (an eigen-solve each) lie where the stretch is largest, often in
+  // one thread's static share: handed out in chunks instead (a minimum is exact in any order).
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(dynamic, 512) reduction(min : dt) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p] || stretch_known_[p]) continue;
@@ -1986,7 +2019,11 @@ double Simulation::spacing_step() {
 double Simulation::contact_mass_ratio(const std::vector<double>& mass) const {
   // Nodes in contact have contact_mass_ > 0 and more than mass_floor_ (contact_forces).
   double ratio = 1.0;
-  for (std::size_t a = 0; a < contact_mass_.size(); ++a)
+  const int n = static_cast<int>(contact_mass_.size());
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(max : ratio) if (n >= parallel_thresholds.cheap)
+#endif
+  for (int a = 0; a < n; ++a)
     if (contact_mass_[a] > 0.0) ratio = std::max(ratio, contact_mass_[a] / mass[a]);
   return ratio;
 }
@@ -2056,7 +2093,7 @@ void Simulation::add_crack_mass(double spacing) {
     const double need = std::min(row * m / target2, m0_[a]);
     if (need > m) crack_added_[a] = need - m;
   }
-  for (int a = 0; a < n_nodes_; ++a) {  // in node order: the same sum whatever the thread count
+  for (int a : stripped_) {  // in node order (the others add zeros): the same sum whatever the thread count
     nm_[a] += crack_added_[a];
     added_mass_ += crack_added_[a];
   }

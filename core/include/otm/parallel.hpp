@@ -6,12 +6,17 @@
 // stress, the update, the nodal sums, the erosion neighbourhoods) or tens of nanoseconds over every
 // point (the spacing bound, the carry fill of the nodal sums, the erosion scans), "cheap" ones a few
 // nanoseconds (the time-step estimate, the nodal kick, the contact test). A loop of about a tenth of a
-// microsecond per item (the lagged time-step bound's exact point sums) takes heavy / 8.
+// microsecond per item (the lagged time-step bound's exact point sums) takes heavy / 8. Cheap loops
+// took a team from 65,536 items until session 31, which left the paper's half model (8,827 nodes,
+// 40,164 points) a dozen serial loops in every step; from 8,192, as heavy ones, the second thread
+// waits 8.5-9.5 % of its samples instead of 11.6-11.8 % and the two-thread step is 1-2 % shorter
+// (docs/performance.md "Twenty-fourth part"), while a body too small for the heavy loops' team
+// still runs every loop on one thread.
 namespace otm {
 
 struct ParallelThresholds {
   int heavy = 8192;
-  int cheap = 65536;
+  int cheap = 8192;
   // The nodal sums run over blocks of the point index (solver.cpp, "Point blocks"): one block below
   // heavy points, else the largest power of two of blocks with at least block_points points each
   // (two at least, at most max_sum_blocks). The blocks, and so the order of the sums' additions, depend

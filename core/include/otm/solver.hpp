@@ -405,6 +405,7 @@ class Simulation {
   // spacing's step, the exact rows (two more passes over the entries) change nothing.
   std::vector<double> lagged_inv_root_mass_, lagged_row_, lagged_excess_, lagged_point_excess_;
   std::vector<int> lagged_fast_nodes_, lagged_points_;
+  std::vector<std::vector<int>> index_shares_;  // list_ascending's per-thread lists (solver.cpp)
   std::vector<std::uint8_t> lagged_point_flag_;
   long lagged_row_step_ = -1;  // the step whose shape pass summed lagged_row_
   long gershgorin_skips_ = 0;
@@ -487,7 +488,9 @@ class Simulation {
   double dashpot_power_before_ = 0.0;
   double contact_dissipation_ = 0.0;
   double dashpot_power() const;
-  std::vector<double> contact_force_, contact_spring_, contact_damp_;  // per node, for the body being processed
+  // Per node, for the body being processed, written and read only at the nodes that touch it (contact_hits_).
+  std::vector<double> contact_force_, contact_spring_, contact_damp_;
+  std::vector<int> contact_hits_;
   double contact_dt_ = 1.0;  // the step the contact springs are tuned to (the first)
   double contact_mass_ratio_ = 1.0;  // contact_mass_ratio(nm_) at the last contact pass
   // Per node: the mass its rigid-contact spring was set from when its contact began (0: not in contact).
