@@ -1443,30 +1443,40 @@ bool Simulation::update_stress(Instability& error) {
   const double spacing_reach = last_spacing_step_;
   const bool where_read = settings_.principal_strains_where_read;
   const bool bounded_stretch = where_read && std::isfinite(spacing_reach);
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
-#endif
-  for (int p = 0; p < n_points_; ++p) {  // in chunks: the failed points, which cost nothing, lie together
-    if (failed_[p]) continue;
+  // Over the point blocks, each thread its own run first (take_blocks), as the gather that wrote F and
+  // the shape pass that reads sigma: a point's data stay in one core's cache (chunks handed out in
+  // any order moved them to the other vCPU: the step 0.968 of that in the cracked state, 0.997-0.998
+  // moving and broken, alternated in one process). The failed points, which cost nothing, lie
+  // together: the stealing evens out the runs.
+  const auto stress_of = [&](int p) {
+    if (failed_[p]) return true;
     StressState s;
     const Eigen::Matrix3d F = mat3(&pF_[9 * p]);
     PrincipalNeeds needs;
     needs.tensile = !where_read || tensile_wanted_[p] != 0;
     if (bounded_stretch) needs.stretch_below = spacing_reach * wave_speed(p) / ph_[p];
-    if (!hencky_stress(F, materials_[pmat_[p]], s, needs)) {
-#ifdef OTM_HAVE_OPENMP
-#pragma omp critical
-#endif
-      if (bad < 0 || p < bad) bad = p;
-      continue;
-    }
+    if (!hencky_stress(F, materials_[pmat_[p]], s, needs)) return false;
     mat3(&sigma_[9 * p]) = s.cauchy;
     w_[p] = s.energy;
     wt_[p] = s.tensile_energy;
     stretch_[p] = s.min_stretch;
     stretch_upper_[p] = s.stretch_upper;
     stretch_known_[p] = s.principal_known;
-  }
+    return true;
+  };
+  begin_block_claims();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
+#endif
+  take_blocks([&](int k) {
+    for (int p = block_begin(k), last = std::min(block_begin(k + 1), n_points_); p < last; ++p)
+      if (!stress_of(p)) {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical
+#endif
+        if (bad < 0 || p < bad) bad = p;
+      }
+  });
   if (bad >= 0) {
     error = {true, step_, time_, "det F <= 0 (material point inverted)", bad, vec3(&px_[3 * bad])};
     return false;
@@ -1755,9 +1765,8 @@ double Simulation::lagged_omega2_bound() {
     });
     const int n_lagged = static_cast<int>(lagged_points_.size());
     lagged_point_excess_.resize(n_lagged);
-    // (In chunks: the points at the fast nodes lie together, and their supports differ in size.)
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(dynamic, 32) if (n_lagged >= parallel_thresholds.heavy / 8)
+#pragma omp parallel for schedule(static) if (n_lagged >= parallel_thresholds.heavy / 8)
 #endif
     for (int i = 0; i < n_lagged; ++i) {
       const int p = lagged_points_[i];
@@ -2000,10 +2009,8 @@ double Simulation::spacing_step() {
       dt_upper = std::min(dt_upper, ph_[p] * stretch_upper_[p] / c);
   }
   const double reach = std::min(dt, dt_upper);
-  // The few points made exact here (an eigen-solve each) lie where the stretch is largest, often in
-  // one thread's static share: handed out in chunks instead (a minimum is exact in any order).
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(dynamic, 512) reduction(min : dt) if (n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p] || stretch_known_[p]) continue;
