@@ -20,9 +20,6 @@ namespace otm {
 
 namespace {
 
-// Entries (nodes + points) above which the no-rebuild motion check runs on several threads.
-constexpr long kParallelCheckEntries = 2000000;
-
 [[noreturn]] void throw_invalid(const std::string& what) { throw std::invalid_argument(what); }
 
 std::string vec3(const double* v) {
@@ -465,22 +462,28 @@ bool SupportLists::update(const double* node_x, const double* point_x, const dou
     throw_invalid("SupportLists::update: skin = " + std::to_string(skin) +
                   ", expected a finite value >= 0");
   }
-  for (int p = 0; p < n_points_; ++p) {
-    if (!(radius[p] >= 0.0) || !std::isfinite(radius[p])) {
-      throw_invalid("SupportLists::update: radius[" + std::to_string(p) + "] = " +
-                    std::to_string(radius[p]) + ", expected a finite value >= 0");
-    }
-  }
+  // This check and the motion check below are a few flops per item and run at every step: a team
+  // from parallel_thresholds.cheap items, as the other cheap loops (until session 31 from 2,000,000
+  // entries, after a loaded machine's fork/joins had cost 13-15 ms per step; the paper's half model
+  // then spent 0.12-0.17 ms of each step here on one thread while the other waited). A bad radius is
+  // named afterwards, the first in index order, as a serial scan would.
+  const bool threaded = n_points_ >= parallel_thresholds.cheap;
+  bool radii_valid = true;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(&& : radii_valid) if (threaded)
+#endif
+  for (int p = 0; p < n_points_; ++p) radii_valid = radii_valid && radius[p] >= 0.0 && std::isfinite(radius[p]);
+  if (!radii_valid)
+    for (int p = 0; p < n_points_; ++p)
+      if (!(radius[p] >= 0.0) || !std::isfinite(radius[p]))
+        throw_invalid("SupportLists::update: radius[" + std::to_string(p) + "] = " + std::to_string(radius[p]) +
+                      ", expected a finite value >= 0");
   bool need = force || dirty_;
   if (!need) {
     double dp2 = 0.0, growth = 0.0;
     const int nn = n_nodes_, np = n_points_;
     const double* pb = point_x_build_.data();
     const double* rb = radius_build_.data();
-    // A few flops per entry: threads only pay off for very large sets. Below that the fork/join
-    // costs more than the loop (measured: 13-15 ms per step on 2 threads of a loaded 2-core machine
-    // against 0.6 ms on one, at 81k points).
-    const bool threaded = static_cast<long>(nn) + np > kParallelCheckEntries;
     bool nodes_finite = true;
     const double dn2 = largest_displacement2(node_x, node_x_build_.data(), nn, threaded, &nodes_finite);
     int bad = nodes_finite ? 0 : 1;

@@ -9,9 +9,13 @@
 #include <cmath>
 #include <random>
 #include <stdexcept>
+#include <functional>
+#include <limits>
+#include <string>
 #include <vector>
 
 #include "otm/neighbours.hpp"
+#include "otm/parallel.hpp"
 
 #ifdef OTM_HAVE_OPENMP
 #include <omp.h>
@@ -502,6 +506,95 @@ TEST(SupportLists, BadInputThrows) {
   // After a good build, a NaN appearing in the motion is caught too (no silent keep).
   EXPECT_TRUE(sl.update(x.data(), x.data(), r.data(), 0.01));
   EXPECT_THROW(sl.update(bad.data(), x.data(), r.data(), 0.01), std::invalid_argument);
+}
+
+// Every loop of these classes on a team however few its items (thresholds 1), restored on exit.
+struct AllLoopsParallel {
+  otm::ParallelThresholds before = otm::parallel_thresholds;
+  AllLoopsParallel() { otm::parallel_thresholds.heavy = otm::parallel_thresholds.cheap = 1; }
+  ~AllLoopsParallel() { otm::parallel_thresholds = before; }
+};
+
+std::string what_of(const std::function<void()>& call) {
+  try {
+    call();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "(nothing thrown)";
+}
+
+TEST(SupportLists, BadInputIsNamedByItsFirstIndexOnAnyThreadCount) {
+  // The box of a cell grid and the radius check of the lists run as reductions; the item they name
+  // must still be the first bad one in index order (what a serial scan names), whichever thread met
+  // which. Two bad items far apart, so that with three threads they fall in different shares.
+  const AllLoopsParallel all;
+  std::mt19937 rng(8);
+  const int n = 3000;
+  std::vector<double> x = random_cloud(n, rng);
+  x[3 * 2500 + 1] = std::nan("");
+  x[3 * 7] = std::numeric_limits<double>::infinity();
+  std::vector<double> r(n, 0.05);
+  r[2400] = -1.0;
+  r[11] = std::nan("");
+#ifdef OTM_HAVE_OPENMP
+  const int before = omp_get_max_threads();
+  for (int threads : {1, 3}) {
+    omp_set_num_threads(threads);
+#else
+  for (int threads : {1}) {
+#endif
+    otm::CellGrid g;
+    const std::string grid = what_of([&] { g.build(x.data(), n, 0.1); });
+    EXPECT_NE(grid.find("point 7 has a non-finite position"), std::string::npos) << threads << " threads: " << grid;
+    std::vector<double> good = random_cloud(n, rng);
+    otm::SupportLists sl;
+    sl.set_reference(good.data(), n, good.data(), n);
+    const std::string lists = what_of([&] { sl.update(good.data(), good.data(), r.data(), 0.01); });
+    EXPECT_NE(lists.find("radius[11] = nan"), std::string::npos) << threads << " threads: " << lists;
+  }
+#ifdef OTM_HAVE_OPENMP
+  omp_set_num_threads(before);
+#endif
+}
+
+TEST(SupportLists, SpherePruningIsTheSameOnAnyThreadCount) {
+  // The search for the points near new spheres runs on a team (each point listed by the thread that
+  // marks it first): the masks and the pruned points, in ascending order, must not depend on it.
+  const AllLoopsParallel all;
+  std::mt19937 rng(9);
+  const int nn = 20000, np = 1500;  // about 40 nodes per support
+  Scene sc = make_scene(rng, nn, np);
+  std::vector<double> c, rad;
+  for (int i = 0; i < 30; ++i) {
+    const int p = 31 * i + 3;
+    c.insert(c.end(), &sc.X0_points[3 * p], &sc.X0_points[3 * p] + 3);
+    rad.push_back(0.02 + 0.0005 * i);
+  }
+  std::vector<std::uint8_t> masks[2];
+  std::vector<int> pruned[2];
+#ifdef OTM_HAVE_OPENMP
+  const int before = omp_get_max_threads();
+#endif
+  for (int k = 0; k < 2; ++k) {
+#ifdef OTM_HAVE_OPENMP
+    omp_set_num_threads(k == 0 ? 1 : 3);
+#endif
+    otm::SupportLists sl;
+    sl.set_reference(sc.X0_nodes.data(), nn, sc.X0_points.data(), np);
+    sl.update(sc.X0_nodes.data(), sc.X0_points.data(), sc.radius.data(), 0.01);
+    sl.add_sphere_blockers(c.data(), rad.data(), 30);
+    ASSERT_NE(sl.blocked(), nullptr);
+    masks[k].assign(sl.blocked(), sl.blocked() + sl.total_pairs());
+    pruned[k] = sl.pruned_points();
+  }
+#ifdef OTM_HAVE_OPENMP
+  omp_set_num_threads(before);
+#endif
+  EXPECT_GT(pruned[0].size(), 50u);  // non-vacuous: the spheres cut the supports of many points (81)
+  EXPECT_TRUE(std::is_sorted(pruned[1].begin(), pruned[1].end()));
+  EXPECT_EQ(pruned[0], pruned[1]);
+  EXPECT_EQ(masks[0], masks[1]);
 }
 
 // Micro-benchmark (not a test): rebuild time at the beam's scale. Run with
