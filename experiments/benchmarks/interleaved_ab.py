@@ -24,6 +24,12 @@ and quartiles of its ratio to the first mode in the same round, for two statisti
 median step (the typical step, which the few expensive steps do not move) and its mean step (all the
 work, expensive steps included: noisier, since a chunk holds one of them or none).
 
+Each round starts with the cache-line round trip between two threads (paper_scene_bench.py's
+probe, 20,000 round trips): the host moves the two vCPUs between a shared last-level cache (about
+70-100 ns) and separate ones (300-450 ns) from one minute to the next, and the gain of a second
+thread differs between the two, so the ratios are also printed for the rounds of each placement
+(apart: a round trip of 200 ns or more).
+
 Modes: threads=N (the OpenMP threads of the steps: the second thread's gain without the minutes
 between two runs), block_points=N (the point blocks' size, otm/parallel.hpp; it changes their number
 and so the round-off of the nodal sums: the runs part in their last bits, which over a few hundred
@@ -45,6 +51,8 @@ sys.path.insert(0, str(HERE))
 import paper_scene_bench as bench  # noqa: E402  (beside this file)
 
 MODE_KEYS = ("threads", "block_points", "cheap")
+# A round trip (ns) from which the two vCPUs count as on separate last-level caches.
+APART_NS = 200.0
 
 
 def parse_mode(text: str) -> tuple[str, int]:
@@ -95,9 +103,11 @@ def main() -> None:
 
     # Per mode and round, the ms of each timed step.
     steps_ms: dict[str, list[list[float]]] = {name: [] for name in names}
+    round_trip_ns: list[float] = []
     order_of_rounds = random.Random(args.seed)
     try:
         for _ in range(args.rounds):
+            round_trip_ns.append(bench.thread_round_trip(core))
             order = list(zip(names, args.modes))
             order_of_rounds.shuffle(order)
             for name, mode in order:
@@ -114,13 +124,25 @@ def main() -> None:
     first = names[0]
     print(f"{args.rounds} rounds of {args.chunk} steps per mode in random order (seed {args.seed}) from t = "
           f"{args.start:g} s (to t = {sim.time * 1e3:.4f} ms, {sim.n_points} points)", flush=True)
-    for name in names:
-        line = [f"  {name}: median step {statistics.median(t for c in steps_ms[name] for t in c):.2f} ms;"]
-        for label, of_chunk in (("chunks' median step", statistics.median), ("chunks' mean step", statistics.fmean)):
-            ratios = [of_chunk(a) / of_chunk(b) for a, b in zip(steps_ms[name], steps_ms[first])]
-            q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
-            line.append(f"over {first} by {label}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f})")
-        print(" ".join(line[:1]) + " " + "; ".join(line[1:]), flush=True)
+    placements = [("all rounds", list(range(args.rounds)))]
+    known = [r for r in range(args.rounds) if round_trip_ns[r] == round_trip_ns[r]]
+    if known:
+        print(f"  thread round trip at the rounds' starts: {', '.join(f'{round_trip_ns[r]:.0f}' for r in known)} ns",
+              flush=True)
+        placements += [("vCPUs sharing a cache", [r for r in known if round_trip_ns[r] < APART_NS]),
+                       ("vCPUs apart", [r for r in known if round_trip_ns[r] >= APART_NS])]
+    for label, rounds in placements:
+        if not rounds:
+            continue
+        print(f"  {label} ({len(rounds)} rounds):", flush=True)
+        for name in names:
+            chunks = [steps_ms[name][r] for r in rounds]
+            line = [f"    {name}: median step {statistics.median(t for c in chunks for t in c):.2f} ms;"]
+            for stat, of_chunk in (("chunks' median step", statistics.median), ("chunks' mean step", statistics.fmean)):
+                ratios = [of_chunk(steps_ms[name][r]) / of_chunk(steps_ms[first][r]) for r in rounds]
+                q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
+                line.append(f"over {first} by {stat}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f})")
+            print(" ".join(line[:1]) + " " + "; ".join(line[1:]), flush=True)
 
 
 if __name__ == "__main__":
