@@ -1464,19 +1464,34 @@ bool Simulation::update_stress(Instability& error) {
     stretch_known_[p] = s.principal_known;
     return true;
   };
-  begin_block_claims();
-#ifdef OTM_HAVE_OPENMP
-#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
-#endif
-  take_blocks([&](int k) {
-    for (int p = block_begin(k), last = std::min(block_begin(k + 1), n_points_); p < last; ++p)
-      if (!stress_of(p)) {
+  const auto note_bad = [&](int p) {
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
 #endif
-        if (bad < 0 || p < bad) bad = p;
-      }
-  });
+    if (bad < 0 || p < bad) bad = p;
+  };
+#ifdef OTM_HAVE_OPENMP
+  const bool every_thread_owns_blocks = block_threads() >= omp_get_max_threads();
+#else
+  const bool every_thread_owns_blocks = true;
+#endif
+  if (every_thread_owns_blocks) {
+    begin_block_claims();
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
+#endif
+    take_blocks([&](int k) {
+      for (int p = block_begin(k), last = std::min(block_begin(k + 1), n_points_); p < last; ++p)
+        if (!stress_of(p)) note_bad(p);
+    });
+  } else {
+    // More threads than blocks (a small body on many cores): every thread, in chunks.
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(dynamic, 512) if (n_points_ >= parallel_thresholds.heavy)
+#endif
+    for (int p = 0; p < n_points_; ++p)
+      if (!stress_of(p)) note_bad(p);
+  }
   if (bad >= 0) {
     error = {true, step_, time_, "det F <= 0 (material point inverted)", bad, vec3(&px_[3 * bad])};
     return false;
