@@ -165,11 +165,12 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
   block_sum_ = cell_sum_;
   // Each line along the axis is its own running max (and sum), so the lines of a pass are split among
   // the threads: the same numbers in any split (serial, the passes were 0.5 % of the cracked step
-  // while the other thread waited). Some 60 ns per cell over the three passes: a team from heavy / 8.
+  // while the other thread waited). Some 60 ns per cell over the three passes: a team from heavy / 8
+  // cells, for candidates enough to have one at all.
   for (int axis = 0; axis < 3; ++axis) {
     const int a1 = (axis + 1) % 3, a2 = (axis + 2) % 3;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel if (cells >= parallel_thresholds.heavy / 8)
+#pragma omp parallel if (n >= parallel_thresholds.heavy && cells >= parallel_thresholds.heavy / 8)
 #endif
     {
       std::vector<double> line(dims[axis]), line_sum(dims[axis]);
