@@ -1,7 +1,7 @@
 """Two or more settings of one running simulation, alternated in chunks of steps in one process.
 
     python experiments/benchmarks/interleaved_ab.py --mode threads=1 --mode threads=2
-        [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--seed 0] [--core PATH/_core...so]
+        [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--seed 0] [--phases] [--core PATH/_core...so]
     python experiments/benchmarks/interleaved_ab.py --threads 2 --mode block_points=20082 --mode block_points=4096
     python experiments/benchmarks/interleaved_ab.py --full --scale 0.48 --start 0 --mode threads=1 --mode threads=2
 
@@ -22,7 +22,9 @@ about the period of those steps, so they fell on one mode again and again: two i
 0.88-0.94 from the broken state. Printed per mode are the median step and, over the rounds, the median
 and quartiles of its ratio to the first mode in the same round, for two statistics of a chunk: its
 median step (the typical step, which the few expensive steps do not move) and its mean step (all the
-work, expensive steps included: noisier, since a chunk holds one of them or none).
+work, expensive steps included: noisier, since a chunk holds one of them or none). With --phases,
+each phase of Simulation.timers() is printed the same way (its chunk's median per step, the median
+over the rounds and the median of its ratio to the first mode): which phases a setting moves.
 
 Each round starts with the cache-line round trip between two threads (paper_scene_bench.py's
 probe, 20,000 round trips): the host moves the two vCPUs between a shared last-level cache (about
@@ -76,6 +78,8 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=12)
     ap.add_argument("--chunk", type=int, default=25, help="timed steps per mode and round")
     ap.add_argument("--seed", type=int, default=0, help="of the rounds' random orders")
+    ap.add_argument("--phases", action="store_true",
+                    help="also each phase's ms per step (Simulation.timers) per mode, and its ratio to the first mode's")
     ap.add_argument("--core", default=None, help="path of another build of otmfrac._core")
     args = ap.parse_args()
     if len(args.modes) < 2:
@@ -103,6 +107,8 @@ def main() -> None:
 
     # Per mode and round, the ms of each timed step.
     steps_ms: dict[str, list[list[float]]] = {name: [] for name in names}
+    # With --phases: per mode and round, each phase's median ms over the chunk's steps.
+    phase_ms: dict[str, list[dict[str, float]]] = {name: [] for name in names}
     round_trip_ns: list[float] = []
     order_of_rounds = random.Random(args.seed)
     try:
@@ -113,12 +119,18 @@ def main() -> None:
             for name, mode in order:
                 apply(mode)
                 sim.advance(sim.time + sim.dt_next * 0.5)  # untimed: a rebuild of the blocks' rows lands here
-                chunk = []
+                chunk, phases = [], []
                 for _ in range(args.chunk):
+                    before = sim.timers() if args.phases else None
                     t0 = time.perf_counter()
                     sim.advance(sim.time + sim.dt_next * 0.5)  # one step
                     chunk.append(1e3 * (time.perf_counter() - t0))
+                    if args.phases:
+                        after = sim.timers()
+                        phases.append({k: 1e3 * (after[k] - before[k]) for k in after})
                 steps_ms[name].append(chunk)
+                if args.phases:
+                    phase_ms[name].append({k: statistics.median(step[k] for step in phases) for k in phases[0]})
     finally:
         core.set_parallel_thresholds(heavy, cheap, block_points)
     first = names[0]
@@ -143,6 +155,17 @@ def main() -> None:
                 q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
                 line.append(f"over {first} by {stat}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f})")
             print(" ".join(line[:1]) + " " + "; ".join(line[1:]), flush=True)
+    if args.phases:
+        # The chunks' median of each phase, then the median over the rounds: the typical step's phases.
+        print(f"  phases (ms per step, median over all rounds; in parentheses over {first}'s of the same round):",
+              flush=True)
+        for name in names:
+            parts = []
+            for phase in phase_ms[name][0]:
+                ms = statistics.median(c[phase] for c in phase_ms[name])
+                ratios = [a[phase] / b[phase] for a, b in zip(phase_ms[name], phase_ms[first]) if b[phase] > 0.0]
+                parts.append(f"{phase} {ms:.3f}" + (f" ({statistics.median(ratios):.2f})" if ratios else ""))
+            print(f"    {name}: " + ", ".join(parts), flush=True)
 
 
 if __name__ == "__main__":
