@@ -2095,7 +2095,6 @@ void Simulation::add_crack_mass(double spacing) {
   // (by_crack_). "Supports" means within the failed point's support radius: a failed point whose
   // multiplier ran off (a degenerate support beside the crack) has N below the LME's weight floor, 0,
   // at all its nodes but one, and those nodes are by the crack all the same.
-  std::fill(crack_added_.begin(), crack_added_.end(), 0.0);
   stripped_.clear();
   for (int a = 0; a < n_nodes_; ++a)
     if ((by_crack_[a] && nm_[a] < m0_[a]) || nm_[a] < stranded_mass_fraction * m0_[a] ||
@@ -2111,6 +2110,7 @@ void Simulation::add_crack_mass(double spacing) {
     const int a = stripped_[i];
     const double m = nm_[a];
     const double row = gershgorin_row_from_sum(a, rows[a], false);  // R_a / m_a
+    crack_added_[a] = 0.0;
     if (!(row > target2)) continue;               // slow enough already
     const double need = std::min(row * m / target2, m0_[a]);
     if (need > m) crack_added_[a] = need - m;

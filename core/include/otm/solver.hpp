@@ -521,7 +521,7 @@ class Simulation {
   std::vector<std::uint8_t> stretch_known_;
   std::vector<double> stretch_upper_;
   double last_spacing_step_ = std::numeric_limits<double>::infinity();
-  std::vector<double> m0_, crack_added_;  // nodal masses at t = 0; add_crack_mass scratch
+  std::vector<double> m0_, crack_added_;  // nodal masses at t = 0; add_crack_mass scratch (at its stripped nodes)
   double added_mass_ = 0.0;
   std::vector<std::uint8_t> in_contact_;  // node in contact with another deformable body (this step)
 
