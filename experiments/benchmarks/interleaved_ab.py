@@ -29,7 +29,7 @@ over the rounds and the median of its ratio to the first mode): which phases a s
 Each round starts with the cache-line round trip between two threads (paper_scene_bench.py's
 probe, 20,000 round trips): the host moves the two vCPUs between a shared last-level cache (about
 70-100 ns) and separate ones (300-450 ns) from one minute to the next, and the gain of a second
-thread differs between the two, so the ratios are also printed for the rounds of each placement
+thread differs between the two, so where both occur the ratios are also printed for the rounds of each placement
 (apart: a round trip of 200 ns or more).
 
 Modes: threads=N (the OpenMP threads of the steps: the second thread's gain without the minutes
@@ -141,11 +141,11 @@ def main() -> None:
     if known:
         print(f"  thread round trip at the rounds' starts: {', '.join(f'{round_trip_ns[r]:.0f}' for r in known)} ns",
               flush=True)
-        placements += [("vCPUs sharing a cache", [r for r in known if round_trip_ns[r] < APART_NS]),
-                       ("vCPUs apart", [r for r in known if round_trip_ns[r] >= APART_NS])]
+        shared = [r for r in known if round_trip_ns[r] < APART_NS]
+        apart = [r for r in known if round_trip_ns[r] >= APART_NS]
+        if shared and apart:  # (one placement throughout: its rounds are all rounds)
+            placements += [("vCPUs sharing a cache", shared), ("vCPUs apart", apart)]
     for label, rounds in placements:
-        if not rounds:
-            continue
         print(f"  {label} ({len(rounds)} rounds):", flush=True)
         for name in names:
             chunks = [steps_ms[name][r] for r in rounds]
