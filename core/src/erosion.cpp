@@ -36,7 +36,6 @@ void EigenErosion::configure(std::vector<int> candidates, std::vector<double> ep
     min_epsilon_ = std::min(min_epsilon_, e);
   }
   xc_.resize(3 * candidates_.size());
-  decide_.resize(candidates_.size());
   skin_ = list_skin_fraction * max_epsilon_;
   xref_.clear();
   near_.assign(candidates_.size(), {});
@@ -199,99 +198,112 @@ void EigenErosion::evaluate(const double* point_x, const double* point_mass, con
     }
   }
   double max_ratio = 0.0;
+  // The candidates that fail, listed by each thread and then sorted: a step fails a few of them, and a
+  // serial scan of a flag per candidate afterwards was 0.2 % of the cracked step with the other
+  // thread waiting.
+  const std::size_t failed_before = newly_failed.size();
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(dynamic, 128) reduction(max : max_ratio) if (n >= parallel_thresholds.heavy)
+#pragma omp parallel if (n >= parallel_thresholds.heavy)
 #endif
-  for (int i = 0; i < n; ++i) {
-    decide_[i] = 0;
-    const int p = candidates_[i];
-    if (failed[p]) continue;
-    const double eps = epsilon_[i];
-    double w_near = 0.0;
-    int lo[3], hi[3], centre[3];
-    bool one_block = bound_grid_.cell_block(&xc_[3 * i], eps, lo, hi);
-    for (int k = 0; k < 3 && one_block; ++k) {
-      // The block is the 3-neighbourhood of one cell, clipped to the grid.
-      if (hi[k] - lo[k] == 2) centre[k] = lo[k] + 1;
-      else if (hi[k] - lo[k] == 1 && lo[k] == 0) centre[k] = 0;
-      else if (hi[k] - lo[k] == 1 && hi[k] == dims[k] - 1) centre[k] = hi[k];
-      else if (hi[k] == lo[k] && dims[k] == 1) centre[k] = 0;
-      else one_block = false;
-    }
-    const int centre_cell = one_block ? bound_grid_.cell_index(centre[0], centre[1], centre[2]) : -1;
-    if (one_block)
-      w_near = block_max_[centre_cell];
-    else
-      bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { w_near = std::max(w_near, cell_max_[c]); });
-    const double bound = constant_[i] * eps * w_near / critical_[i];
-    // The mass-weighted mean can round a few ulp above the largest w it averages: the margin keeps
-    // every point that the exact sum could put at 1 (the decisions are those of the full sum).
-    // An exempt point counts nowhere; only a bound that would raise the maximum needs the test.
-    if (bound < 1.0 - bound_margin) {
-      if (bound > max_ratio && !(exempt && exempt(p))) max_ratio = bound;
-      continue;
-    }
-    if (exempt && exempt(p)) continue;
-    std::vector<int>& near = near_[i];
-    if (near_epoch_[i] != epoch_) build_list(i);
-    // Where the largest w nearby does not clear the point, the sum often does: G_p <= C eps (sum of
-    // m w over the cells the ball touches) / (mass certainly inside the ball). No candidate has moved
-    // more than d since the reference positions, so every one within eps - 2 d of i there is within
-    // eps of i now; the list's mass profile gives that mass at the nearest radius below (mass_row). The
-    // paper half model's largest w leaves 2,900-7,600 of its 32,000 candidates per step to the exact
-    // sums; with this bound the erosion phase took 8.2-8.4 s of the 1 ms against 11.8-12.1 s, the
-    // same bits (docs/performance.md "Twentieth part"): the decisions stay the exact sums'
-    // (sum_bound_margin), and a point the bound clears would not fail.
-    if (mass_row <= kMassRadii) {
-      const double inside = near_mass_[(kMassRadii + 1) * static_cast<std::size_t>(i) + mass_row];
-      if (inside > 0.0) {
-        double around = 0.0;
-        if (one_block)
-          around = block_sum_[centre_cell];
-        else
-          bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { around += cell_sum_[c]; });
-        const double sum_bound = constant_[i] * eps * around / (inside * critical_[i]);
-        if (sum_bound < 1.0 - sum_bound_margin) {
-          if (sum_bound > max_ratio) max_ratio = sum_bound;
-          continue;
+  {
+    std::vector<int> failing;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(dynamic, 128) reduction(max : max_ratio) nowait
+#endif
+    for (int i = 0; i < n; ++i) {
+      const int p = candidates_[i];
+      if (failed[p]) continue;
+      const double eps = epsilon_[i];
+      double w_near = 0.0;
+      int lo[3], hi[3], centre[3];
+      bool one_block = bound_grid_.cell_block(&xc_[3 * i], eps, lo, hi);
+      for (int k = 0; k < 3 && one_block; ++k) {
+        // The block is the 3-neighbourhood of one cell, clipped to the grid.
+        if (hi[k] - lo[k] == 2) centre[k] = lo[k] + 1;
+        else if (hi[k] - lo[k] == 1 && lo[k] == 0) centre[k] = 0;
+        else if (hi[k] - lo[k] == 1 && hi[k] == dims[k] - 1) centre[k] = hi[k];
+        else if (hi[k] == lo[k] && dims[k] == 1) centre[k] = 0;
+        else one_block = false;
+      }
+      const int centre_cell = one_block ? bound_grid_.cell_index(centre[0], centre[1], centre[2]) : -1;
+      if (one_block)
+        w_near = block_max_[centre_cell];
+      else
+        bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { w_near = std::max(w_near, cell_max_[c]); });
+      const double bound = constant_[i] * eps * w_near / critical_[i];
+      // The mass-weighted mean can round a few ulp above the largest w it averages: the margin keeps
+      // every point that the exact sum could put at 1 (the decisions are those of the full sum).
+      // An exempt point counts nowhere; only a bound that would raise the maximum needs the test.
+      if (bound < 1.0 - bound_margin) {
+        if (bound > max_ratio && !(exempt && exempt(p))) max_ratio = bound;
+        continue;
+      }
+      if (exempt && exempt(p)) continue;
+      std::vector<int>& near = near_[i];
+      if (near_epoch_[i] != epoch_) build_list(i);
+      // Where the largest w nearby does not clear the point, the sum often does: G_p <= C eps (sum of
+      // m w over the cells the ball touches) / (mass certainly inside the ball). No candidate has moved
+      // more than d since the reference positions, so every one within eps - 2 d of i there is within
+      // eps of i now; the list's mass profile gives that mass at the nearest radius below (mass_row). The
+      // paper half model's largest w leaves 2,900-7,600 of its 32,000 candidates per step to the exact
+      // sums; with this bound the erosion phase took 8.2-8.4 s of the 1 ms against 11.8-12.1 s, the
+      // same bits (docs/performance.md "Twentieth part"): the decisions stay the exact sums'
+      // (sum_bound_margin), and a point the bound clears would not fail.
+      if (mass_row <= kMassRadii) {
+        const double inside = near_mass_[(kMassRadii + 1) * static_cast<std::size_t>(i) + mass_row];
+        if (inside > 0.0) {
+          double around = 0.0;
+          if (one_block)
+            around = block_sum_[centre_cell];
+          else
+            bound_grid_.for_each_cell_within(&xc_[3 * i], eps, [&](int c) { around += cell_sum_[c]; });
+          const double sum_bound = constant_[i] * eps * around / (inside * critical_[i]);
+          if (sum_bound < 1.0 - sum_bound_margin) {
+            if (sum_bound > max_ratio) max_ratio = sum_bound;
+            continue;
+          }
         }
       }
+      // The neighbours in ascending candidate order, so that the sums are Eq. (9)'s plain sums in index
+      // order whatever the lists, the grids or the threads: each chunk's distance tests first, then the
+      // neighbours inside the ball picked without a branch and summed. (The test and the sum in one loop
+      // cost a mispredicted branch at every edge of the ball: ~200 neighbours among ~350 listed.)
+      double mass = 0.0, weighted = 0.0;
+      const double q0 = xc_[3 * i], q1 = xc_[3 * i + 1], q2 = xc_[3 * i + 2], r2 = eps * eps;
+      const int listed = static_cast<int>(near.size());
+      for (int chunk = 0; chunk < listed; chunk += kListChunk) {
+        const int m = std::min(kListChunk, listed - chunk);
+        const int* js = near.data() + chunk;
+        double dist2[kListChunk];
+        for (int t = 0; t < m; ++t) {
+          const double* xj = &xc_[3 * static_cast<std::size_t>(js[t])];
+          const double d0 = xj[0] - q0, d1 = xj[1] - q1, d2 = xj[2] - q2;
+          dist2[t] = d0 * d0 + d1 * d1 + d2 * d2;
+        }
+        int hits[kListChunk];
+        int n_hits = 0;
+        for (int t = 0; t < m; ++t) {
+          hits[n_hits] = js[t];
+          n_hits += dist2[t] <= r2;
+        }
+        for (int h = 0; h < n_hits; ++h) {
+          mass += cand_mass_[hits[h]];
+          weighted += cand_weighted_[hits[h]];  // + 0 for a failed neighbour: the sum of the intact ones exactly
+        }
+      }
+      const double release_rate = constant_[i] * eps * weighted / mass;
+      const double ratio = release_rate / critical_[i];
+      max_ratio = std::max(max_ratio, ratio);
+      if (ratio >= 1.0) failing.push_back(p);
     }
-    // The neighbours in ascending candidate order, so that the sums are Eq. (9)'s plain sums in index
-    // order whatever the lists, the grids or the threads: each chunk's distance tests first, then the
-    // neighbours inside the ball picked without a branch and summed. (The test and the sum in one loop
-    // cost a mispredicted branch at every edge of the ball: ~200 neighbours among ~350 listed.)
-    double mass = 0.0, weighted = 0.0;
-    const double q0 = xc_[3 * i], q1 = xc_[3 * i + 1], q2 = xc_[3 * i + 2], r2 = eps * eps;
-    const int listed = static_cast<int>(near.size());
-    for (int chunk = 0; chunk < listed; chunk += kListChunk) {
-      const int m = std::min(kListChunk, listed - chunk);
-      const int* js = near.data() + chunk;
-      double dist2[kListChunk];
-      for (int t = 0; t < m; ++t) {
-        const double* xj = &xc_[3 * static_cast<std::size_t>(js[t])];
-        const double d0 = xj[0] - q0, d1 = xj[1] - q1, d2 = xj[2] - q2;
-        dist2[t] = d0 * d0 + d1 * d1 + d2 * d2;
-      }
-      int hits[kListChunk];
-      int n_hits = 0;
-      for (int t = 0; t < m; ++t) {
-        hits[n_hits] = js[t];
-        n_hits += dist2[t] <= r2;
-      }
-      for (int h = 0; h < n_hits; ++h) {
-        mass += cand_mass_[hits[h]];
-        weighted += cand_weighted_[hits[h]];  // + 0 for a failed neighbour: the sum of the intact ones exactly
-      }
-    }
-    const double release_rate = constant_[i] * eps * weighted / mass;
-    const double ratio = release_rate / critical_[i];
-    max_ratio = std::max(max_ratio, ratio);
-    if (ratio >= 1.0) decide_[i] = 1;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical
+#endif
+    newly_failed.insert(newly_failed.end(), failing.begin(), failing.end());
   }
+  // (candidates_ ascend: in point order, as a scan of the candidates lists them)
+  std::sort(newly_failed.begin() + failed_before, newly_failed.end());
   max_ratio_ = max_ratio;
-  for (int i = 0; i < n; ++i)
-    if (decide_[i]) newly_failed.push_back(candidates_[i]);
 }
 
 }  // namespace otm

@@ -1066,8 +1066,9 @@ void Simulation::update_points(double dt) {
   node_acc_.resize(node_acc_stride * static_cast<std::size_t>(block_slot_begin_[blocks]));
   double* acc = node_acc_.data();
   prepare_part_seconds();
-  if (!momentum_left_out_.empty())
-    for (int p = 0; p < n_points_; ++p) momentum_left_out_[p] = keep_predicted_[p] && !failed_[p] && !must_solve_[p];
+  // Whether each point leaves its momentum out is set by its block's thread just before it is read (a
+  // serial pass over the points here was 0.5 % of the cracked step with the other thread waiting).
+  const bool marks_left_out = !momentum_left_out_.empty();
   begin_block_claims();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
@@ -1078,6 +1079,7 @@ void Simulation::update_points(double dt) {
       const int* slot = block_slot(k);
       clear_block_sums(k, false);  // (a row is one cache line: its momentum alone costs the same)
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
+        if (marks_left_out && p < n_points_) momentum_left_out_[p] = keep_predicted_[p] && !failed_[p] && !must_solve_[p];
         if (is_debris(p)) continue;  // (no node moves it: below)
         double rows[12];
         const bool mapped = maps_gradients(p);
@@ -1564,19 +1566,23 @@ bool Simulation::erode() {
   // their support (inside its radius; the lists also hold the skin) see their shape functions jump:
   // the predictor must not extrapolate that jump (advance). A point that lost only skin pairs is
   // solved as any other.
-  changed_.clear();
+  // In the order of the pruned points, by list_ascending over their positions (a serial scan was 0.2 %
+  // of the cracked step with the other thread waiting: a step's cut prunes a few thousand points).
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
   const std::uint8_t* blocked = supports_.blocked();
-  for (int p : supports_.pruned_points()) {
+  const std::vector<int>& pruned = supports_.pruned_points();
+  const int n_pruned = static_cast<int>(pruned.size());
+  list_ascending(n_pruned, blocked && n_pruned >= parallel_thresholds.heavy / 8, index_shares_, changed_, [&](int i) {
+    const int p = pruned[i];
+    if (!blocked) return false;
     const int* first = &shape_node_[off[p]];
     const int* last = &shape_node_[0] + shape_end_[p];
     for (int e = off[p]; e < off[p + 1]; ++e)
-      if (blocked && blocked[e] && std::binary_search(first, last, idx[e])) {
-        changed_.push_back(p);
-        break;
-      }
-  }
+      if (blocked[e] && std::binary_search(first, last, idx[e])) return true;
+    return false;
+  });
+  for (int& p : changed_) p = pruned[p];
   if (!must_solve_.empty())
     for (int p : changed_)
       if (p < n_points_) {  // (tracers are solved at every step)
@@ -2095,11 +2101,19 @@ void Simulation::add_crack_mass(double spacing) {
   // (by_crack_). "Supports" means within the failed point's support radius: a failed point whose
   // multiplier ran off (a degenerate support beside the crack) has N below the LME's weight floor, 0,
   // at all its nodes but one, and those nodes are by the crack all the same.
-  stripped_.clear();
-  for (int a = 0; a < n_nodes_; ++a)
-    if ((by_crack_[a] && nm_[a] < m0_[a]) || nm_[a] < stranded_mass_fraction * m0_[a] ||
-        (nm_[a] < stranded_support_fraction * m0_[a] && held_by_few_intact_points(a)))
-      stripped_.push_back(a);
+  // The nodes that pass the tests of their own mass, in node order by list_ascending (a serial scan of
+  // every node was 0.3 % of the cracked step with the other thread waiting); then, of those that only
+  // the count of the intact points holding them can strip, the ones so held, on one thread (it may
+  // build the node -> point transpose).
+  const auto strips_by_mass = [&](int a) {
+    return (by_crack_[a] && nm_[a] < m0_[a]) || nm_[a] < stranded_mass_fraction * m0_[a];
+  };
+  list_ascending(n_nodes_, n_nodes_ >= parallel_thresholds.cheap, index_shares_, stripped_, [&](int a) {
+    return strips_by_mass(a) || nm_[a] < stranded_support_fraction * m0_[a];
+  });
+  stripped_.erase(std::remove_if(stripped_.begin(), stripped_.end(),
+                                 [&](int a) { return !strips_by_mass(a) && !held_by_few_intact_points(a); }),
+                  stripped_.end());
   if (stripped_.empty()) return;
   const double* rows = crack_row_.data();  // R_a, summed by assemble_nodal just before
   const int n_stripped = static_cast<int>(stripped_.size());
@@ -2187,11 +2201,16 @@ bool Simulation::check_time_step(Instability& error) {
 }
 
 bool Simulation::check_finite(Instability& error) {
-  int bad = -1;
-  for (int a = 0; a < n_nodes_ && bad < 0; ++a)
+  // The first bad node by a minimum over the threads (the serial scan was 0.1 % of the cracked step
+  // with the other thread waiting): the node named does not depend on the thread count.
+  int bad = n_nodes_;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(min : bad) if (n_nodes_ >= parallel_thresholds.cheap)
+#endif
+  for (int a = 0; a < n_nodes_; ++a)
     if (!std::isfinite(nx_[3 * a] + nx_[3 * a + 1] + nx_[3 * a + 2] + nl_[3 * a] + nl_[3 * a + 1] + nl_[3 * a + 2]))
-      bad = a;
-  if (bad >= 0) {
+      bad = std::min(bad, a);
+  if (bad < n_nodes_) {
     error = {true, step_, time_, "NaN or Inf in the nodal positions or momenta (node index given)", bad,
              vec3(&nX0_[3 * bad])};
     return false;

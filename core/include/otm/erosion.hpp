@@ -68,7 +68,6 @@ class EigenErosion {
   std::vector<double> block_max_;  // cell_max_'s largest over each cell and its (up to) 26 neighbours
   std::vector<double> cell_sum_, block_sum_;  // the same with the sums of m w of the intact candidates
   std::vector<double> cand_mass_, cand_weighted_;  // m and m w (0 failed) per candidate
-  std::vector<std::uint8_t> decide_;
   double max_epsilon_ = 0.0, min_epsilon_ = 0.0;
   double max_ratio_ = 0.0;
 };
