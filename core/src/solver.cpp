@@ -2322,24 +2322,65 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
     double remap_before = debris_kinetic_energy_before, remap_after = debris_kinetic_energy(0.0);
     {
       PhaseTimer t{timers_, phase_scatter};
-      for (int a = 0; a < N; ++a) {
+      // Over as many equal ranges of the nodes as there are point blocks, each range's sums in node
+      // order and the ranges' sums added in order, as energies() does: the same bits for any thread
+      // count (serial, this loop was 1 % of the two-thread step with the other thread waiting). A node
+      // that loses most of its mass reads the node -> point transpose (left_out_momentum), built
+      // first on one thread when some node needs it.
+      const int ranges = sum_blocks();
+      double sums[max_sum_blocks][5];
+      const bool reads_left_out = keeps_shape_functions();
+      const auto kept_fraction = [&](int a) {
         const double ratio = m_old_[a] > 0.0 ? nm_[a] / m_old_[a] : 1.0;
-        const double keep = ratio < abrupt_mass_loss ? ratio : 1.0;
-        // The momenta the kept points carry, left out of both sums, cancel in l + q_new - q_old; where
-        // the node keeps only a fraction of its own momentum they count (as they do in the mass).
-        double left_out[3] = {0.0, 0.0, 0.0};
-        if (keep < 1.0 && keeps_shape_functions()) left_out_momentum(a, left_out);
-        for (int d = 0; d < 3; ++d) {
-          const int i = 3 * a + d;
-          const double own = nl_[i] - (q_old_[i] + left_out[d]);
-          const double l_new = (q_new_[i] + left_out[d]) + keep * own;
-          momentum_defect_[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
-          if (!(fixed_[a] & (1u << d))) {
-            if (m_old_[a] > mass_floor_) remap_before += 0.5 * nl_[i] * nl_[i] / m_old_[a];
-            if (nm_[a] > mass_floor_) remap_after += 0.5 * l_new * l_new / nm_[a];
-          }
-          nl_[i] = l_new;
+        return ratio < abrupt_mass_loss ? ratio : 1.0;
+      };
+      bool abrupt = false;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
+#endif
+      {
+        if (reads_left_out) {
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static) reduction(|| : abrupt)
+#endif
+          for (int a = 0; a < N; ++a) abrupt = abrupt || kept_fraction(a) < 1.0;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp single
+#endif
+          if (abrupt) ensure_transpose();
         }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static)
+#endif
+        for (int k = 0; k < ranges; ++k) {
+          double defect[3] = {0.0, 0.0, 0.0}, before = 0.0, after = 0.0;
+          for (int a = run_begin(N, k, ranges), last = run_begin(N, k + 1, ranges); a < last; ++a) {
+            const double keep = kept_fraction(a);
+            // The momenta the kept points carry, left out of both sums, cancel in l + q_new - q_old;
+            // where the node keeps only a fraction of its own momentum they count (as they do in the mass).
+            double left_out[3] = {0.0, 0.0, 0.0};
+            if (keep < 1.0 && reads_left_out) left_out_momentum(a, left_out);
+            for (int d = 0; d < 3; ++d) {
+              const int i = 3 * a + d;
+              const double own = nl_[i] - (q_old_[i] + left_out[d]);
+              const double l_new = (q_new_[i] + left_out[d]) + keep * own;
+              defect[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
+              if (!(fixed_[a] & (1u << d))) {
+                if (m_old_[a] > mass_floor_) before += 0.5 * nl_[i] * nl_[i] / m_old_[a];
+                if (nm_[a] > mass_floor_) after += 0.5 * l_new * l_new / nm_[a];
+              }
+              nl_[i] = l_new;
+            }
+          }
+          for (int d = 0; d < 3; ++d) sums[k][d] = defect[d];
+          sums[k][3] = before;
+          sums[k][4] = after;
+        }
+      }
+      for (int k = 0; k < ranges; ++k) {
+        for (int d = 0; d < 3; ++d) momentum_defect_[d] += sums[k][d];
+        remap_before += sums[k][3];
+        remap_after += sums[k][4];
       }
     }
     remap_energy_ += remap_before - remap_after;
