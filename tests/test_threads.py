@@ -55,12 +55,14 @@ def _run(threads: int, resolve_strain: float | None = None):
             "failed": sim.point_failed.copy(), "impulses": np.asarray(sim.take_impulses()),
             "rigid_x": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step,
             "rebuilds": sim.support_rebuilds, "part_seconds": sim.part_seconds(), "timers": sim.timers(),
-            "energies": np.array(list(sim.energies().values()))}
+            "energies": np.array(list(sim.energies().values())),
+            "momentum_defect": np.asarray(sim.momentum_defect())}
 
 
 # energies: the balance's sums over nodes and points (kinetic, strain, and gravity's work, which is why
-# the bar has gravity) run over fixed ranges in parallel.
-KEYS = ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x", "energies")
+# the bar has gravity) run over fixed ranges in parallel; so do the re-lumping's sums (its kinetic
+# energies, in energies' remap term, and the momentum defect).
+KEYS = ("node_x", "node_v", "point_F", "failed", "impulses", "rigid_x", "energies", "momentum_defect")
 
 
 def test_one_and_two_threads_give_bitwise_the_same_run():
