@@ -375,28 +375,38 @@ void SupportLists::prune_spheres(int first_sphere) {
   // While a crack runs, a step's new spheres are looked up by both threads (serial, this search was
   // 0.9 % of the cracked step's samples with the other thread waiting): the thread that marks a point
   // first lists it, so every point near a new sphere is listed once whichever thread found it.
+  // The work is shared by rows of cells, not by spheres: a step fails one to a few points, and with
+  // a sphere per thread one thread searched alone (0.4 % of the cracked step with the other waiting).
   std::vector<int> near_points;
+  sphere_rows_.clear();
+  for (int s = first_sphere; s < n_spheres(); ++s)
+    point_grid_X0_.for_each_row_within(&sphere_centre_[3 * static_cast<size_t>(s)], reach_max_ + sphere_radius_[s],
+                                       [&](long row, int k_lo, int k_hi) { sphere_rows_.push_back({s, k_lo, k_hi, row}); });
+  const int n_rows = static_cast<int>(sphere_rows_.size());
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel if (n_new >= 2 && n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel if (n_rows >= 2 && n_points_ >= parallel_thresholds.heavy)
 #endif
   {
     std::vector<int> found;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(dynamic, 1) nowait
 #endif
-    for (int s = first_sphere; s < n_spheres(); ++s)
-      point_grid_X0_.for_each_within(&sphere_centre_[3 * static_cast<size_t>(s)], reach_max_ + sphere_radius_[s],
-                                     [&](int p, double) {
-                                       std::uint8_t was;
+    for (int i = 0; i < n_rows; ++i) {
+      const SphereRow& r = sphere_rows_[i];
+      point_grid_X0_.for_each_within_row(&sphere_centre_[3 * static_cast<size_t>(r.sphere)],
+                                         reach_max_ + sphere_radius_[r.sphere], r.row, r.k_lo, r.k_hi,
+                                         [&](int p, double) {
+                                           std::uint8_t was;
 #ifdef OTM_HAVE_OPENMP
 #pragma omp atomic capture
 #endif
-                                       {
-                                         was = point_mark_[p];
-                                         point_mark_[p] = 1;
-                                       }
-                                       if (!was) found.push_back(p);
-                                     });
+                                           {
+                                             was = point_mark_[p];
+                                             point_mark_[p] = 1;
+                                           }
+                                           if (!was) found.push_back(p);
+                                         });
+    }
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
 #endif

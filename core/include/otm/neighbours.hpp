@@ -50,15 +50,18 @@ class CellGrid {
   // then read in sequence.
   template <class F>
   void for_each_slot_within(const double* q, double r, F&& f) const {
-    const double r2 = r * r;
-    const double *X = slot_x_[0].data(), *Y = slot_x_[1].data(), *Z = slot_x_[2].data();
-    for_each_block_row(q, r, [&](long row, int k_lo, int k_hi) {
-      for (int s = start_[row + k_lo], end = start_[row + k_hi + 1]; s < end; ++s) {
-        const double d0 = X[s] - q[0], d1 = Y[s] - q[1], d2 = Z[s] - q[2];
-        const double dd = d0 * d0 + d1 * d1 + d2 * d2;
-        if (dd <= r2) f(s, dd);
-      }
-    });
+    for_each_block_row(q, r, [&](long row, int k_lo, int k_hi) { for_each_slot_in_row(q, r, row, k_lo, k_hi, f); });
+  }
+  // One query cut into the rows of cells it scans, so that threads can share a single query:
+  // for_each_row_within calls f(row, k_lo, k_hi) for each, for_each_within_row walks one of them, and
+  // the walks of all the rows call f for the points for_each_within(q, r, ...) does.
+  template <class F>
+  void for_each_row_within(const double* q, double r, F&& f) const {
+    for_each_block_row(q, r, f);
+  }
+  template <class F>
+  void for_each_within_row(const double* q, double r, long row, int k_lo, int k_hi, F&& f) const {
+    for_each_slot_in_row(q, r, row, k_lo, k_hi, [&](int s, double dd) { f(item_[s], dd); });
   }
 
   // Calls f(c) for every cell c that for_each_within(q, r, ...) scans (a superset of the cells
@@ -83,6 +86,16 @@ class CellGrid {
   double cell_size() const { return inv_cell_ > 0.0 ? 1.0 / inv_cell_ : 0.0; }
 
  private:
+  template <class F>
+  void for_each_slot_in_row(const double* q, double r, long row, int k_lo, int k_hi, F&& f) const {
+    const double r2 = r * r;
+    const double *X = slot_x_[0].data(), *Y = slot_x_[1].data(), *Z = slot_x_[2].data();
+    for (int s = start_[row + k_lo], end = start_[row + k_hi + 1]; s < end; ++s) {
+      const double d0 = X[s] - q[0], d1 = Y[s] - q[1], d2 = Z[s] - q[2];
+      const double dd = d0 * d0 + d1 * d1 + d2 * d2;
+      if (dd <= r2) f(s, dd);
+    }
+  }
   // Calls f(row, k_lo, k_hi) for every row of cells of the block that the box q +- r overlaps, in
   // cell order: cells row + k_lo .. row + k_hi (row: the index of the row's first cell).
   template <class F>
@@ -209,6 +222,12 @@ class SupportLists {
   bool point_grid_stale_ = true;
   bool lists_valid_ = false;   // the lists and masks hold the verdicts of every blocker added so far
   std::vector<std::uint8_t> point_mark_;
+  // A new sphere's search for the points within reach, one row of cells at a time (prune_spheres).
+  struct SphereRow {
+    int sphere, k_lo, k_hi;
+    long row;
+  };
+  std::vector<SphereRow> sphere_rows_;
   int max_count_ = 0;
   long rebuilds_ = 0;
   double last_motion_ = 0.0;
