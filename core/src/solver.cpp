@@ -2017,19 +2017,29 @@ double Simulation::spacing_step() {
   // monotone): the smallest of the exact steps and the upper bounds is at least the minimum, so only a
   // point whose lower bound reaches it can set the minimum, and only those are made exact. The result
   // is the minimum over the exact steps of every intact point, bit for bit.
-  double dt = std::numeric_limits<double>::infinity(), dt_upper = dt;
+  // The smallest lower bound's step comes with the first pass: when it exceeds the minimum reached,
+  // no point's can reach it and the second pass, which would make none exact, is left out (from the
+  // cracked state of the paper's half model it made none exact in 100 steps of 100, and its unequal
+  // shares kept the other thread waiting 0.2 % of its samples).
+  double dt = std::numeric_limits<double>::infinity(), dt_upper = dt, dt_lower = dt;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(min : dt, dt_upper) if (n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel for schedule(static) reduction(min : dt, dt_upper, dt_lower) if (n_points_ >= parallel_thresholds.heavy)
 #endif
   for (int p = 0; p < n_points_; ++p) {
     if (failed_[p]) continue;
     const double c = wave_speed(p);
-    if (stretch_known_[p])
+    if (stretch_known_[p]) {
       dt = std::min(dt, ph_[p] * stretch_[p] / c);
-    else
+    } else {
       dt_upper = std::min(dt_upper, ph_[p] * stretch_upper_[p] / c);
+      dt_lower = std::min(dt_lower, ph_[p] * stretch_[p] / c);
+    }
   }
   const double reach = std::min(dt, dt_upper);
+  if (!(dt_lower <= reach)) {
+    last_spacing_step_ = dt;
+    return dt;
+  }
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.heavy)
 #endif
