@@ -888,15 +888,57 @@ void Simulation::build_transpose() {
   // Node -> the points whose candidate lists hold it, in ascending point order (tracers left out: they
   // carry no mass and no stress). The entry of a pair among the point's shape functions, which change
   // every step, is looked up there (shape_entry).
+  // A counting sort by node. With a team, each thread counts and then places the entries of its own
+  // equal range of the points, the ranges in thread order, so that each node's points come out in
+  // ascending order as the serial sort places them (serial, the build after each rebuild of the lists
+  // was 0.1-0.3 % of the step with the other thread waiting).
   const int* off = supports_.offsets();
   const int* idx = supports_.indices();
-  t_offsets_.assign(n_nodes_ + 1, 0);
-  for (int e = 0; e < off[n_points_]; ++e) ++t_offsets_[idx[e] + 1];
-  for (int a = 0; a < n_nodes_; ++a) t_offsets_[a + 1] += t_offsets_[a];
-  t_points_.resize(t_offsets_[n_nodes_]);
-  std::vector<int> fill(t_offsets_.begin(), t_offsets_.end() - 1);
-  for (int p = 0; p < n_points_; ++p)
-    for (int e = off[p]; e < off[p + 1]; ++e) t_points_[fill[idx[e]]++] = p;
+  const int N = n_nodes_;
+  t_offsets_.assign(N + 1, 0);
+  t_points_.resize(off[n_points_]);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel if (n_points_ >= parallel_thresholds.heavy)
+#endif
+  {
+    int me, team;
+    team_place(me, team);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp single
+#endif
+    transpose_fill_.assign(static_cast<std::size_t>(team) * N, 0);
+    int* fill = transpose_fill_.data() + static_cast<std::size_t>(me) * N;
+    const int first = run_begin(n_points_, me, team), last = run_begin(n_points_, me + 1, team);
+    for (int e = off[first]; e < off[last]; ++e) ++fill[idx[e]];
+#ifdef OTM_HAVE_OPENMP
+#pragma omp barrier
+#pragma omp for schedule(static)
+#endif
+    for (int a = 0; a < N; ++a) {
+      int count = 0;
+      for (int t = 0; t < team; ++t) count += transpose_fill_[static_cast<std::size_t>(t) * N + a];
+      t_offsets_[a + 1] = count;
+    }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp single
+#endif
+    for (int a = 0; a < N; ++a) t_offsets_[a + 1] += t_offsets_[a];
+    // Each thread's first slot at each node: after the node's earlier threads' entries.
+#ifdef OTM_HAVE_OPENMP
+#pragma omp for schedule(static)
+#endif
+    for (int a = 0; a < N; ++a) {
+      int slot = t_offsets_[a];
+      for (int t = 0; t < team; ++t) {
+        int& f = transpose_fill_[static_cast<std::size_t>(t) * N + a];
+        const int count = f;
+        f = slot;
+        slot += count;
+      }
+    }
+    for (int p = first; p < last; ++p)
+      for (int e = off[p]; e < off[p + 1]; ++e) t_points_[fill[idx[e]]++] = p;
+  }
   transpose_built_for_ = layout_;
 }
 

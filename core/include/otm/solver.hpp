@@ -449,6 +449,7 @@ class Simulation {
   int shape_entry(int p, int a) const;  // the entry of node a among p's shape functions, -1 if none
   // node -> points whose candidates hold it (for the loops over a few nodes' points; ensure_transpose)
   std::vector<int> t_offsets_, t_points_;
+  std::vector<int> transpose_fill_;  // build_transpose's counts and then slots, team x nodes
   std::vector<double> part_seconds_;  // 2 x block_threads(), row-major (part_seconds)
   long gathered_layout_ = -1;  // the layout of the last update_points: the lists were rebuilt after it
   std::vector<double> lagged_acc_;  // per block slot: its points' terms of lagged_row_
