@@ -424,14 +424,16 @@ void SupportLists::prune_spheres(int first_sphere) {
   }
   const int n_near = static_cast<int>(near_points.size());
   // Blocked pairs are masked in place: the lists keep their layout, so whatever was built on it
-  // (shape-function storage, the node -> entry transpose) stays valid.
+  // (shape-function storage, the node -> entry transpose) stays valid. In chunks: only the points
+  // whose reach meets a new sphere test their pairs, and they lie together in the list (static
+  // shares left one thread most of them).
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel if (n_near >= 256)
 #endif
   {
     std::vector<int> near;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(static)
+#pragma omp for schedule(dynamic, 32)
 #endif
     for (int i = 0; i < n_near; ++i) {
       const int p = near_points[i];
