@@ -2154,7 +2154,7 @@ void Simulation::add_crack_mass(double spacing) {
   // multiplier ran off (a degenerate support beside the crack) has N below the LME's weight floor, 0,
   // at all its nodes but one, and those nodes are by the crack all the same.
   // The nodes that pass the tests of their own mass, in node order by list_ascending (a serial scan of
-  // every node was 0.3 % of the cracked step with the other thread waiting); then, of those that only
+  // every node was 0.2 % of the cracked step with the other thread waiting); then, of those that only
   // the count of the intact points holding them can strip, the ones so held, on one thread (it may
   // build the node -> point transpose).
   const auto strips_by_mass = [&](int a) {
