@@ -2378,7 +2378,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
       // order and the ranges' sums added in order, as energies() does: the same bits for any thread
       // count (serial, this loop was 1 % of the two-thread step with the other thread waiting). A node
       // that loses most of its mass reads the node -> point transpose (left_out_momentum), built
-      // first on one thread when some node needs it.
+      // first when some node needs it (outside the loop's team, so that its build has one).
       const int ranges = sum_blocks();
       double sums[max_sum_blocks][5];
       const bool reads_left_out = keeps_shape_functions();
@@ -2386,21 +2386,18 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         const double ratio = m_old_[a] > 0.0 ? nm_[a] / m_old_[a] : 1.0;
         return ratio < abrupt_mass_loss ? ratio : 1.0;
       };
-      bool abrupt = false;
+      if (reads_left_out) {
+        bool abrupt = false;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp parallel for schedule(static) reduction(|| : abrupt) if (N >= parallel_thresholds.cheap)
+#endif
+        for (int a = 0; a < N; ++a) abrupt = abrupt || kept_fraction(a) < 1.0;
+        if (abrupt) ensure_transpose();
+      }
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
       {
-        if (reads_left_out) {
-#ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(static) reduction(|| : abrupt)
-#endif
-          for (int a = 0; a < N; ++a) abrupt = abrupt || kept_fraction(a) < 1.0;
-#ifdef OTM_HAVE_OPENMP
-#pragma omp single
-#endif
-          if (abrupt) ensure_transpose();
-        }
 #ifdef OTM_HAVE_OPENMP
 #pragma omp for schedule(static)
 #endif
