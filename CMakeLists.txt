@@ -13,6 +13,10 @@ option(OTM_BUILD_BENCH "Build the C++ step benchmark experiments/benchmarks/benc
 # the binary would not run on older CPUs, and results may differ from the default build in the last
 # bits (docs/performance.md); no test relies on it.
 option(OTM_NATIVE "Compile the kernel with -march=native" OFF)
+# A build of the extension module with a pybind11 type registry of its own, so that it can be loaded
+# beside another build of otmfrac._core in one process (experiments/benchmarks/interleaved_builds.py,
+# which times two builds of the kernel in alternating chunks of one run); nothing else changes.
+option(OTM_PYBIND11_ISOLATE "Give the extension module its own pybind11 registry (for a second build in one process)" OFF)
 
 # Eigen: a system Eigen if CMake finds one, else the PyPI package cmeel-eigen,
 # whose prefix `python -m cmeel cmake` prints (CMake does not search it by itself).

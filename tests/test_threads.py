@@ -186,3 +186,20 @@ def test_interleaved_benchmark_refuses_what_it_cannot_run_before_building_anythi
     done = subprocess.run([sys.executable, str(script), *modes], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2, done.stderr
     assert message in done.stderr
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["--baseline", "no_such_build.so"], "--baseline: got 'no_such_build.so'; expected the file of a build of otmfrac._core"),
+    (["--baseline", __file__, "--core", __file__], "expected two different builds"),
+    (["--baseline", __file__, "--chunk", "0"], "--chunk 0"),
+    (["--baseline", __file__, "--state", "state.txt"], "--state: got 'state.txt'; expected a .npz file"),
+])
+def test_interleaved_builds_benchmark_refuses_what_it_cannot_run_before_loading_anything(arguments, message):
+    # experiments/benchmarks/interleaved_builds.py times two builds of the kernel in one process (its
+    # numbers are reported in docs/performance.md, never asserted): a path or a count it cannot use is
+    # named with the value and what was expected, with argparse's exit status 2, before it loads a
+    # module or meshes the paper scene.
+    script = Path(__file__).resolve().parents[1] / "experiments" / "benchmarks" / "interleaved_builds.py"
+    done = subprocess.run([sys.executable, str(script), *arguments], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr

@@ -1,0 +1,130 @@
+"""Two builds of the kernel in one process, each advancing its own simulation of the same state, in
+alternating chunks of steps.
+
+    python experiments/benchmarks/interleaved_builds.py --baseline BASE/_core...so [--core PATH/_core...so]
+        [--threads 2] [--start 5e-5] [--state FILE.npz] [--rounds 24] [--chunk 20] [--seed 0]
+
+The baseline is a build with its own pybind11 registry, so that its types do not clash with the
+other build's (two builds of the same bindings in one process otherwise stop with "type ... is
+already registered"): from a checkout of the baseline's revision in BASE,
+
+    cmake -S BASE -B BASE/build -DSKBUILD=ON -DOTM_PYBIND11_ISOLATE=ON \\
+        -Dpybind11_DIR=$(python -m pybind11 --cmakedir) -DCMAKE_PREFIX_PATH=$(python -m cmeel cmake)
+    cmake --build BASE/build        # BASE/build/bindings/_core....so
+
+(that option changes nothing but the registry's name). The other build is the installed otmfrac._core, or
+--core. Each builds the paper scene (the half model at the paper's resolution, as paper_scene_bench.py)
+and brings it to --start (from the saved state when given); then every round times --chunk steps of
+each build, in an order drawn at random per round (--seed), one untimed step before each chunk.
+
+Why: run after run (ab_builds.py) the host of this project's machine changes its speed by more than a
+change to the kernel moves it, and interleaved_ab.py alternates settings of one build only. Here
+both kernels meet the same minutes of the host, step for step. Printed: each build's median step and,
+over the rounds, the median and quartiles of the ratio of the chunks' median steps (the build over
+the baseline), and whether the two simulations ended in the same state (the state hash of
+paper_scene_bench.py): two kernels meant to give the same bits must, and two that part do different work
+after a while, which the ratio then includes. A benchmark: it asserts nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import random
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import paper_scene_bench as bench  # noqa: E402
+
+
+def load_isolated(path: Path):
+    """The extension module at `path` loaded beside otmfrac._core (under another name)."""
+    spec = importlib.util.spec_from_file_location("otm_baseline._core", path)
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except ImportError as error:
+        if "already registered" not in str(error):
+            raise
+        raise SystemExit(f"interleaved_builds.py: --baseline {path}: {error}; expected a build with its own "
+                         "pybind11 registry (configure it with -DOTM_PYBIND11_ISOLATE=ON)") from None
+    return module
+
+
+def simulation(core, scene, start: float, state: Path | None):
+    """The scene brought to `start` by `core` (the runner builds with whichever module is otmfrac._core)."""
+    import otmfrac
+    sys.modules["otmfrac._core"] = core
+    otmfrac._core = core
+    return bench.prepare(scene, 5, start, state)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--baseline", type=Path, required=True, metavar="PATH",
+                    help="the reference build of otmfrac._core, configured with -DOTM_PYBIND11_ISOLATE=ON")
+    ap.add_argument("--core", type=Path, default=None, metavar="PATH",
+                    help="the build compared with it (default: the installed otmfrac._core)")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--start", type=float, default=5e-5, metavar="T", help="simulated start time (s), >= 0")
+    ap.add_argument("--state", type=Path, default=None, metavar="FILE.npz",
+                    help="the state at --start, kept and reused as paper_scene_bench.py does")
+    ap.add_argument("--rounds", type=int, default=24)
+    ap.add_argument("--chunk", type=int, default=20, help="timed steps per build and round")
+    ap.add_argument("--seed", type=int, default=0, help="of the rounds' random orders")
+    args = ap.parse_args()
+    for key, path in (("--baseline", args.baseline), ("--core", args.core)):
+        if path is not None and not path.is_file():
+            ap.error(f"{key}: got {str(path)!r}; expected the file of a build of otmfrac._core")
+    if args.core is not None and args.core.resolve() == args.baseline.resolve():
+        ap.error(f"--core and --baseline: both {str(args.baseline)!r}; expected two different builds")
+    if not args.start >= 0.0 or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
+        ap.error(f"--start {args.start}, --rounds {args.rounds}, --chunk {args.chunk}, --threads {args.threads}: "
+                 "expected a time >= 0 and integers >= 1")
+    if args.state is not None and args.state.suffix != ".npz":
+        ap.error(f"--state: got {str(args.state)!r}; expected a .npz file")
+
+    build = bench.load_core(None if args.core is None else str(args.core))
+    baseline = load_isolated(args.baseline)
+    import otmfrac
+
+    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(1.0) + bench.HALF_MODEL_OVERRIDES)
+    names = ("baseline", "build")
+    cores = {"baseline": baseline, "build": build}
+    for core in cores.values():
+        core.set_num_threads(args.threads)
+    # (the build's last: otmfrac._core is the build again afterwards)
+    sims = {name: simulation(cores[name], scene, args.start, args.state) for name in names}
+
+    chunk_median_ms: dict[str, list[float]] = {name: [] for name in names}
+    order_of_rounds = random.Random(args.seed)
+    for _ in range(args.rounds):
+        order = list(names)
+        order_of_rounds.shuffle(order)
+        for name in order:
+            sim = sims[name]
+            sim.advance(sim.time + sim.dt_next * 0.5)  # untimed
+            chunk = []
+            for _ in range(args.chunk):
+                t0 = time.perf_counter()
+                sim.advance(sim.time + sim.dt_next * 0.5)  # one step
+                chunk.append(1e3 * (time.perf_counter() - t0))
+            chunk_median_ms[name].append(statistics.median(chunk))
+    ratios = [b / a for a, b in zip(chunk_median_ms["baseline"], chunk_median_ms["build"])]
+    q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
+    hashes = {name: bench.state_hash(sims[name]) for name in names}
+    print(f"{args.rounds} rounds of {args.chunk} steps per build in random order (seed {args.seed}) on "
+          f"{args.threads} thread(s) from t = {args.start:g} s ({sims['build'].n_points} points)", flush=True)
+    print(f"  baseline {args.baseline}: median chunk step {statistics.median(chunk_median_ms['baseline']):.2f} ms",
+          flush=True)
+    print(f"  build {args.core or 'installed'}: median chunk step {statistics.median(chunk_median_ms['build']):.2f} ms; "
+          f"over the baseline {statistics.median(ratios):.3f} (quartiles {q[0]:.3f}-{q[2]:.3f})", flush=True)
+    same = hashes["baseline"] == hashes["build"] and sims["baseline"].step == sims["build"].step
+    print(f"  final states: {'the same' if same else 'different'} (hashes {hashes['baseline']} / {hashes['build']}, "
+          f"steps {sims['baseline'].step} / {sims['build'].step})", flush=True)
+
+
+if __name__ == "__main__":
+    main()
