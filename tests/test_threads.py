@@ -192,6 +192,7 @@ def test_interleaved_benchmark_refuses_what_it_cannot_run_before_building_anythi
     (["--baseline", "no_such_build.so"], "--baseline: got 'no_such_build.so'; expected the file of a build of otmfrac._core"),
     (["--baseline", __file__, "--core", __file__], "expected two different builds"),
     (["--baseline", __file__, "--chunk", "0"], "--chunk 0"),
+    (["--baseline", __file__, "--scale", "0"], "--scale 0.0"),
     (["--baseline", __file__, "--state", "state.txt"], "--state: got 'state.txt'; expected a .npz file"),
 ])
 def test_interleaved_builds_benchmark_refuses_what_it_cannot_run_before_loading_anything(arguments, message):

@@ -2,7 +2,7 @@
 alternating chunks of steps.
 
     python experiments/benchmarks/interleaved_builds.py --baseline BASE/_core...so [--core PATH/_core...so]
-        [--threads 2] [--start 5e-5] [--state FILE.npz] [--rounds 24] [--chunk 20] [--seed 0]
+        [--threads 2] [--start 5e-5] [--state FILE.npz] [--full] [--scale S] [--rounds 24] [--chunk 20] [--seed 0]
 
 The baseline is a build with its own pybind11 registry, so that its types do not clash with the
 other build's (two builds of the same bindings in one process otherwise stop with "type ... is
@@ -13,7 +13,8 @@ already registered"): from a checkout of the baseline's revision in BASE,
     cmake --build BASE/build        # BASE/build/bindings/_core....so
 
 (that option changes nothing but the registry's name). The other build is the installed otmfrac._core, or
---core. Each builds the paper scene (the half model at the paper's resolution, as paper_scene_bench.py)
+--core. Each builds the paper scene (the half model at the paper's resolution, as paper_scene_bench.py, or
+with --full the whole beam, and with --scale S every mesh length times S, as interleaved_ab.py)
 and brings it to --start (from the saved state when given); then every round times --chunk steps of
 each build, in an order drawn at random per round (--seed), one untimed step before each chunk.
 
@@ -69,6 +70,9 @@ def main() -> None:
                     help="the build compared with it (default: the installed otmfrac._core)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--start", type=float, default=5e-5, metavar="T", help="simulated start time (s), >= 0")
+    ap.add_argument("--full", action="store_true", help="the full model instead of the half")
+    ap.add_argument("--scale", type=float, default=1.0, metavar="S",
+                    help="the paper's mesh lengths times S (0.63 and 0.48 give about 2.5x and 4x the points)")
     ap.add_argument("--state", type=Path, default=None, metavar="FILE.npz",
                     help="the state at --start, kept and reused as paper_scene_bench.py does")
     ap.add_argument("--rounds", type=int, default=24)
@@ -80,9 +84,9 @@ def main() -> None:
             ap.error(f"{key}: got {str(path)!r}; expected the file of a build of otmfrac._core")
     if args.core is not None and args.core.resolve() == args.baseline.resolve():
         ap.error(f"--core and --baseline: both {str(args.baseline)!r}; expected two different builds")
-    if not args.start >= 0.0 or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
-        ap.error(f"--start {args.start}, --rounds {args.rounds}, --chunk {args.chunk}, --threads {args.threads}: "
-                 "expected a time >= 0 and integers >= 1")
+    if not (args.start >= 0.0 and args.scale > 0.0) or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
+        ap.error(f"--start {args.start}, --scale {args.scale}, --rounds {args.rounds}, --chunk {args.chunk}, "
+                 f"--threads {args.threads}: expected a time >= 0, a scale > 0 and integers >= 1")
     if args.state is not None and args.state.suffix != ".npz":
         ap.error(f"--state: got {str(args.state)!r}; expected a .npz file")
 
@@ -90,7 +94,7 @@ def main() -> None:
     baseline = load_isolated(args.baseline)
     import otmfrac
 
-    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(1.0) + bench.HALF_MODEL_OVERRIDES)
+    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(args.scale) + ([] if args.full else bench.HALF_MODEL_OVERRIDES))
     names = ("baseline", "build")
     cores = {"baseline": baseline, "build": build}
     for core in cores.values():
