@@ -2053,6 +2053,7 @@ void Simulation::body_contact_forces() {
 std::vector<double> Simulation::take_pair_impulses() { return drain(pair_impulse_); }
 
 double Simulation::spacing_step() {
+  PhaseTimer t{timers_, phase_time_step};  // (a bound of the step, as estimate_time_step's: until session 32 in no phase)
   // min_p h_p lambda_min,p / c_p over the intact points: the nodal spacing around each point, shrunk
   // by its smallest principal stretch, over the P-wave speed at its current density. Where
   // update_stress only bounded the stretch, the bounds' steps bracket the point's (rounding is
