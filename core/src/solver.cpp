@@ -1614,10 +1614,9 @@ bool Simulation::erode() {
   const int* idx = supports_.indices();
   const std::uint8_t* blocked = supports_.blocked();
   const std::vector<int>& pruned = supports_.pruned_points();
-  const int n_pruned = static_cast<int>(pruned.size());
-  list_ascending(n_pruned, blocked && n_pruned >= parallel_thresholds.heavy / 8, index_shares_, changed_, [&](int i) {
+  const int n_pruned = blocked ? static_cast<int>(pruned.size()) : 0;  // (no mask: no support changed)
+  list_ascending(n_pruned, n_pruned >= parallel_thresholds.heavy / 8, index_shares_, changed_, [&](int i) {
     const int p = pruned[i];
-    if (!blocked) return false;
     const int* first = &shape_node_[off[p]];
     const int* last = &shape_node_[0] + shape_end_[p];
     for (int e = off[p]; e < off[p + 1]; ++e)
@@ -2396,36 +2395,31 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         if (abrupt) ensure_transpose();
       }
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
+#pragma omp parallel for schedule(static) num_threads(block_threads()) if (block_threads() > 1)
 #endif
-      {
-#ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(static)
-#endif
-        for (int k = 0; k < ranges; ++k) {
-          double defect[3] = {0.0, 0.0, 0.0}, before = 0.0, after = 0.0;
-          for (int a = run_begin(N, k, ranges), last = run_begin(N, k + 1, ranges); a < last; ++a) {
-            const double keep = kept_fraction(a);
-            // The momenta the kept points carry, left out of both sums, cancel in l + q_new - q_old;
-            // where the node keeps only a fraction of its own momentum they count (as they do in the mass).
-            double left_out[3] = {0.0, 0.0, 0.0};
-            if (keep < 1.0 && reads_left_out) left_out_momentum(a, left_out);
-            for (int d = 0; d < 3; ++d) {
-              const int i = 3 * a + d;
-              const double own = nl_[i] - (q_old_[i] + left_out[d]);
-              const double l_new = (q_new_[i] + left_out[d]) + keep * own;
-              defect[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
-              if (!(fixed_[a] & (1u << d))) {
-                if (m_old_[a] > mass_floor_) before += 0.5 * nl_[i] * nl_[i] / m_old_[a];
-                if (nm_[a] > mass_floor_) after += 0.5 * l_new * l_new / nm_[a];
-              }
-              nl_[i] = l_new;
+      for (int k = 0; k < ranges; ++k) {
+        double defect[3] = {0.0, 0.0, 0.0}, before = 0.0, after = 0.0;
+        for (int a = run_begin(N, k, ranges), last = run_begin(N, k + 1, ranges); a < last; ++a) {
+          const double keep = kept_fraction(a);
+          // The momenta the kept points carry, left out of both sums, cancel in l + q_new - q_old;
+          // where the node keeps only a fraction of its own momentum they count (as they do in the mass).
+          double left_out[3] = {0.0, 0.0, 0.0};
+          if (keep < 1.0 && reads_left_out) left_out_momentum(a, left_out);
+          for (int d = 0; d < 3; ++d) {
+            const int i = 3 * a + d;
+            const double own = nl_[i] - (q_old_[i] + left_out[d]);
+            const double l_new = (q_new_[i] + left_out[d]) + keep * own;
+            defect[d] += (nl_[i] + q_new_[i] - q_old_[i]) - l_new;
+            if (!(fixed_[a] & (1u << d))) {
+              if (m_old_[a] > mass_floor_) before += 0.5 * nl_[i] * nl_[i] / m_old_[a];
+              if (nm_[a] > mass_floor_) after += 0.5 * l_new * l_new / nm_[a];
             }
+            nl_[i] = l_new;
           }
-          for (int d = 0; d < 3; ++d) sums[k][d] = defect[d];
-          sums[k][3] = before;
-          sums[k][4] = after;
         }
+        for (int d = 0; d < 3; ++d) sums[k][d] = defect[d];
+        sums[k][3] = before;
+        sums[k][4] = after;
       }
       for (int k = 0; k < ranges; ++k) {
         for (int d = 0; d < 3; ++d) momentum_defect_[d] += sums[k][d];
