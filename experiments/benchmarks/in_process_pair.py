@@ -45,9 +45,7 @@ def main() -> None:
         os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, "OMP_NUM_THREADS": "1"})
     core = bench.load_core(args.core)
     core.set_num_threads(1)
-    import otmfrac
-
-    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(1.0) + bench.HALF_MODEL_OVERRIDES)
+    scene = bench.paper_scene()
     sims = [bench.prepare(scene, 5, args.start, args.state) for _ in range(3)]  # (5 warm-up steps, as there)
 
     def timed(sim, out: list, i: int) -> None:

@@ -68,35 +68,20 @@ def parse_mode(text: str) -> tuple[str, int]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", dest="modes", type=parse_mode, action="append", required=True, metavar="KEY=N")
-    ap.add_argument("--threads", type=int, default=1, help="threads where no mode sets them")
-    ap.add_argument("--start", type=float, default=5e-5, metavar="T", help="simulated start time (s), >= 0")
-    ap.add_argument("--full", action="store_true", help="the full model instead of the half")
-    ap.add_argument("--scale", type=float, default=1.0, metavar="S",
-                    help="the paper's mesh lengths times S (0.63 and 0.48 give about 2.5x and 4x the points)")
-    ap.add_argument("--state", type=Path, default=None, metavar="FILE.npz",
-                    help="the state at --start, kept and reused as paper_scene_bench.py does")
-    ap.add_argument("--rounds", type=int, default=12)
-    ap.add_argument("--chunk", type=int, default=25, help="timed steps per mode and round")
-    ap.add_argument("--seed", type=int, default=0, help="of the rounds' random orders")
+    bench.add_alternation_arguments(ap, rounds=12, chunk=25, threads=1, unit="mode")
     ap.add_argument("--phases", action="store_true",
                     help="also each phase's ms per step (Simulation.timers) per mode, and its ratio to the first mode's")
     ap.add_argument("--core", default=None, help="path of another build of otmfrac._core")
     args = ap.parse_args()
     if len(args.modes) < 2:
         ap.error(f"--mode given {len(args.modes)} time(s); expected at least two modes to compare")
-    if not (args.start >= 0.0 and args.scale > 0.0) or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
-        ap.error(f"--start {args.start}, --scale {args.scale}, --rounds {args.rounds}, --chunk {args.chunk}, "
-                 f"--threads {args.threads}: expected a time >= 0, a scale > 0 and integers >= 1")
+    bench.check_alternation_arguments(ap, args)
     names = [f"{k}={v}" for k, v in args.modes]
     if len(set(names)) < len(names):
         ap.error(f"--mode: {', '.join(names)}: expected every mode once")
-    if args.state is not None and args.state.suffix != ".npz":
-        ap.error(f"--state: got {str(args.state)!r}; expected a .npz file")
     core = bench.load_core(args.core)
     heavy, cheap, block_points = core.get_parallel_thresholds()
-    import otmfrac
-
-    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(args.scale) + ([] if args.full else bench.HALF_MODEL_OVERRIDES))
+    scene = bench.paper_scene(args.full, args.scale)
     core.set_num_threads(args.threads)
     sim = bench.prepare(scene, 5, args.start, args.state)
 

@@ -68,33 +68,18 @@ def main() -> None:
                     help="the reference build of otmfrac._core, configured with -DOTM_PYBIND11_ISOLATE=ON")
     ap.add_argument("--core", type=Path, default=None, metavar="PATH",
                     help="the build compared with it (default: the installed otmfrac._core)")
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--start", type=float, default=5e-5, metavar="T", help="simulated start time (s), >= 0")
-    ap.add_argument("--full", action="store_true", help="the full model instead of the half")
-    ap.add_argument("--scale", type=float, default=1.0, metavar="S",
-                    help="the paper's mesh lengths times S (0.63 and 0.48 give about 2.5x and 4x the points)")
-    ap.add_argument("--state", type=Path, default=None, metavar="FILE.npz",
-                    help="the state at --start, kept and reused as paper_scene_bench.py does")
-    ap.add_argument("--rounds", type=int, default=24)
-    ap.add_argument("--chunk", type=int, default=20, help="timed steps per build and round")
-    ap.add_argument("--seed", type=int, default=0, help="of the rounds' random orders")
+    bench.add_alternation_arguments(ap, rounds=24, chunk=20, threads=2, unit="build")
     args = ap.parse_args()
     for key, path in (("--baseline", args.baseline), ("--core", args.core)):
         if path is not None and not path.is_file():
             ap.error(f"{key}: got {str(path)!r}; expected the file of a build of otmfrac._core")
     if args.core is not None and args.core.resolve() == args.baseline.resolve():
         ap.error(f"--core and --baseline: both {str(args.baseline)!r}; expected two different builds")
-    if not (args.start >= 0.0 and args.scale > 0.0) or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
-        ap.error(f"--start {args.start}, --scale {args.scale}, --rounds {args.rounds}, --chunk {args.chunk}, "
-                 f"--threads {args.threads}: expected a time >= 0, a scale > 0 and integers >= 1")
-    if args.state is not None and args.state.suffix != ".npz":
-        ap.error(f"--state: got {str(args.state)!r}; expected a .npz file")
+    bench.check_alternation_arguments(ap, args)
 
     build = bench.load_core(None if args.core is None else str(args.core))
     baseline = load_isolated(args.baseline)
-    import otmfrac
-
-    scene = otmfrac.scene.load_scene(bench.SCENE, bench.paper_mesh(args.scale) + ([] if args.full else bench.HALF_MODEL_OVERRIDES))
+    scene = bench.paper_scene(args.full, args.scale)
     names = ("baseline", "build")
     cores = {"baseline": baseline, "build": build}
     for core in cores.values():

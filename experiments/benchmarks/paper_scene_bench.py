@@ -69,6 +69,37 @@ def paper_mesh(scale: float = 1.0) -> list[str]:
             f"bodies.beam.mesh.refine_halfwidth={PAPER_REFINE_HALFWIDTH * scale!r}"]
 
 
+def paper_scene(full: bool = False, scale: float = 1.0):
+    """The paper scene at its resolution times `scale`: the half model, or with `full` the whole beam."""
+    import otmfrac
+    return otmfrac.scene.load_scene(SCENE, paper_mesh(scale) + ([] if full else HALF_MODEL_OVERRIDES))
+
+
+def add_alternation_arguments(ap, rounds: int, chunk: int, threads: int, unit: str) -> None:
+    """The options of the scripts that alternate chunks of steps in one process (interleaved_ab.py,
+    interleaved_builds.py): the scene and its start, and the rounds; `unit` names what takes turns."""
+    ap.add_argument("--threads", type=int, default=threads,
+                    help=f"threads{' where no mode sets them' if unit == 'mode' else ''}")
+    ap.add_argument("--start", type=float, default=5e-5, metavar="T", help="simulated start time (s), >= 0")
+    ap.add_argument("--full", action="store_true", help="the full model instead of the half")
+    ap.add_argument("--scale", type=float, default=1.0, metavar="S",
+                    help="the paper's mesh lengths times S (0.63 and 0.48 give about 2.5x and 4x the points)")
+    ap.add_argument("--state", type=Path, default=None, metavar="FILE.npz",
+                    help="the state at --start, kept and reused as paper_scene_bench.py does")
+    ap.add_argument("--rounds", type=int, default=rounds)
+    ap.add_argument("--chunk", type=int, default=chunk, help=f"timed steps per {unit} and round")
+    ap.add_argument("--seed", type=int, default=0, help="of the rounds' random orders")
+
+
+def check_alternation_arguments(ap, args) -> None:
+    """ap.error for the options of add_alternation_arguments that cannot be run, before anything is built."""
+    if not (args.start >= 0.0 and args.scale > 0.0) or args.rounds < 1 or args.chunk < 1 or args.threads < 1:
+        ap.error(f"--start {args.start}, --scale {args.scale}, --rounds {args.rounds}, --chunk {args.chunk}, "
+                 f"--threads {args.threads}: expected a time >= 0, a scale > 0 and integers >= 1")
+    if args.state is not None and args.state.suffix != ".npz":
+        ap.error(f"--state: got {str(args.state)!r}; expected a .npz file")
+
+
 def load_core(path: str | None):
     """The extension module: the installed one, or the build at `path` registered as otmfrac._core."""
     if path is None:
