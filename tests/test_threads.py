@@ -137,21 +137,34 @@ def test_point_blocks_busy_time_is_each_threads_share_of_its_phase():
     # (row 1). Two threads, each owning one block (it may take the other's when that one's thread
     # starts late; on this two-core machine a third thread's spinning would make the timers a matter
     # of chance). Each thread's busy time lies inside its phase's timed region, so no entry exceeds
-    # that phase's timer (rows swapped, the shape pass's time would exceed the gather's timer several
-    # times), and every thread was timed.
+    # that phase's timer, whatever the machine's load, and every thread was timed.
+    #
+    # The rows' order is told apart only where the shape pass took more than twice the gather (rows
+    # swapped, a thread's share of the shape pass would then exceed the gather's timer): unloaded it
+    # takes 4.6-6.1 times as long, but a process on the other core can stall the short gather (1.93
+    # times once, with CI beside a study run). So up to three runs, the containment asserted in each,
+    # and the order in the first whose timers tell it; if none does, the test skips and says why
+    # rather than pass on a check that could not have failed. No speed is asserted.
     before, thresholds = core.get_max_threads(), core.get_parallel_thresholds()
     core.set_parallel_thresholds(1, 1)
+    ratios = []
     try:
-        run = _run(2)
+        for _ in range(3):
+            run = _run(2)
+            busy, timers = run["part_seconds"], run["timers"]
+            assert busy.shape == (2, 2)
+            assert (busy > 0).all()
+            assert busy[0].max() <= timers["gather"]
+            assert busy[1].max() <= timers["shape_functions"]
+            ratios.append(timers["shape_functions"] / timers["gather"])
+            if ratios[-1] > 2.0:
+                break
     finally:
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)
-    busy, timers = run["part_seconds"], run["timers"]
-    assert busy.shape == (2, 2)
-    assert (busy > 0).all()
-    assert busy[0].max() <= timers["gather"]
-    assert busy[1].max() <= timers["shape_functions"]
-    assert timers["shape_functions"] > 2 * timers["gather"]  # (so that the row check above can fail)
+    if ratios[-1] <= 2.0:
+        pytest.skip(f"the shape pass took {', '.join(f'{r:.2f}' for r in ratios)} times the gather in three "
+                    "runs (a loaded machine): the rows' order cannot be told apart by their timers")
 
 
 def test_thread_round_trip_is_a_time_and_bad_input_is_named():
