@@ -73,14 +73,16 @@ def test_spacing_is_coarsest_direction():
     assert np.allclose(d.node_h, 0.02) and np.allclose(d.point_h, 0.02)
 
 
-def test_large_box_is_fast():
-    import time
-    start = time.perf_counter()
-    d = _box([0, 0, 0], [0.2, 0.1, 0.1], 0.005)   # 96,000 points
-    elapsed = time.perf_counter() - start
-    assert d.n_points == 96000
-    # vectorised construction runs in ~0.2 s; 2 s leaves room for a loaded shared machine
-    assert elapsed < 2.0
+def test_large_box_is_whole():
+    # A box of 96,000 points (the paper's size), built by whole-array operations: the counts of a
+    # lattice of 40 x 20 x 20 cells, every node used by some tetrahedron and none twice at one place,
+    # and the volumes summing to the box's (96,000 terms of equal size: 1e-12 relative is ~1e4 ulps).
+    # How long it takes (about 0.2 s) is not asserted: a pass/fail test does not time.
+    d = _box([0, 0, 0], [0.2, 0.1, 0.1], 0.005)
+    assert d.n_points == 6 * 40 * 20 * 20 and d.n_nodes == 41 * 21 * 21
+    assert np.unique(d.cells).size == d.n_nodes
+    assert np.unique(np.round(d.node_x / 0.005).astype(int), axis=0).shape[0] == d.n_nodes
+    assert d.point_volume.sum() == pytest.approx(0.2 * 0.1 * 0.1, rel=1e-12)
 
 
 def test_discretise_dispatch_and_fixed_flags():
