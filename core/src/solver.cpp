@@ -1028,6 +1028,42 @@ void Simulation::take_blocks(Body&& body) {
   }
 }
 
+void Simulation::begin_chunk_claims() {
+  const int chunks = (n_points_ + chunk_points - 1) / chunk_points;
+  if (chunk_claim_size_ != chunks) {
+    chunk_claim_.reset(new std::atomic<std::uint8_t>[chunks]);
+    chunk_claim_size_ = chunks;
+  }
+  for (int c = 0; c < chunks; ++c) chunk_claim_[c].store(0, std::memory_order_relaxed);
+}
+
+// As take_blocks, in chunks: a thread's own run is the chunks that begin in its blocks (so a point's
+// data stay with the thread that gathered them), and a thread done with it takes the others' last
+// chunks, from the end back to the first one their owner has claimed. A pass over the blocks had left
+// the last block's stress to one thread while the other waited (in the cracked state 0.3 % of the
+// second thread's samples).
+template <class Body>
+void Simulation::take_chunks(Body&& body) {
+  const int chunks = chunk_claim_size_, blocks = sum_blocks();
+  auto take = [&](int c) { return chunk_claim_[c].exchange(1, std::memory_order_relaxed) == 0; };
+  int me, team;
+  team_place(me, team);
+  const auto run_first = [&](int t) {
+    const int p = std::min(block_begin(run_begin(blocks, t, team)), n_points_);
+    return (p + chunk_points - 1) / chunk_points;
+  };
+  const auto run = [&](int c) { body(c * chunk_points, std::min((c + 1) * chunk_points, n_points_)); };
+  for (int c = run_first(me), last = run_first(me + 1); c < last; ++c)
+    if (take(c)) run(c);
+  for (int j = 1; j < team; ++j) {
+    const int other = (me + j) % team;
+    for (int c = std::min(run_first(other + 1), chunks) - 1, first = run_first(other); c >= first; --c) {
+      if (!take(c)) break;  // its owner (or another thread) has come this far
+      run(c);
+    }
+  }
+}
+
 void Simulation::ensure_block_slots() {
   const int blocks = sum_blocks();
   const std::size_t N = static_cast<std::size_t>(n_nodes_);
@@ -1487,11 +1523,11 @@ bool Simulation::update_stress(Instability& error) {
   const double spacing_reach = last_spacing_step_;
   const bool where_read = settings_.principal_strains_where_read;
   const bool bounded_stretch = where_read && std::isfinite(spacing_reach);
-  // Over the point blocks, each thread its own run first (take_blocks), as the gather that wrote F and
+  // Over the point blocks, each thread its own run first (take_chunks), as the gather that wrote F and
   // the shape pass that reads sigma: a point's data stay in one core's cache (chunks handed out in
   // any order moved them to the other vCPU: the step 0.968 of that in the cracked state, 0.997-0.998
   // moving and broken, alternated in one process). The failed points, which cost nothing, lie
-  // together: the stealing evens out the runs.
+  // together: the stealing of chunks evens out the runs.
   const auto stress_of = [&](int p) {
     if (failed_[p]) return true;
     StressState s;
@@ -1520,12 +1556,12 @@ bool Simulation::update_stress(Instability& error) {
   const bool every_thread_owns_blocks = true;
 #endif
   if (every_thread_owns_blocks) {
-    begin_block_claims();
+    begin_chunk_claims();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
-    take_blocks([&](int k) {
-      for (int p = block_begin(k), last = std::min(block_begin(k + 1), n_points_); p < last; ++p)
+    take_chunks([&](int first, int last) {
+      for (int p = first; p < last; ++p)
         if (!stress_of(p)) note_bad(p);
     });
   } else {
@@ -2064,34 +2100,44 @@ double Simulation::spacing_step() {
   // cracked state of the paper's half model it made none exact in 100 steps of 100, and its unequal
   // shares kept the other thread waiting 0.2 % of its samples).
   double dt = std::numeric_limits<double>::infinity(), dt_upper = dt, dt_lower = dt;
+  // By chunks of the point blocks, each thread its own first (take_chunks): the failed points, which
+  // cost nothing here, lie together (static halves of the cracked beam kept the other thread waiting
+  // 0.2 % of its samples).
+  const bool team = block_threads() > 1;
+  begin_chunk_claims();
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(min : dt, dt_upper, dt_lower) if (n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel reduction(min : dt, dt_upper, dt_lower) num_threads(block_threads()) if (team)
 #endif
-  for (int p = 0; p < n_points_; ++p) {
-    if (failed_[p]) continue;
-    const double c = wave_speed(p);
-    if (stretch_known_[p]) {
-      dt = std::min(dt, ph_[p] * stretch_[p] / c);
-    } else {
-      dt_upper = std::min(dt_upper, ph_[p] * stretch_upper_[p] / c);
-      dt_lower = std::min(dt_lower, ph_[p] * stretch_[p] / c);
+  take_chunks([&](int first, int last) {
+    for (int p = first; p < last; ++p) {
+      if (failed_[p]) continue;
+      const double c = wave_speed(p);
+      if (stretch_known_[p]) {
+        dt = std::min(dt, ph_[p] * stretch_[p] / c);
+      } else {
+        dt_upper = std::min(dt_upper, ph_[p] * stretch_upper_[p] / c);
+        dt_lower = std::min(dt_lower, ph_[p] * stretch_[p] / c);
+      }
     }
-  }
+  });
   const double reach = std::min(dt, dt_upper);
   if (!(dt_lower <= reach)) {
     last_spacing_step_ = dt;
     return dt;
   }
+  begin_chunk_claims();
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) reduction(min : dt) if (n_points_ >= parallel_thresholds.heavy)
+#pragma omp parallel reduction(min : dt) num_threads(block_threads()) if (team)
 #endif
-  for (int p = 0; p < n_points_; ++p) {
-    if (failed_[p] || stretch_known_[p]) continue;
-    const double c = wave_speed(p);
-    if (!(ph_[p] * stretch_[p] / c <= reach)) continue;
-    make_stretch_exact(p);
-    dt = std::min(dt, ph_[p] * stretch_[p] / c);
-  }
+  take_chunks([&](int first, int last) {
+    for (int p = first; p < last; ++p) {
+      if (failed_[p] || stretch_known_[p]) continue;
+      const double c = wave_speed(p);
+      if (!(ph_[p] * stretch_[p] / c <= reach)) continue;
+      make_stretch_exact(p);
+      dt = std::min(dt, ph_[p] * stretch_[p] / c);
+    }
+  });
   last_spacing_step_ = dt;
   return dt;
 }
@@ -2395,7 +2441,7 @@ bool Simulation::advance(double t_target, const std::function<bool()>& progress,
         if (abrupt) ensure_transpose();
       }
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) num_threads(block_threads()) if (block_threads() > 1)
+#pragma omp parallel for schedule(dynamic, 1) num_threads(block_threads()) if (block_threads() > 1)
 #endif
       for (int k = 0; k < ranges; ++k) {
         double defect[3] = {0.0, 0.0, 0.0}, before = 0.0, after = 0.0;
@@ -2685,12 +2731,13 @@ Energies Simulation::energies() const {
   // largest piece the second thread waited for (1.7 % of its time in the full model's first steps,
   // docs/performance.md "Twenty-third part"). They run over the point blocks and as many equal ranges
   // of the nodes, each range summed in index order and the ranges' sums added in order: the same bits
-  // for any thread count (one block: the serial sums' bits).
+  // for any thread count (one block: the serial sums' bits). The ranges go to whichever thread is
+  // free (dynamic): static halves had left the other thread waiting 0.3 % of its samples.
   const int ranges = sum_blocks();
   double sums[max_sum_blocks][5];
   const bool gravity = has_gravity_;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp parallel for schedule(static) num_threads(block_threads()) if (block_threads() > 1)
+#pragma omp parallel for schedule(dynamic, 1) num_threads(block_threads()) if (block_threads() > 1)
 #endif
   for (int k = 0; k < ranges; ++k) {
     double ke = 0.0;

@@ -349,6 +349,14 @@ class Simulation {
   void begin_block_claims();
   template <class Body>
   void take_blocks(Body&& body);
+  // body(first, last) for every chunk of chunk_points points (of the points, not the tracers) that the
+  // calling thread claims: the chunks of its own blocks' run in order, then from the ends of the
+  // others' runs (solver.cpp); for a per-point pass with no sums, whose tail a whole block would
+  // leave to one thread. The claims are reset by begin_chunk_claims before each parallel region.
+  static constexpr int chunk_points = 256;
+  void begin_chunk_claims();
+  template <class Body>
+  void take_chunks(Body&& body);
   void ensure_block_slots();
   const int* block_slot(int k) const { return &block_slot_[static_cast<std::size_t>(n_nodes_) * k]; }
   // Node a's rows in the blocks' sums, in block order; n of them.
@@ -461,6 +469,8 @@ class Simulation {
   long slots_layout_ = -1;
   std::unique_ptr<std::atomic<std::uint8_t>[]> block_claim_;  // per block, in a pass: taken
   int block_claim_size_ = 0;
+  std::unique_ptr<std::atomic<std::uint8_t>[]> chunk_claim_;  // per chunk of points, in a pass: taken
+  int chunk_claim_size_ = 0;
   // Per point and tracer, in shape_functions_and_nodal_sums: whether its solve is free, taken, done.
   static constexpr std::uint8_t claim_free = 0, claim_solving = 1, claim_done = 2;
   std::unique_ptr<std::atomic<std::uint8_t>[]> solve_claim_;
