@@ -6,13 +6,17 @@
         --start 5e-4 --state /tmp/paper_state_half.npz --set symmetry=[y] \\
         --set materials.hsc.fracture.region.max=[0.015,0.06,0.098] --warmup 5 --steps 300
     python experiments/benchmarks/spin_attribution.py perf.data [--top 30] [--core PATH/_core...so]
+        [--waiting worker|main]
 
 With two threads the step's wall time is the main thread's; the worker spins in libgomp (OMP's
 active wait) whenever the main thread runs serial code or is still busy in its share of a parallel
 loop. Each of the worker's samples inside libgomp is matched with the main thread's sample nearest
 in time, and the main thread's innermost frame in the extension module is resolved with addr2line
 (inlined calls included) to the outermost function and its source line. The counts say where the
-second core idles: serial loops, and parallel loops whose shares are unequal. Needs a build with
+second core idles: serial loops, and parallel loops whose shares are unequal. With --waiting main
+the roles swap: the main thread's samples in libgomp, matched with the worker's nearest sample, say
+which of the worker's shares the main thread waited for at a barrier (the other direction of the
+same imbalance, which the worker's waits alone do not show). Needs a build with
 symbols and line tables (`-Ccmake.build-type=RelWithDebInfo`); the numbers are samples, not times.
 A benchmark tool: it asserts nothing.
 """
@@ -85,6 +89,8 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=30)
     ap.add_argument("--core", type=Path, default=None,
                     help="the extension module that was profiled (default: the one the samples name)")
+    ap.add_argument("--waiting", choices=("worker", "main"), default="worker",
+                    help="whose waits in libgomp to attribute to what the other thread was doing")
     args = ap.parse_args()
     if not args.perf_data.is_file():
         ap.error(f"perf_data: got {str(args.perf_data)!r}; expected a file written by perf record")
@@ -95,8 +101,9 @@ def main() -> None:
     # The main thread is the process's first (its tid is the pid, the smallest); the worker the busiest other.
     main_tid = min(tid for tid in by_thread if by_thread[tid] > 0.1 * max(by_thread.values()))
     worker_tid = max((tid for tid in by_thread if tid != main_tid), key=by_thread.__getitem__)
-    main_samples = [s for s in samples if s[0] == main_tid]
-    main_times = [s[1] for s in main_samples]
+    waiter_tid, busy_tid = (worker_tid, main_tid) if args.waiting == "worker" else (main_tid, worker_tid)
+    busy_samples = [s for s in samples if s[0] == busy_tid]
+    busy_times = [s[1] for s in busy_samples]
     mapping = module_mapping(args.perf_data, args.core)
     if mapping is None:
         raise SystemExit("spin_attribution: the profile has no mapping of the extension module"
@@ -104,20 +111,21 @@ def main() -> None:
     start, file_offset, core = mapping
     to_module = link_offset(core, file_offset) - start
     frames: list[str | None] = []
-    worker_total = 0
+    waiter_total = 0
     for tid, stamp, stack in samples:
-        if tid != worker_tid:
+        if tid != waiter_tid:
             continue
-        worker_total += 1
+        waiter_total += 1
         if not stack or "libgomp" not in stack[0][1]:
             continue
-        i = bisect.bisect_left(main_times, stamp)
-        j = min((k for k in (i - 1, i) if 0 <= k < len(main_samples)), key=lambda k: abs(main_times[k] - stamp))
-        inside = [ip for ip, where in main_samples[j][2] if where.endswith(f"({core})")]
+        i = bisect.bisect_left(busy_times, stamp)
+        j = min((k for k in (i - 1, i) if 0 <= k < len(busy_samples)), key=lambda k: abs(busy_times[k] - stamp))
+        inside = [ip for ip, where in busy_samples[j][2] if where.endswith(f"({core})")]
         frames.append(f"{int(inside[0], 16) + to_module:x}" if inside and int(inside[0], 16) >= start else None)
     waiting = len(frames)
-    print(f"worker {worker_tid}: {worker_total} samples, {waiting} waiting in libgomp "
-          f"({100.0 * waiting / max(1, worker_total):.1f} %); main {main_tid} meanwhile outside the module "
+    other = "main" if args.waiting == "worker" else "worker"
+    print(f"{args.waiting} {waiter_tid}: {waiter_total} samples, {waiting} waiting in libgomp "
+          f"({100.0 * waiting / max(1, waiter_total):.1f} %); {other} {busy_tid} meanwhile outside the module "
           f"in {frames.count(None)}")
     addresses = sorted({f for f in frames if f})
     if not addresses:
