@@ -207,6 +207,11 @@ def test_interleaved_benchmark_refuses_what_it_cannot_run_before_building_anythi
     (["--baseline", __file__, "--chunk", "0"], "--chunk 0"),
     (["--baseline", __file__, "--scale", "0"], "--scale 0.0"),
     (["--baseline", __file__, "--state", "state.txt"], "--state: got 'state.txt'; expected a .npz file"),
+    (["--baseline", __file__, "--swapped", __file__, "a.so"], "--swapped: expected --core as well"),
+    (["--baseline", __file__, "--core", sys.executable, "--swapped", __file__, "no_such.so"],
+     "--swapped CORE_ISOLATED: got 'no_such.so'; expected the file of a build"),
+    (["--baseline", __file__, "--core", sys.executable, "--swapped", __file__, __file__],
+     "--swapped: both"),
 ])
 def test_interleaved_builds_benchmark_refuses_what_it_cannot_run_before_loading_anything(arguments, message):
     # experiments/benchmarks/interleaved_builds.py times two builds of the kernel in one process (its

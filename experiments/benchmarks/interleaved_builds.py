@@ -2,6 +2,7 @@
 alternating chunks of steps.
 
     python experiments/benchmarks/interleaved_builds.py --baseline BASE/_core...so [--core PATH/_core...so]
+        [--swapped BASE_PLAIN/_core...so CORE_ISOLATED/_core...so]
         [--threads 2] [--start 5e-5] [--state FILE.npz] [--full] [--scale S] [--rounds 24] [--chunk 20] [--seed 0]
 
 The baseline is a build with its own pybind11 registry, so that its types do not clash with the
@@ -24,14 +25,26 @@ both kernels meet the same minutes of the host, step for step. Printed: each bui
 over the rounds, the median and quartiles of the ratio of the chunks' median steps (the build over
 the baseline), and whether the two simulations ended in the same state (the state hash of
 paper_scene_bench.py): two kernels meant to give the same bits must, and two that part do different work
-after a while, which the ratio then includes. A benchmark: it asserts nothing.
+after a while, which the ratio then includes.
+
+The two roles are not alike: a build compared with an isolated copy of the same source read 1.017,
+0.987 and 0.992 from the three states (session 32) and 1.033 from the moving one (session 33), so a
+change of 1-2 % is within what the roles alone give. With --swapped, the comparison is run a second
+time in a new process with the roles exchanged: the baseline's source built without the option
+(BASE_PLAIN) as the build, and the build's source built with it (CORE_ISOLATED) as the baseline.
+Whatever factor the roles contribute appears in the first ratio and inverted in the second, so the
+geometric mean sqrt(first / second) is the build over the baseline without it, and sqrt(first *
+second) is the roles' factor, both printed. A benchmark: it asserts nothing.
 """
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 import random
+import re
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -68,13 +81,23 @@ def main() -> None:
                     help="the reference build of otmfrac._core, configured with -DOTM_PYBIND11_ISOLATE=ON")
     ap.add_argument("--core", type=Path, default=None, metavar="PATH",
                     help="the build compared with it (default: the installed otmfrac._core)")
+    ap.add_argument("--swapped", type=Path, nargs=2, default=None, metavar=("BASE_PLAIN", "CORE_ISOLATED"),
+                    help="the same two sources built the other way round: the comparison again with the roles "
+                         "exchanged, and the geometric mean of the two")
     bench.add_alternation_arguments(ap, rounds=24, chunk=20, threads=2, unit="build")
     args = ap.parse_args()
-    for key, path in (("--baseline", args.baseline), ("--core", args.core)):
+    paths = [("--baseline", args.baseline), ("--core", args.core)]
+    if args.swapped is not None:
+        paths += [("--swapped BASE_PLAIN", args.swapped[0]), ("--swapped CORE_ISOLATED", args.swapped[1])]
+        if args.core is None:
+            ap.error("--swapped: expected --core as well (the installed module has no isolated twin to name)")
+    for key, path in paths:
         if path is not None and not path.is_file():
             ap.error(f"{key}: got {str(path)!r}; expected the file of a build of otmfrac._core")
     if args.core is not None and args.core.resolve() == args.baseline.resolve():
         ap.error(f"--core and --baseline: both {str(args.baseline)!r}; expected two different builds")
+    if args.swapped is not None and args.swapped[0].resolve() == args.swapped[1].resolve():
+        ap.error(f"--swapped: both {str(args.swapped[0])!r}; expected two different builds")
     bench.check_alternation_arguments(ap, args)
 
     build = bench.load_core(None if args.core is None else str(args.core))
@@ -113,6 +136,32 @@ def main() -> None:
     same = hashes["baseline"] == hashes["build"] and sims["baseline"].step == sims["build"].step
     print(f"  final states: {'the same' if same else 'different'} (hashes {hashes['baseline']} / {hashes['build']}, "
           f"steps {sims['baseline'].step} / {sims['build'].step})", flush=True)
+    if args.swapped is not None:
+        swapped_ratio(args, statistics.median(ratios))
+
+
+def swapped_ratio(args, first: float) -> None:
+    """The comparison with the roles exchanged, in a new process (a second build without the option
+    cannot be loaded beside the first), and the geometric means of the two ratios."""
+    command = [sys.executable, str(Path(__file__).resolve()), "--baseline", str(args.swapped[1]),
+               "--core", str(args.swapped[0]), "--threads", str(args.threads), "--start", repr(args.start),
+               "--scale", repr(args.scale), "--rounds", str(args.rounds), "--chunk", str(args.chunk),
+               "--seed", str(args.seed)]
+    if args.full:
+        command.append("--full")
+    if args.state is not None:
+        command += ["--state", str(args.state)]
+    done = subprocess.run(command, capture_output=True, text=True)
+    found = re.search(r"over the baseline ([0-9.]+)", done.stdout)
+    if done.returncode != 0 or found is None:
+        raise SystemExit(f"interleaved_builds.py: the swapped comparison failed (status {done.returncode}):\n"
+                         f"{done.stdout}{done.stderr}")
+    second = float(found.group(1))  # the baseline's source over the build's
+    print("  roles exchanged (--swapped):", flush=True)
+    for line in done.stdout.splitlines():
+        print(f"  {line}", flush=True)
+    print(f"  build over baseline, both roles: {math.sqrt(first / second):.3f} (the ratios {first:.3f} and "
+          f"{second:.3f}; the roles' own factor {math.sqrt(first * second):.3f})", flush=True)
 
 
 if __name__ == "__main__":
