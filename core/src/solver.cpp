@@ -290,6 +290,27 @@ inline void team_place(int& me, int& team) {
 #endif
 }
 
+// Units 0 .. run_first(team) - 1 among a team, each to the one thread that claims it first: the calling
+// thread's own run run_first(me) .. run_first(me + 1) - 1 in order, then each other thread's run from
+// its end back to the first unit already claimed (by its owner, which walks forward, or by another
+// thread). body(u) runs for every unit this thread claims. claims[u] is 0 for a free unit; resetting
+// them before the parallel region orders the resets before the claims.
+template <class RunFirst, class Body>
+void take_runs(std::atomic<std::uint8_t>* claims, RunFirst&& run_first, Body&& body) {
+  auto take = [&](int u) { return claims[u].exchange(1, std::memory_order_relaxed) == 0; };
+  int me, team;
+  team_place(me, team);
+  for (int u = run_first(me), last = run_first(me + 1); u < last; ++u)
+    if (take(u)) body(u);
+  for (int j = 1; j < team; ++j) {
+    const int other = (me + j) % team;
+    for (int u = run_first(other + 1) - 1, first = run_first(other); u >= first; --u) {
+      if (!take(u)) break;
+      body(u);
+    }
+  }
+}
+
 // The i < n for which listed(i) is true, ascending, into out: with `parallel`, each thread lists its
 // static share (shares: one list per thread, kept between calls), and the shares follow the thread
 // numbers, so their lists one after another are ascending: the list a serial scan makes, without a
@@ -1016,16 +1037,9 @@ void Simulation::begin_block_claims() {
 template <class Body>
 void Simulation::take_blocks(Body&& body) {
   const int blocks = block_claim_size_;
-  auto take = [&](int k) { return block_claim_[k].exchange(1, std::memory_order_relaxed) == 0; };
   int me, team;
   team_place(me, team);
-  for (int k = run_begin(blocks, me, team); k < run_begin(blocks, me + 1, team); ++k)
-    if (take(k)) body(k);
-  for (int j = 1; j < team; ++j) {
-    const int other = (me + j) % team;
-    for (int k = run_begin(blocks, other + 1, team) - 1; k >= run_begin(blocks, other, team); --k)
-      if (take(k)) body(k);
-  }
+  take_runs(block_claim_.get(), [&](int t) { return run_begin(blocks, t, team); }, body);
 }
 
 void Simulation::begin_chunk_claims() {
@@ -1045,23 +1059,14 @@ void Simulation::begin_chunk_claims() {
 template <class Body>
 void Simulation::take_chunks(Body&& body) {
   const int chunks = chunk_claim_size_, blocks = sum_blocks();
-  auto take = [&](int c) { return chunk_claim_[c].exchange(1, std::memory_order_relaxed) == 0; };
   int me, team;
   team_place(me, team);
   const auto run_first = [&](int t) {
     const int p = std::min(block_begin(run_begin(blocks, t, team)), n_points_);
-    return (p + chunk_points - 1) / chunk_points;
+    return std::min((p + chunk_points - 1) / chunk_points, chunks);
   };
-  const auto run = [&](int c) { body(c * chunk_points, std::min((c + 1) * chunk_points, n_points_)); };
-  for (int c = run_first(me), last = run_first(me + 1); c < last; ++c)
-    if (take(c)) run(c);
-  for (int j = 1; j < team; ++j) {
-    const int other = (me + j) % team;
-    for (int c = std::min(run_first(other + 1), chunks) - 1, first = run_first(other); c >= first; --c) {
-      if (!take(c)) break;  // its owner (or another thread) has come this far
-      run(c);
-    }
-  }
+  take_runs(chunk_claim_.get(), run_first,
+            [&](int c) { body(c * chunk_points, std::min((c + 1) * chunk_points, n_points_)); });
 }
 
 void Simulation::ensure_block_slots() {
