@@ -290,6 +290,15 @@ inline void team_place(int& me, int& team) {
 #endif
 }
 
+// take_runs's claims for n units, all free (reallocated only when n changes).
+void reset_claims(std::unique_ptr<std::atomic<std::uint8_t>[]>& claims, int& size, int n) {
+  if (size != n) {
+    claims.reset(new std::atomic<std::uint8_t>[n]);
+    size = n;
+  }
+  for (int u = 0; u < n; ++u) claims[u].store(0, std::memory_order_relaxed);
+}
+
 // Units 0 .. run_first(team) - 1 among a team, each to the one thread that claims it first: the calling
 // thread's own run run_first(me) .. run_first(me + 1) - 1 in order, then each other thread's run from
 // its end back to the first unit already claimed (by its owner, which walks forward, or by another
@@ -1018,14 +1027,7 @@ void Simulation::thread_blocks(int blocks, int& first, int& last) {
   last = run_begin(blocks, me + 1, team);
 }
 
-void Simulation::begin_block_claims() {
-  const int blocks = sum_blocks();
-  if (block_claim_size_ != blocks) {
-    block_claim_.reset(new std::atomic<std::uint8_t>[blocks]);
-    block_claim_size_ = blocks;
-  }
-  for (int k = 0; k < blocks; ++k) block_claim_[k].store(0, std::memory_order_relaxed);
-}
+void Simulation::begin_block_claims() { reset_claims(block_claim_, block_claim_size_, sum_blocks()); }
 
 // A thread sums its own run of blocks in ascending order; done with it, it takes, from the end of
 // each other thread's run, the blocks that no thread has started: when the host slows one vCPU (its
@@ -1043,12 +1045,7 @@ void Simulation::take_blocks(Body&& body) {
 }
 
 void Simulation::begin_chunk_claims() {
-  const int chunks = (n_points_ + chunk_points - 1) / chunk_points;
-  if (chunk_claim_size_ != chunks) {
-    chunk_claim_.reset(new std::atomic<std::uint8_t>[chunks]);
-    chunk_claim_size_ = chunks;
-  }
-  for (int c = 0; c < chunks; ++c) chunk_claim_[c].store(0, std::memory_order_relaxed);
+  reset_claims(chunk_claim_, chunk_claim_size_, (n_points_ + chunk_points - 1) / chunk_points);
 }
 
 // As take_blocks, in chunks: a thread's own run is the chunks that begin in its blocks (so a point's
