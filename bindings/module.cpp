@@ -119,6 +119,26 @@ PYBIND11_MODULE(_core, m) {
     py::gil_scoped_release release;
     return otm::thread_round_trip_ns(round_trips, max_seconds);
   }, py::arg("round_trips"), py::arg("max_seconds"));
+  m.def("parallel_probe", [](const std::string& kind, int units, int threads) {
+    // otm/parallel.hpp: the host's ceiling for a second thread, beside the step's own ratio.
+    otm::ProbeKind k;
+    if (kind == "arithmetic")
+      k = otm::ProbeKind::arithmetic;
+    else if (kind == "stream")
+      k = otm::ProbeKind::stream;
+    else
+      throw py::value_error("parallel_probe: kind = '" + kind + "'; expected 'arithmetic' or 'stream'");
+    if (units < 1)
+      throw py::value_error("parallel_probe: units = " + std::to_string(units) + "; expected an integer >= 1");
+    if (threads < 1)
+      throw py::value_error("parallel_probe: threads = " + std::to_string(threads) + "; expected an integer >= 1");
+    otm::ProbeResult r;
+    {
+      py::gil_scoped_release release;
+      r = otm::parallel_probe(k, units, threads);
+    }
+    return py::make_tuple(r.seconds, r.checksum);
+  }, py::arg("kind"), py::arg("units"), py::arg("threads"));
   m.def("get_max_threads", []() {
 #ifdef OTM_HAVE_OPENMP
     return omp_get_max_threads();

@@ -182,6 +182,33 @@ def test_thread_round_trip_is_a_time_and_bad_input_is_named():
         core.thread_round_trip_ns(1000, float("nan"))
 
 
+def test_parallel_probe_runs_every_unit_once_and_names_bad_input():
+    # interleaved_ab.py --ceilings sets the step's two-thread ratio beside this probe's (otm/parallel.hpp).
+    # What is compared: the units' results added in unit order, known without the probe: a stream unit
+    # sums 32,768 values i % 16 (2,048 x 120, exact), an arithmetic unit 64 lanes iterated to the fixed
+    # point of x = exp(-x) / 2 + 1 / 4 (found here by Newton's method; 200 iterations of a map with
+    # slope 0.29 there leave each lane within an ulp or two of it, so 1e-12 covers the rounding, and a
+    # unit lost or run twice moves the sum by 1 / units). The same on one thread and two. Its times
+    # are the machine's and are not asserted. Bad input is named before any thread starts.
+    x = 0.5
+    for _ in range(50):
+        x -= (x - 0.5 * np.exp(-x) - 0.25) / (1.0 + 0.5 * np.exp(-x))
+    for threads in (1, 2):
+        seconds, checksum = core.parallel_probe("stream", 300, threads)  # (more units than slices: it wraps)
+        assert np.isfinite(seconds) and seconds > 0.0
+        assert checksum == 300 * 2048 * 120
+        seconds, checksum = core.parallel_probe("arithmetic", 40, threads)
+        assert np.isfinite(seconds) and seconds > 0.0
+        assert checksum == pytest.approx(40 * 64 * x, rel=1e-12)
+    assert core.parallel_probe("arithmetic", 40, 1)[1] == core.parallel_probe("arithmetic", 40, 2)[1]
+    with pytest.raises(ValueError, match=r"kind = 'memory'; expected 'arithmetic' or 'stream'"):
+        core.parallel_probe("memory", 10, 1)
+    with pytest.raises(ValueError, match=r"units = 0; expected an integer >= 1"):
+        core.parallel_probe("stream", 0, 1)
+    with pytest.raises(ValueError, match=r"threads = 0; expected an integer >= 1"):
+        core.parallel_probe("arithmetic", 10, 0)
+
+
 @pytest.mark.parametrize("modes, message", [
     (["--mode", "threads=2"], "--mode given 1 time(s); expected at least two modes to compare"),
     (["--mode", "thread=1", "--mode", "threads=2"], "--mode 'thread=1': expected KEY=N with KEY one of threads, block_points, cheap"),
@@ -189,6 +216,9 @@ def test_thread_round_trip_is_a_time_and_bad_input_is_named():
     (["--mode", "cheap=2", "--mode", "cheap=2"], "--mode: cheap=2, cheap=2: expected every mode once"),
     (["--mode", "threads=1", "--mode", "threads=2", "--chunk", "0"], "--chunk 0"),
     (["--mode", "threads=1", "--mode", "threads=2", "--scale", "-1"], "--scale -1.0"),
+    (["--mode", "threads=2", "--mode", "threads=3", "--ceilings"],
+     "--ceilings with the thread modes [2, 3]: expected exactly threads=1 and one threads=N"),
+    (["--mode", "cheap=2", "--mode", "cheap=3", "--ceilings"], "--ceilings with the thread modes []"),
 ])
 def test_interleaved_benchmark_refuses_what_it_cannot_run_before_building_anything(modes, message):
     # experiments/benchmarks/interleaved_ab.py alternates settings of one running simulation (its

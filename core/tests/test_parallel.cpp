@@ -40,3 +40,29 @@ TEST(ThreadRoundTrip, OneThreadGivesNaN) {
 #endif
   EXPECT_TRUE(std::isnan(std::nan("")));  // (the build without OpenMP has nothing else to check)
 }
+
+// What is compared: parallel_probe's units added in unit order against values known without it. A
+// stream unit sums 32,768 values i % 16 (2,048 x 120, exact in any order); an arithmetic unit iterates
+// 64 lanes of x = exp(-x) / 2 + 1 / 4 to its fixed point (found here by bisection: the map's slope
+// there is 0.29, so 200 iterations leave each lane within an ulp or two, which 1e-12 covers, while a
+// unit lost or run twice moves the sum by 1 / units). On one, two and three threads the sums are the
+// same bits: whichever thread takes a unit, it runs once. The times are the machine's, not asserted.
+TEST(ParallelProbe, EveryUnitRunsOnceOnAnyTeam) {
+  double lo = 0.25, hi = 0.75;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (mid - 0.5 * std::exp(-mid) - 0.25 < 0.0 ? lo : hi) = mid;
+  }
+  const double fixed_point = 0.5 * (lo + hi);
+  const otm::ProbeResult arithmetic_one = otm::parallel_probe(otm::ProbeKind::arithmetic, 30, 1);
+  EXPECT_NEAR(arithmetic_one.checksum, 30 * 64 * fixed_point, 1e-12 * 30 * 64 * fixed_point);
+  for (int threads : {1, 2, 3}) {
+    const otm::ProbeResult stream = otm::parallel_probe(otm::ProbeKind::stream, 260, threads);
+    EXPECT_EQ(stream.checksum, 260.0 * 2048.0 * 120.0) << threads << " threads";
+    EXPECT_TRUE(std::isfinite(stream.seconds) && stream.seconds > 0.0);
+    const otm::ProbeResult arithmetic = otm::parallel_probe(otm::ProbeKind::arithmetic, 30, threads);
+    EXPECT_EQ(arithmetic.checksum, arithmetic_one.checksum) << threads << " threads";
+    EXPECT_TRUE(std::isfinite(arithmetic.seconds) && arithmetic.seconds > 0.0);
+  }
+  EXPECT_EQ(otm::parallel_probe(otm::ProbeKind::stream, 0, 2).checksum, 0.0);  // nothing to run
+}

@@ -1,7 +1,8 @@
 """Two or more settings of one running simulation, alternated in chunks of steps in one process.
 
     python experiments/benchmarks/interleaved_ab.py --mode threads=1 --mode threads=2
-        [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--seed 0] [--phases] [--core PATH/_core...so]
+        [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--seed 0] [--phases] [--ceilings]
+        [--core PATH/_core...so]
     python experiments/benchmarks/interleaved_ab.py --threads 2 --mode block_points=20082 --mode block_points=4096
     python experiments/benchmarks/interleaved_ab.py --full --scale 0.48 --start 0 --mode threads=1 --mode threads=2
 
@@ -32,6 +33,16 @@ probe, 20,000 round trips): the host moves the two vCPUs between a shared last-l
 thread differs between the two, so where both occur the ratios are also printed for the rounds of each placement
 (apart: a round trip of 200 ns or more).
 
+With --ceilings (the modes must then include threads=1 and one other thread count N), each round also
+runs the core's parallel_probe (otm/parallel.hpp) on one thread and on N, at a random place among the
+chunks: a load of one kind that divides ideally, handed out in small units to the same OpenMP team.
+Its N-thread time over its one-thread time is what the host gives a second thread at that moment
+(0.5 on two threads is all of it), for arithmetic (exponentials in registers, the LME solve's kind of
+work) and for a memory stream (the gather's kind). Printed are the medians and quartiles of those
+ratios over the rounds, and per round the step's own ratio (threads=N over threads=1 by the chunks'
+median step) divided by each ceiling of the same round: 1.0 means the step got from the extra threads
+all that the host gave that kind of work in those seconds.
+
 Modes: threads=N (the OpenMP threads of the steps: the second thread's gain without the minutes
 between two runs), block_points=N (the point blocks' size, otm/parallel.hpp; it changes their number
 and so the round-off of the nodal sums: the runs part in their last bits, which over a few hundred
@@ -53,6 +64,8 @@ sys.path.insert(0, str(HERE))
 import paper_scene_bench as bench  # noqa: E402  (beside this file)
 
 MODE_KEYS = ("threads", "block_points", "cheap")
+# parallel_probe's units per run: about 60 ms (arithmetic) and 40 ms (stream) on one thread here.
+PROBE_UNITS = {"arithmetic": 1000, "stream": 4000}
 # A round trip (ns) from which the two vCPUs count as on separate last-level caches.
 APART_NS = 200.0
 
@@ -71,15 +84,24 @@ def main() -> None:
     bench.add_alternation_arguments(ap, rounds=12, chunk=25, threads=1, unit="mode")
     ap.add_argument("--phases", action="store_true",
                     help="also each phase's ms per step (Simulation.timers) per mode, and its ratio to the first mode's")
+    ap.add_argument("--ceilings", action="store_true",
+                    help="also the host's ceiling for the extra threads in every round (parallel_probe); "
+                         "needs the modes threads=1 and threads=N")
     ap.add_argument("--core", default=None, help="path of another build of otmfrac._core")
     args = ap.parse_args()
     if len(args.modes) < 2:
         ap.error(f"--mode given {len(args.modes)} time(s); expected at least two modes to compare")
+    thread_modes = sorted(v for k, v in args.modes if k == "threads")
+    if args.ceilings and (len(thread_modes) != 2 or thread_modes[0] != 1):
+        ap.error(f"--ceilings with the thread modes {thread_modes}: expected exactly threads=1 and one "
+                 "threads=N with N > 1 among the modes")
     bench.check_alternation_arguments(ap, args)
     names = [f"{k}={v}" for k, v in args.modes]
     if len(set(names)) < len(names):
         ap.error(f"--mode: {', '.join(names)}: expected every mode once")
     core = bench.load_core(args.core)
+    if args.ceilings and not hasattr(core, "parallel_probe"):
+        ap.error(f"--ceilings: the build {core.__file__} has no parallel_probe (built before session 34)")
     heavy, cheap, block_points = core.get_parallel_thresholds()
     scene = bench.paper_scene(args.full, args.scale)
     core.set_num_threads(args.threads)
@@ -94,14 +116,22 @@ def main() -> None:
     steps_ms: dict[str, list[list[float]]] = {name: [] for name in names}
     # With --phases: per mode and round, each phase's median ms over the chunk's steps.
     phase_ms: dict[str, list[dict[str, float]]] = {name: [] for name in names}
+    # With --ceilings: per kind and round, the probe's N-thread seconds over its one-thread seconds.
+    ceiling: dict[str, list[float]] = {kind: [] for kind in PROBE_UNITS} if args.ceilings else {}
     round_trip_ns: list[float] = []
     order_of_rounds = random.Random(args.seed)
     try:
         for _ in range(args.rounds):
             round_trip_ns.append(bench.thread_round_trip(core))
-            order = list(zip(names, args.modes))
+            order = list(zip(names, args.modes)) + [(None, kind) for kind in ceiling]
             order_of_rounds.shuffle(order)
             for name, mode in order:
+                if name is None:  # a probe: its two thread counts back to back, the order drawn too
+                    counts = [1, thread_modes[-1]]
+                    order_of_rounds.shuffle(counts)
+                    seconds = {n: core.parallel_probe(mode, PROBE_UNITS[mode], n)[0] for n in counts}
+                    ceiling[mode].append(seconds[thread_modes[-1]] / seconds[1])
+                    continue
                 apply(mode)
                 sim.advance(sim.time + sim.dt_next * 0.5)  # untimed: a rebuild of the blocks' rows lands here
                 chunk, phases = [], []
@@ -140,6 +170,18 @@ def main() -> None:
                 q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
                 line.append(f"over {first} by {stat}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f})")
             print(" ".join(line[:1]) + " " + "; ".join(line[1:]), flush=True)
+    if args.ceilings:
+        one, many = f"threads=1", f"threads={thread_modes[-1]}"
+        step = [statistics.median(steps_ms[many][r]) / statistics.median(steps_ms[one][r]) for r in range(args.rounds)]
+        print(f"  the host's ceilings ({many}'s time over {one}'s, per round; {1 / thread_modes[-1]:.2f} is all "
+              f"of the extra threads), and the step's {many} over {one} by chunks' median step divided by them:",
+              flush=True)
+        for kind, ratios in ceiling.items():
+            q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
+            own = [a / b for a, b in zip(step, ratios)]
+            qo = statistics.quantiles(own, n=4) if len(own) > 1 else [own[0]] * 3
+            print(f"    {kind} ({PROBE_UNITS[kind]} units): {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f}); "
+                  f"the step over it {statistics.median(own):.3f} ({qo[0]:.3f}-{qo[2]:.3f})", flush=True)
     if args.phases:
         # The chunks' median of each phase, then the median over the rounds: the typical step's phases.
         print(f"  phases (ms per step, median over all rounds; in parentheses over {first}'s of the same round):",

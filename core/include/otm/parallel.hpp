@@ -43,4 +43,22 @@ inline ParallelThresholds parallel_thresholds;
 // region). For benchmarks; nothing in a step calls it.
 double thread_round_trip_ns(int round_trips, double max_seconds);
 
+// What a second thread can give at all, at this moment: `units` equal pieces of one kind of work
+// handed out one at a time (schedule(dynamic, 1)) to a team of `threads`, the load that divides
+// ideally. seconds is the region's wall time, from before the fork to after the join; its ratio on
+// one thread over two is the host's ceiling for that kind of work, to set beside the step's own ratio
+// measured in the same minutes (experiments/benchmarks/interleaved_ab.py --ceilings): the host
+// changes the two vCPUs' speed within minutes, and two processes run one after the other do not see
+// the same machine. arithmetic: about 12,800 exponentials per unit on 64 numbers that stay in
+// registers and L1 (the LME solve's kind of work, no memory traffic); stream: a sum over 256 KB of
+// a 64 MB buffer per unit, the units walking the buffer in order, so that nearly every line comes from
+// memory (the gather's kind). checksum adds the units' results in unit order: the same for any
+// `threads`, which tells that every unit ran once. For benchmarks; nothing in a step calls it.
+enum class ProbeKind { arithmetic, stream };
+struct ProbeResult {
+  double seconds = 0.0;
+  double checksum = 0.0;
+};
+ProbeResult parallel_probe(ProbeKind kind, int units, int threads);
+
 }  // namespace otm
