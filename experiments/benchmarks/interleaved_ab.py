@@ -171,7 +171,7 @@ def main() -> None:
                 line.append(f"over {first} by {stat}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f})")
             print(" ".join(line[:1]) + " " + "; ".join(line[1:]), flush=True)
     if args.ceilings:
-        one, many = f"threads=1", f"threads={thread_modes[-1]}"
+        one, many = "threads=1", f"threads={thread_modes[-1]}"
         step = [statistics.median(steps_ms[many][r]) / statistics.median(steps_ms[one][r]) for r in range(args.rounds)]
         print(f"  the host's ceilings ({many}'s time over {one}'s, per round; {1 / thread_modes[-1]:.2f} is all "
               f"of the extra threads), and the step's {many} over {one} by chunks' median step divided by them:",
