@@ -64,8 +64,6 @@ sys.path.insert(0, str(HERE))
 import paper_scene_bench as bench  # noqa: E402  (beside this file)
 
 MODE_KEYS = ("threads", "block_points", "cheap")
-# parallel_probe's units per run: about 60 ms (arithmetic) and 40 ms (stream) on one thread here.
-PROBE_UNITS = {"arithmetic": 1000, "stream": 4000}
 # A round trip (ns) from which the two vCPUs count as on separate last-level caches.
 APART_NS = 200.0
 
@@ -117,7 +115,7 @@ def main() -> None:
     # With --phases: per mode and round, each phase's median ms over the chunk's steps.
     phase_ms: dict[str, list[dict[str, float]]] = {name: [] for name in names}
     # With --ceilings: per kind and round, the probe's N-thread seconds over its one-thread seconds.
-    ceiling: dict[str, list[float]] = {kind: [] for kind in PROBE_UNITS} if args.ceilings else {}
+    ceiling: dict[str, list[float]] = {kind: [] for kind in bench.PROBE_UNITS} if args.ceilings else {}
     round_trip_ns: list[float] = []
     order_of_rounds = random.Random(args.seed)
     try:
@@ -127,10 +125,7 @@ def main() -> None:
             order_of_rounds.shuffle(order)
             for name, mode in order:
                 if name is None:  # a probe: its two thread counts back to back, the order drawn too
-                    counts = [1, thread_modes[-1]]
-                    order_of_rounds.shuffle(counts)
-                    seconds = {n: core.parallel_probe(mode, PROBE_UNITS[mode], n)[0] for n in counts}
-                    ceiling[mode].append(seconds[thread_modes[-1]] / seconds[1])
+                    ceiling[mode].append(bench.host_ceiling(core, mode, thread_modes[-1], order_of_rounds))
                     continue
                 apply(mode)
                 sim.advance(sim.time + sim.dt_next * 0.5)  # untimed: a rebuild of the blocks' rows lands here
@@ -180,7 +175,7 @@ def main() -> None:
             q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
             own = [a / b for a, b in zip(step, ratios)]
             qo = statistics.quantiles(own, n=4) if len(own) > 1 else [own[0]] * 3
-            print(f"    {kind} ({PROBE_UNITS[kind]} units): {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f}); "
+            print(f"    {kind} ({bench.PROBE_UNITS[kind]} units): {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f}); "
                   f"the step over it {statistics.median(own):.3f} ({qo[0]:.3f}-{qo[2]:.3f})", flush=True)
     if args.phases:
         # The chunks' median of each phase, then the median over the rounds: the typical step's phases.

@@ -35,6 +35,12 @@ that moment, which moves the two-thread step by about a fifth (on this project's
 when they share a last-level cache, 300-370 ns when they do not: docs/performance.md "Twentieth
 part"), so that runs of two builds or thread counts can be compared like with like.
 
+With more than one thread it also times the core's parallel_probe (otm/parallel.hpp) before and after
+the timed steps, on one thread and on as many as the steps use: an ideally divided load of arithmetic
+and of a memory stream, whose time on the threads over its time on one is what the host gives the
+extra threads at that moment (0.50 on two threads is all of the second one; docs/performance.md
+"Twenty-seventh part"), so that a two-thread time says what the machine gave while it ran.
+
 `--core` loads another build of the extension (for A/B comparisons of kernel builds made from
 `git archive` snapshots, docs/performance.md), in place of the installed otmfrac._core.
 A benchmark, never a test: the machine is shared, so compare ratios and medians of interleaved runs.
@@ -46,6 +52,7 @@ import gc
 import hashlib
 import importlib.util
 import itertools
+import random
 import re
 import resource
 import sys
@@ -173,6 +180,23 @@ def thread_round_trip(core) -> float:
     return probe(20000, 0.5) if probe is not None else float("nan")
 
 
+# parallel_probe's units per run (otm/parallel.hpp): about 60 ms (arithmetic) and 40 ms (stream) on one thread here.
+PROBE_UNITS = {"arithmetic": 1000, "stream": 4000}
+
+
+def host_ceiling(core, kind: str, threads: int, order: random.Random | None = None) -> float:
+    """The core's parallel_probe of `kind` on `threads` threads over one thread, run back to back (in an
+    order drawn from `order` when given): what the host gives the extra threads of an ideally divided load
+    now (1 / threads is all of them); nan for a build without the probe."""
+    if not hasattr(core, "parallel_probe"):
+        return float("nan")
+    counts = [1, threads]
+    if order is not None:
+        order.shuffle(counts)
+    seconds = {n: core.parallel_probe(kind, PROBE_UNITS[kind], n)[0] for n in counts}
+    return seconds[threads] / seconds[1]
+
+
 def prepare(scene, warmup: int, start: float = 0.0, state_file: Path | None = None):
     """A simulation of `scene` brought to `start` (reach_start) and `warmup` steps past it."""
     from otmfrac import runner
@@ -187,6 +211,12 @@ def prepare(scene, warmup: int, start: float = 0.0, state_file: Path | None = No
 def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.0,
              state_file: Path | None = None, perf_fifo: Path | None = None, core=None) -> dict:
     sim = prepare(scene, warmup, start, state_file)
+    threads = core.get_max_threads() if core is not None else 1
+
+    def ceilings_now() -> dict[str, float]:
+        return {kind: host_ceiling(core, kind, threads) for kind in PROBE_UNITS} if threads > 1 else {}
+
+    ceilings_before = ceilings_now()
     round_trip_before = thread_round_trip(core)
     t0, step0, newton0 = sim.timers(), sim.step, sim.newton_mean
     parts0 = sim.part_seconds() if hasattr(sim, "part_seconds") else None
@@ -199,6 +229,7 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     perf_control(perf_fifo, "disable")
     round_trips = (round_trip_before, thread_round_trip(core))
+    ceilings = {kind: (before, after) for (kind, before), after in zip(ceilings_before.items(), ceilings_now().values())}
     n = sim.step - step0
     t1 = sim.timers()
     # newton_mean is over every step since t = 0 (one full shape-function pass per step): the
@@ -212,7 +243,7 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
         if parts.shape == parts0.shape and (parts >= parts0).all():  # (else the parts were cut again)
             parts = parts - parts0
     return dict(sim=sim, steps=n, wall=wall / n, cpu=cpu / n, newton=newton, solved=solved, parts=parts,
-                round_trips=round_trips,
+                round_trips=round_trips, ceilings=ceilings,
                 phases={k: (t1[k] - t0[k]) / n for k in t1}, ref=reference_kernel(sim.n_points))
 
 
@@ -288,6 +319,11 @@ def main() -> None:
         print("  phases (ms/step): " + ", ".join(f"{k} {v * 1e3:.1f}" for k, v in r["phases"].items()), flush=True)
         print("  thread round trip (ns): {:.0f} before, {:.0f} after the timed steps".format(*r["round_trips"]),
               flush=True)
+        if r["ceilings"]:
+            print(f"  host's ceiling ({args.threads} threads' time over one's of an ideally divided load, "
+                  f"{1 / args.threads:.2f} is all of the extra threads): " + "; ".join(
+                      f"{kind} {before:.3f} before, {after:.3f} after" for kind, (before, after) in r["ceilings"].items()),
+                  flush=True)
         if r["parts"] is not None and r["parts"].shape[1] > 1:
             # Busy time of each thread of the passes over the point blocks over the timed steps: the
             # slowest over the mean is what those passes lose to imbalance.
