@@ -229,7 +229,8 @@ def run_once(scene, steps: int, warmup: int, reference_kernel, start: float = 0.
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     perf_control(perf_fifo, "disable")
     round_trips = (round_trip_before, thread_round_trip(core))
-    ceilings = {kind: (before, after) for (kind, before), after in zip(ceilings_before.items(), ceilings_now().values())}
+    ceilings_after = ceilings_now()
+    ceilings = {kind: (ceilings_before[kind], ceilings_after[kind]) for kind in ceilings_before}
     n = sim.step - step0
     t1 = sim.timers()
     # newton_mean is over every step since t = 0 (one full shape-function pass per step): the

@@ -45,9 +45,9 @@ double thread_round_trip_ns(int round_trips, double max_seconds);
 
 // What a second thread can give at all, at this moment: `units` equal pieces of one kind of work
 // handed out one at a time (schedule(dynamic, 1)) to a team of `threads`, the load that divides
-// ideally. seconds is the region's wall time, from before the fork to after the join; its ratio on
-// one thread over two is the host's ceiling for that kind of work, to set beside the step's own ratio
-// measured in the same minutes (experiments/benchmarks/interleaved_ab.py --ceilings): the host
+// ideally. seconds is the region's wall time, from before the fork to after the join; its time on
+// two threads over its time on one (0.5 at best) is the host's ceiling for that kind of work, to set
+// beside the step's own ratio measured in the same minutes (interleaved_ab.py --ceilings): the host
 // changes the two vCPUs' speed within minutes, and two processes run one after the other do not see
 // the same machine. arithmetic: about 12,800 exponentials per unit on 64 numbers that stay in
 // registers and L1 (the LME solve's kind of work, no memory traffic); stream: a sum over 256 KB of
