@@ -219,6 +219,8 @@ def test_parallel_probe_runs_every_unit_once_and_names_bad_input():
     (["--mode", "threads=2", "--mode", "threads=3", "--ceilings"],
      "--ceilings with the thread modes [2, 3]: expected exactly threads=1 and one threads=N"),
     (["--mode", "cheap=2", "--mode", "cheap=3", "--ceilings"], "--ceilings with the thread modes []"),
+    (["--mode", "threads=2", "--mode", "threads=4", "--pair"],
+     "--pair with the thread modes [2, 4]: expected exactly threads=1 and one threads=N"),
 ])
 def test_interleaved_benchmark_refuses_what_it_cannot_run_before_building_anything(modes, message):
     # experiments/benchmarks/interleaved_ab.py alternates settings of one running simulation (its

@@ -1,7 +1,7 @@
 """Two or more settings of one running simulation, alternated in chunks of steps in one process.
 
     python experiments/benchmarks/interleaved_ab.py --mode threads=1 --mode threads=2
-        [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--seed 0] [--phases] [--ceilings]
+        [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--seed 0] [--phases] [--ceilings] [--pair]
         [--core PATH/_core...so]
     python experiments/benchmarks/interleaved_ab.py --threads 2 --mode block_points=20082 --mode block_points=4096
     python experiments/benchmarks/interleaved_ab.py --full --scale 0.48 --start 0 --mode threads=1 --mode threads=2
@@ -43,6 +43,16 @@ ratios over the rounds, and per round the step's own ratio (threads=N over threa
 median step) divided by each ceiling of the same round: 1.0 means the step got from the extra threads
 all that the host gave that kind of work in those seconds.
 
+With --pair (the same thread modes), each round also has a chunk in which N one-thread copies of the
+step run at once: the simulation on one thread and, beside it on Python threads of their own, N - 1
+companions built from the same state, each also on one OpenMP thread (the extension releases the
+GIL while it advances), stepping until the chunk is over. The simulation's median step there over N
+times its threads=1 step of the same round is what the host gives N streams of exactly this work
+(its arithmetic and its memory traffic in its proportions) when nothing is divided: the ceiling for
+this kernel's own mix, 1/N when the copies do not slow each other. Per ceiling, r is the correlation
+over the rounds of the step's ratio with the ceiling's: near 1 when the ceiling follows what the step
+meets from round to round, near 0 when the ceiling's own noise or a different load decides it.
+
 Modes: threads=N (the OpenMP threads of the steps: the second thread's gain without the minutes
 between two runs), block_points=N (the point blocks' size, otm/parallel.hpp; it changes their number
 and so the round-off of the nodal sums: the runs part in their last bits, which over a few hundred
@@ -56,6 +66,7 @@ import argparse
 import random
 import statistics
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -76,6 +87,13 @@ def parse_mode(text: str) -> tuple[str, int]:
     return key, int(value)
 
 
+def correlation(xs: list[float], ys: list[float]) -> str:
+    """Pearson's r of two series, formatted; 'n/a' where fewer than three pairs or either series is constant."""
+    if len(xs) < 3 or len(set(xs)) < 2 or len(set(ys)) < 2:
+        return "n/a"
+    return f"{statistics.correlation(xs, ys):.2f}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--mode", dest="modes", type=parse_mode, action="append", required=True, metavar="KEY=N")
@@ -85,14 +103,18 @@ def main() -> None:
     ap.add_argument("--ceilings", action="store_true",
                     help="also the host's ceiling for the extra threads in every round (parallel_probe); "
                          "needs the modes threads=1 and threads=N")
+    ap.add_argument("--pair", action="store_true",
+                    help="also, in every round, N one-thread copies of the step at once (the ceiling for the "
+                         "kernel's own mix of work); needs the modes threads=1 and threads=N")
     ap.add_argument("--core", default=None, help="path of another build of otmfrac._core")
     args = ap.parse_args()
     if len(args.modes) < 2:
         ap.error(f"--mode given {len(args.modes)} time(s); expected at least two modes to compare")
     thread_modes = sorted(v for k, v in args.modes if k == "threads")
-    if args.ceilings and (len(thread_modes) != 2 or thread_modes[0] != 1):
-        ap.error(f"--ceilings with the thread modes {thread_modes}: expected exactly threads=1 and one "
-                 "threads=N with N > 1 among the modes")
+    for option, wanted in (("--ceilings", args.ceilings), ("--pair", args.pair)):
+        if wanted and (len(thread_modes) != 2 or thread_modes[0] != 1):
+            ap.error(f"{option} with the thread modes {thread_modes}: expected exactly threads=1 and one "
+                     "threads=N with N > 1 among the modes")
     bench.check_alternation_arguments(ap, args)
     names = [f"{k}={v}" for k, v in args.modes]
     if len(set(names)) < len(names):
@@ -104,6 +126,8 @@ def main() -> None:
     scene = bench.paper_scene(args.full, args.scale)
     core.set_num_threads(args.threads)
     sim = bench.prepare(scene, 5, args.start, args.state)
+    # The pair's companions: the same state, stepped only while the simulation runs its pair chunk.
+    companions = [bench.prepare(scene, 5, args.start, args.state) for _ in range(thread_modes[-1] - 1)] if args.pair else []
 
     def apply(mode: tuple[str, int]) -> None:
         core.set_num_threads(mode[1] if mode[0] == "threads" else args.threads)
@@ -116,28 +140,71 @@ def main() -> None:
     phase_ms: dict[str, list[dict[str, float]]] = {name: [] for name in names}
     # With --ceilings: per kind and round, the probe's N-thread seconds over its one-thread seconds.
     ceiling: dict[str, list[float]] = {kind: [] for kind in bench.PROBE_UNITS} if args.ceilings else {}
+    # With --pair: per round, the simulation's median step among N one-thread copies.
+    pair_ms: list[float] = []
+    # With --pair and --phases: per round, each phase's median ms of the simulation among the copies.
+    pair_phase_ms: list[dict[str, float]] = []
+
+    def timed_chunk() -> tuple[list[float], list[dict[str, float]]]:
+        """One untimed step (a rebuild of the blocks' rows lands there), then --chunk steps timed one by one."""
+        sim.advance(sim.time + sim.dt_next * 0.5)
+        chunk, phases = [], []
+        for _ in range(args.chunk):
+            before = sim.timers() if args.phases else None
+            t0 = time.perf_counter()
+            sim.advance(sim.time + sim.dt_next * 0.5)  # one step
+            chunk.append(1e3 * (time.perf_counter() - t0))
+            if args.phases:
+                after = sim.timers()
+                phases.append({k: 1e3 * (after[k] - before[k]) for k in after})
+        return chunk, phases
+
+    def pair_chunk() -> tuple[list[float], list[dict[str, float]]]:
+        """timed_chunk on one thread with the companions stepping beside it, each on one thread, throughout."""
+        apply(("threads", 1))
+        done = threading.Event()
+        failures: list[BaseException] = []
+
+        def companion(other) -> None:
+            try:
+                core.set_num_threads(1)  # (a thread's own OpenMP team size)
+                while not done.is_set():
+                    other.advance(other.time + other.dt_next * 0.5)
+            except BaseException as error:  # noqa: BLE001  (re-raised in the main thread below)
+                failures.append(error)
+
+        workers = [threading.Thread(target=companion, args=(other,)) for other in companions]
+        for worker in workers:
+            worker.start()
+        try:
+            chunk, phases = timed_chunk()
+        finally:
+            done.set()
+            for worker in workers:
+                worker.join()
+        if failures:
+            raise RuntimeError(f"a companion of the pair chunk failed: {failures[0]!r}") from failures[0]
+        return chunk, phases
     round_trip_ns: list[float] = []
     order_of_rounds = random.Random(args.seed)
     try:
         for _ in range(args.rounds):
             round_trip_ns.append(bench.thread_round_trip(core))
-            order = list(zip(names, args.modes)) + [(None, kind) for kind in ceiling]
+            order = (list(zip(names, args.modes)) + [(None, kind) for kind in ceiling]
+                     + ([(None, "pair")] if args.pair else []))
             order_of_rounds.shuffle(order)
             for name, mode in order:
+                if mode == "pair":
+                    chunk, phases = pair_chunk()
+                    pair_ms.append(statistics.median(chunk))
+                    if args.phases:
+                        pair_phase_ms.append({k: statistics.median(step[k] for step in phases) for k in phases[0]})
+                    continue
                 if name is None:  # a probe: its two thread counts back to back, the order drawn too
                     ceiling[mode].append(bench.host_ceiling(core, mode, thread_modes[-1], order_of_rounds))
                     continue
                 apply(mode)
-                sim.advance(sim.time + sim.dt_next * 0.5)  # untimed: a rebuild of the blocks' rows lands here
-                chunk, phases = [], []
-                for _ in range(args.chunk):
-                    before = sim.timers() if args.phases else None
-                    t0 = time.perf_counter()
-                    sim.advance(sim.time + sim.dt_next * 0.5)  # one step
-                    chunk.append(1e3 * (time.perf_counter() - t0))
-                    if args.phases:
-                        after = sim.timers()
-                        phases.append({k: 1e3 * (after[k] - before[k]) for k in after})
+                chunk, phases = timed_chunk()
                 steps_ms[name].append(chunk)
                 if args.phases:
                     phase_ms[name].append({k: statistics.median(step[k] for step in phases) for k in phases[0]})
@@ -165,18 +232,28 @@ def main() -> None:
                 q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
                 line.append(f"over {first} by {stat}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f})")
             print(" ".join(line[:1]) + " " + "; ".join(line[1:]), flush=True)
-    if args.ceilings:
-        one, many = "threads=1", f"threads={thread_modes[-1]}"
+    if args.ceilings or args.pair:
+        n = thread_modes[-1]
+        one, many = "threads=1", f"threads={n}"
         step = [statistics.median(steps_ms[many][r]) / statistics.median(steps_ms[one][r]) for r in range(args.rounds)]
-        print(f"  the host's ceilings ({many}'s time over {one}'s, per round; {1 / thread_modes[-1]:.2f} is all "
+        if args.pair:
+            ceiling["pair"] = [pair_ms[r] / (n * statistics.median(steps_ms[one][r])) for r in range(args.rounds)]
+        print(f"  the ceilings ({many}'s time over {one}'s, per round; {1 / n:.2f} is all "
               f"of the extra threads), and the step's {many} over {one} by chunks' median step divided by them:",
               flush=True)
         for kind, ratios in ceiling.items():
             q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
             own = [a / b for a, b in zip(step, ratios)]
             qo = statistics.quantiles(own, n=4) if len(own) > 1 else [own[0]] * 3
-            print(f"    {kind} ({bench.PROBE_UNITS[kind]} units): {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f}); "
-                  f"the step over it {statistics.median(own):.3f} ({qo[0]:.3f}-{qo[2]:.3f})", flush=True)
+            what = (f"pair ({n} one-thread copies of the step at once)" if kind == "pair"
+                    else f"{kind} ({bench.PROBE_UNITS[kind]} units)")
+            print(f"    {what}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f}); "
+                  f"the step over it {statistics.median(own):.3f} ({qo[0]:.3f}-{qo[2]:.3f}); "
+                  f"r {correlation(step, ratios)}", flush=True)
+        kinds = list(ceiling)
+        print(f"    per round, the step's ratio / {' / '.join(kinds)}: "
+              + ", ".join(" / ".join(f"{x:.3f}" for x in (step[r], *(ceiling[k][r] for k in kinds)))
+                          for r in range(args.rounds)), flush=True)
     if args.phases:
         # The chunks' median of each phase, then the median over the rounds: the typical step's phases.
         print(f"  phases (ms per step, median over all rounds; in parentheses over {first}'s of the same round):",
@@ -188,6 +265,20 @@ def main() -> None:
                 ratios = [a[phase] / b[phase] for a, b in zip(phase_ms[name], phase_ms[first]) if b[phase] > 0.0]
                 parts.append(f"{phase} {ms:.3f}" + (f" ({statistics.median(ratios):.2f})" if ratios else ""))
             print(f"    {name}: " + ", ".join(parts), flush=True)
+        if args.pair:
+            # A phase divided ideally takes on N threads 1/N of what it takes on one thread beside N - 1
+            # copies (the same host, the same memory traffic): N times its N-thread time over that, 1.0
+            # for an ideal division, is what dividing it costs, phase by phase.
+            n = thread_modes[-1]
+            many = f"threads={n}"
+            parts = []
+            for phase in pair_phase_ms[0]:
+                ratios = [n * a[phase] / b[phase] for a, b in zip(phase_ms[many], pair_phase_ms) if b[phase] > 0.0]
+                ms = statistics.median(c[phase] for c in pair_phase_ms)
+                parts.append(f"{phase} {ms:.3f}" + (f" ({statistics.median(ratios):.2f})" if ratios else ""))
+            print(f"    pair (the simulation on one thread beside {n - 1} copies): " + ", ".join(parts), flush=True)
+            print(f"      (in parentheses {n} times {many}'s phase over this one's, per round: 1.00 is an ideal "
+                  "division of that phase)", flush=True)
 
 
 if __name__ == "__main__":
