@@ -9,6 +9,7 @@ test compares with array_equal, not a tolerance.
 """
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -221,6 +222,8 @@ def test_parallel_probe_runs_every_unit_once_and_names_bad_input():
     (["--mode", "cheap=2", "--mode", "cheap=3", "--ceilings"], "--ceilings with the thread modes []"),
     (["--mode", "threads=2", "--mode", "threads=4", "--pair"],
      "--pair with the thread modes [2, 4]: expected exactly threads=1 and one threads=N"),
+    (["--mode", "threads=1", "--mode", "threads=2", "--marks", "/no/such/dir/chunks.txt"],
+     "--marks: got '/no/such/dir/chunks.txt'; expected a file in an existing directory"),
 ])
 def test_interleaved_benchmark_refuses_what_it_cannot_run_before_building_anything(modes, message):
     # experiments/benchmarks/interleaved_ab.py alternates settings of one running simulation (its
@@ -253,4 +256,65 @@ def test_interleaved_builds_benchmark_refuses_what_it_cannot_run_before_loading_
     script = Path(__file__).resolve().parents[1] / "experiments" / "benchmarks" / "interleaved_builds.py"
     done = subprocess.run([sys.executable, str(script), *arguments], capture_output=True, text=True, timeout=60)
     assert done.returncode == 2, done.stderr
+    assert message in done.stderr
+
+
+def _chunk_profile_module():
+    path = Path(__file__).resolve().parents[1] / "experiments" / "benchmarks" / "chunk_profile.py"
+    spec = importlib.util.spec_from_file_location("chunk_profile", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_chunk_profile_puts_each_sample_into_its_chunk_and_a_pair_chunks_into_the_simulations_thread():
+    # experiments/benchmarks/chunk_profile.py sets the CPU of each function in interleaved_ab.py's
+    # two-thread chunks beside the pair chunks' (docs/performance.md "Twenty-eighth part"). Its numbers
+    # are only as right as its attribution: a sample belongs to the chunk whose [begin, end] holds its
+    # time, none between chunks, and in a pair chunk only the process's main thread (tid == pid) is the
+    # simulation's (the companion's samples there would double its work). Synthetic chunks and samples
+    # whose right counts are known by construction.
+    module = _chunk_profile_module()
+    Chunk = module.Chunk
+    chunks = [Chunk("threads=2", 10.0, 11.0, 20), Chunk("pair", 12.0, 13.0, 20), Chunk("threads=1", 14.0, 15.0, 20)]
+    pid = 100
+    samples = [
+        (pid, pid, 10.5, "f"), (pid, 101, 10.6, "libgomp"), (pid, 101, 10.7, "f"),  # both threads of the team
+        (pid, pid, 11.5, "f"),                                                        # between chunks: left out
+        (pid, pid, 12.5, "g"), (pid, 102, 12.6, "g"), (pid, 102, 12.7, "g"),          # the companion's: left out
+        (pid, pid, 14.0, "h"), (pid, pid, 15.0, "h"),                                 # both ends belong to the chunk
+        (pid, pid, 9.0, "f"), (pid, pid, 16.0, "f"),                                  # before and after: left out
+    ]
+    counts = module.attribute(samples, chunks)
+    assert counts["threads=2"] == {"f": 2, "libgomp": 1}
+    assert counts["pair"] == {"g": 1}
+    assert counts["threads=1"] == {"h": 2}
+    # perf script's symbol column: libgomp as one row, arguments and the dso dropped.
+    assert module.function_of("0x1f7da (/usr/lib/x86_64-linux-gnu/libgomp.so.1.0.0)") == "libgomp"
+    assert module.function_of("otm::(anonymous namespace)::scatter_point (/b/_core.so)") == \
+        "otm::(anonymous namespace)::scatter_point"
+    assert module.function_of("otm::Simulation::update_points(double) [clone ._omp_fn.0] (/b/_core.so)") == \
+        "otm::Simulation::update_points"
+
+
+@pytest.mark.parametrize("marks_text, arguments, message", [
+    ("threads=2 10.0 11.0 20\nbad line\n", [], "line 2: got 'bad line'; expected 'MODE BEGIN END STEPS'"),
+    ("threads=2 11.0 10.0 20\n", [], "expected END > BEGIN and STEPS > 0"),
+    ("threads=2 10.0 11.0 20\npair 10.5 12.0 20\n", [], "overlap"),
+    ("threads=2 10.0 11.0 20\npair 12.0 13.0 20\n", ["--compare", "threads=4"],
+     "--compare: got 'threads=4'; expected one of the chunks' kinds"),
+    ("", [], "holds no chunk"),
+])
+def test_chunk_profile_refuses_marks_it_cannot_read_before_reading_the_profile(tmp_path, marks_text, arguments, message):
+    # A marks file that interleaved_ab.py --marks did not write (or a kind of chunk it does not hold)
+    # is named with the line or value and what was expected, before perf is run on the profile (the
+    # profile here is an empty file that perf could not read).
+    marks = tmp_path / "chunks.txt"
+    marks.write_text(marks_text)
+    profile = tmp_path / "perf.data"
+    profile.write_bytes(b"")
+    script = Path(__file__).resolve().parents[1] / "experiments" / "benchmarks" / "chunk_profile.py"
+    done = subprocess.run([sys.executable, str(script), str(profile), str(marks), *arguments],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode != 0
     assert message in done.stderr

@@ -2,7 +2,7 @@
 
     python experiments/benchmarks/interleaved_ab.py --mode threads=1 --mode threads=2
         [--start 5e-5] [--state FILE.npz] [--rounds 12] [--chunk 25] [--seed 0] [--phases] [--ceilings] [--pair]
-        [--core PATH/_core...so]
+        [--marks FILE] [--core PATH/_core...so]
     python experiments/benchmarks/interleaved_ab.py --threads 2 --mode block_points=20082 --mode block_points=4096
     python experiments/benchmarks/interleaved_ab.py --full --scale 0.48 --start 0 --mode threads=1 --mode threads=2
 
@@ -52,6 +52,11 @@ times its threads=1 step of the same round is what the host gives N streams of e
 this kernel's own mix, 1/N when the copies do not slow each other. Per ceiling, r is the correlation
 over the rounds of the step's ratio with the ceiling's: near 1 when the ceiling follows what the step
 meets from round to round, near 0 when the ceiling's own noise or a different load decides it.
+
+With --marks FILE, every timed chunk is written to FILE as it ends: its mode (or "pair"), its first and
+last instant on CLOCK_MONOTONIC (the clock of `perf record -k CLOCK_MONOTONIC`) and its steps, so that
+chunk_profile.py can put a profile's samples into the chunks they fell in (docs/performance.md
+"Twenty-eighth part": the CPU of each function per step, divided against the pair, in the same rounds).
 
 Modes: threads=N (the OpenMP threads of the steps: the second thread's gain without the minutes
 between two runs), block_points=N (the point blocks' size, otm/parallel.hpp; it changes their number
@@ -106,6 +111,8 @@ def main() -> None:
     ap.add_argument("--pair", action="store_true",
                     help="also, in every round, N one-thread copies of the step at once (the ceiling for the "
                          "kernel's own mix of work); needs the modes threads=1 and threads=N")
+    ap.add_argument("--marks", type=Path, default=None, metavar="FILE",
+                    help="write each timed chunk's mode, start and end (CLOCK_MONOTONIC, s) and steps to FILE")
     ap.add_argument("--core", default=None, help="path of another build of otmfrac._core")
     args = ap.parse_args()
     if len(args.modes) < 2:
@@ -116,6 +123,8 @@ def main() -> None:
             ap.error(f"{option} with the thread modes {thread_modes}: expected exactly threads=1 and one "
                      "threads=N with N > 1 among the modes")
     bench.check_alternation_arguments(ap, args)
+    if args.marks is not None and not args.marks.parent.is_dir():
+        ap.error(f"--marks: got {str(args.marks)!r}; expected a file in an existing directory")
     names = [f"{k}={v}" for k, v in args.modes]
     if len(set(names)) < len(names):
         ap.error(f"--mode: {', '.join(names)}: expected every mode once")
@@ -144,10 +153,17 @@ def main() -> None:
     pair_ms: list[float] = []
     # With --pair and --phases: per round, each phase's median ms of the simulation among the copies.
     pair_phase_ms: list[dict[str, float]] = []
+    marks = args.marks.open("w") if args.marks is not None else None
 
-    def timed_chunk() -> tuple[list[float], list[dict[str, float]]]:
+    def mark(label: str, begin: float, steps: int) -> None:
+        if marks is not None:
+            marks.write(f"{label} {begin:.9f} {time.clock_gettime(time.CLOCK_MONOTONIC):.9f} {steps}\n")
+            marks.flush()
+
+    def timed_chunk(label: str) -> tuple[list[float], list[dict[str, float]]]:
         """One untimed step (a rebuild of the blocks' rows lands there), then --chunk steps timed one by one."""
         sim.advance(sim.time + sim.dt_next * 0.5)
+        begin = time.clock_gettime(time.CLOCK_MONOTONIC)
         chunk, phases = [], []
         for _ in range(args.chunk):
             before = sim.timers() if args.phases else None
@@ -157,6 +173,7 @@ def main() -> None:
             if args.phases:
                 after = sim.timers()
                 phases.append({k: 1e3 * (after[k] - before[k]) for k in after})
+        mark(label, begin, args.chunk)
         return chunk, phases
 
     def pair_chunk() -> tuple[list[float], list[dict[str, float]]]:
@@ -177,7 +194,7 @@ def main() -> None:
         for worker in workers:
             worker.start()
         try:
-            chunk, phases = timed_chunk()
+            chunk, phases = timed_chunk("pair")
         finally:
             done.set()
             for worker in workers:
@@ -204,12 +221,14 @@ def main() -> None:
                     ceiling[mode].append(bench.host_ceiling(core, mode, thread_modes[-1], order_of_rounds))
                     continue
                 apply(mode)
-                chunk, phases = timed_chunk()
+                chunk, phases = timed_chunk(name)
                 steps_ms[name].append(chunk)
                 if args.phases:
                     phase_ms[name].append({k: statistics.median(step[k] for step in phases) for k in phases[0]})
     finally:
         core.set_parallel_thresholds(heavy, cheap, block_points)
+        if marks is not None:
+            marks.close()
     first = names[0]
     print(f"{args.rounds} rounds of {args.chunk} steps per mode in random order (seed {args.seed}) from t = "
           f"{args.start:g} s (to t = {sim.time * 1e3:.4f} ms, {sim.n_points} points)", flush=True)
