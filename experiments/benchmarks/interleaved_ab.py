@@ -92,6 +92,24 @@ def parse_mode(text: str) -> tuple[str, int]:
     return key, int(value)
 
 
+def median_and_quartiles(values: list[float]) -> str:
+    """'median (first quartile-third quartile)' of the values, to three places (one value: itself thrice)."""
+    q = statistics.quantiles(values, n=4) if len(values) > 1 else [values[0]] * 3
+    return f"{statistics.median(values):.3f} ({q[0]:.3f}-{q[2]:.3f})"
+
+
+def phase_parts(shown: list[dict[str, float]], over: list[dict[str, float]], under: list[dict[str, float]],
+                factor: float = 1.0) -> str:
+    """Each phase's median ms per step over the rounds of `shown`, and in parentheses the median over the
+    rounds of factor times `over`'s phase over `under`'s (rounds where `under`'s phase took no time left out)."""
+    parts = []
+    for phase in shown[0]:
+        ms = statistics.median(c[phase] for c in shown)
+        ratios = [factor * a[phase] / b[phase] for a, b in zip(over, under) if b[phase] > 0.0]
+        parts.append(f"{phase} {ms:.3f}" + (f" ({statistics.median(ratios):.2f})" if ratios else ""))
+    return ", ".join(parts)
+
+
 def correlation(xs: list[float], ys: list[float]) -> str:
     """Pearson's r of two series, formatted; 'n/a' where fewer than three pairs or either series is constant."""
     if len(xs) < 3 or len(set(xs)) < 2 or len(set(ys)) < 2:
@@ -248,12 +266,12 @@ def main() -> None:
             line = [f"    {name}: median step {statistics.median(t for c in chunks for t in c):.2f} ms;"]
             for stat, of_chunk in (("chunks' median step", statistics.median), ("chunks' mean step", statistics.fmean)):
                 ratios = [of_chunk(steps_ms[name][r]) / of_chunk(steps_ms[first][r]) for r in rounds]
-                q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
-                line.append(f"over {first} by {stat}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f})")
+                line.append(f"over {first} by {stat}: {median_and_quartiles(ratios)}")
             print(" ".join(line[:1]) + " " + "; ".join(line[1:]), flush=True)
+    # With --ceilings or --pair the thread modes are threads=1 and threads=n.
+    n = thread_modes[-1] if thread_modes else 1
+    one, many = "threads=1", f"threads={n}"
     if args.ceilings or args.pair:
-        n = thread_modes[-1]
-        one, many = "threads=1", f"threads={n}"
         step = [statistics.median(steps_ms[many][r]) / statistics.median(steps_ms[one][r]) for r in range(args.rounds)]
         if args.pair:
             ceiling["pair"] = [pair_ms[r] / (n * statistics.median(steps_ms[one][r])) for r in range(args.rounds)]
@@ -261,13 +279,10 @@ def main() -> None:
               f"of the extra threads), and the step's {many} over {one} by chunks' median step divided by them:",
               flush=True)
         for kind, ratios in ceiling.items():
-            q = statistics.quantiles(ratios, n=4) if len(ratios) > 1 else [ratios[0]] * 3
             own = [a / b for a, b in zip(step, ratios)]
-            qo = statistics.quantiles(own, n=4) if len(own) > 1 else [own[0]] * 3
             what = (f"pair ({n} one-thread copies of the step at once)" if kind == "pair"
                     else f"{kind} ({bench.PROBE_UNITS[kind]} units)")
-            print(f"    {what}: {statistics.median(ratios):.3f} ({q[0]:.3f}-{q[2]:.3f}); "
-                  f"the step over it {statistics.median(own):.3f} ({qo[0]:.3f}-{qo[2]:.3f}); "
+            print(f"    {what}: {median_and_quartiles(ratios)}; the step over it {median_and_quartiles(own)}; "
                   f"r {correlation(step, ratios)}", flush=True)
         kinds = list(ceiling)
         print(f"    per round, the step's ratio / {' / '.join(kinds)}: "
@@ -278,24 +293,13 @@ def main() -> None:
         print(f"  phases (ms per step, median over all rounds; in parentheses over {first}'s of the same round):",
               flush=True)
         for name in names:
-            parts = []
-            for phase in phase_ms[name][0]:
-                ms = statistics.median(c[phase] for c in phase_ms[name])
-                ratios = [a[phase] / b[phase] for a, b in zip(phase_ms[name], phase_ms[first]) if b[phase] > 0.0]
-                parts.append(f"{phase} {ms:.3f}" + (f" ({statistics.median(ratios):.2f})" if ratios else ""))
-            print(f"    {name}: " + ", ".join(parts), flush=True)
+            print(f"    {name}: " + phase_parts(phase_ms[name], phase_ms[name], phase_ms[first]), flush=True)
         if args.pair:
             # A phase divided ideally takes on N threads 1/N of what it takes on one thread beside N - 1
             # copies (the same host, the same memory traffic): N times its N-thread time over that, 1.0
             # for an ideal division, is what dividing it costs, phase by phase.
-            n = thread_modes[-1]
-            many = f"threads={n}"
-            parts = []
-            for phase in pair_phase_ms[0]:
-                ratios = [n * a[phase] / b[phase] for a, b in zip(phase_ms[many], pair_phase_ms) if b[phase] > 0.0]
-                ms = statistics.median(c[phase] for c in pair_phase_ms)
-                parts.append(f"{phase} {ms:.3f}" + (f" ({statistics.median(ratios):.2f})" if ratios else ""))
-            print(f"    pair (the simulation on one thread beside {n - 1} copies): " + ", ".join(parts), flush=True)
+            print(f"    pair (the simulation on one thread beside {n - 1} copies): "
+                  + phase_parts(pair_phase_ms, phase_ms[many], pair_phase_ms, factor=n), flush=True)
             print(f"      (in parentheses {n} times {many}'s phase over this one's, per round: 1.00 is an ideal "
                   "division of that phase)", flush=True)
 
