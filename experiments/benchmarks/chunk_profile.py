@@ -86,8 +86,14 @@ def attribute(samples, chunks: list[Chunk]) -> dict[str, collections.Counter]:
 
 def read_samples(perf_data: Path):
     """(pid, tid, time, function) of every sample of a perf.data file."""
-    text = subprocess.run(["perf", "script", "-i", str(perf_data), "-F", "pid,tid,time,ip,sym,dso", "--no-inline"],
-                          capture_output=True, text=True, check=True).stdout
+    try:
+        done = subprocess.run(["perf", "script", "-i", str(perf_data), "-F", "pid,tid,time,ip,sym,dso", "--no-inline"],
+                              capture_output=True, text=True)
+    except FileNotFoundError:
+        raise SystemExit("chunk_profile: no perf command; expected Linux perf (the one that recorded the profile)") from None
+    if done.returncode != 0:
+        raise SystemExit(f"chunk_profile: perf script could not read {perf_data}: {done.stderr.strip()[-300:]}")
+    text = done.stdout
     samples = []
     for line in text.splitlines():
         fields = line.split(None, 3)
@@ -134,6 +140,10 @@ def main() -> None:
         print(f"{label}: {steps[label]} steps, {1e3 * wall[label] / steps[label]:.2f} ms wall and {cpu:.2f} ms CPU per step"
               + (" (the simulation's own thread)" if label == "pair" else ""), flush=True)
     a, b = counts[args.compare], counts[args.against]
+    for option, label, samples in (("--compare", args.compare, a), ("--against", args.against, b)):
+        if not samples:
+            raise SystemExit(f"chunk_profile: {option} {label}: no sample of the profile falls in its chunks; expected "
+                             "a perf record -k CLOCK_MONOTONIC of the run that wrote the marks")
     total_a, total_b = per_step(args.compare, sum(a.values())), per_step(args.against, sum(b.values()))
     print(f"CPU per step, {args.compare} over {args.against}: {total_a:.2f} / {total_b:.2f} = {total_a / total_b:.3f}; "
           f"without libgomp {total_a - per_step(args.compare, a['libgomp']):.2f} / "
