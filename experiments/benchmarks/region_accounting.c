@@ -2,12 +2,12 @@
 //
 // Loaded with LD_PRELOAD before libgomp, this library stands in for the entry points that GCC's
 // OpenMP code calls (GOMP_parallel, which starts every parallel region of the kernel, and the calls
-// that wait: GOMP_barrier, GOMP_loop_end, GOMP_critical_start), hands each call on to libgomp, and
-// adds up clock readings per region, keyed by the region's outlined function:
+// that wait: GOMP_barrier, GOMP_loop_end, GOMP_critical_start, GOMP_atomic_start), hands each call
+// on to libgomp, and adds up clock readings per region, keyed by the region's outlined function:
 //   calls      how many times the region ran,
 //   wall       from the fork to the join, read by the thread that forks,
 //   busy[t]    the time thread t of the team spent inside the region's body,
-//   waited[t]  of that, the time thread t spent in barriers and critical sections,
+//   waited[t]  of that, the time thread t spent in barriers, critical sections and atomic locks,
 // and, per pair of consecutive regions forked by one thread, the time between the join of the
 // first and the fork of the second (the serial code there, while the other threads idle).
 // A team thread's time in the region is then busy - waited working and wall - busy + waited idle.
@@ -175,6 +175,13 @@ void GOMP_barrier(void) {
 void GOMP_critical_start(void) {
   static void (*real)(void);
   if (!real) real = (void (*)(void))runtime_symbol("GOMP_critical_start");
+  TIMED_WAIT(real());
+}
+
+// (The lock of atomic updates the hardware cannot make in one instruction, which reductions may take.)
+void GOMP_atomic_start(void) {
+  static void (*real)(void);
+  if (!real) real = (void (*)(void))runtime_symbol("GOMP_atomic_start");
   TIMED_WAIT(real());
 }
 
