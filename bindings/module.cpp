@@ -431,6 +431,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("solve_fraction", &Simulation::solve_fraction)
       .def_property_readonly("support_rebuilds", &Simulation::support_rebuilds)
       .def_property_readonly("support_fast_node_checks", &Simulation::support_fast_node_checks)
+      .def_property_readonly("tail_handoffs", &Simulation::tail_handoffs)
       .def("mean_support_size", [](const Simulation& s) { return initialised(s, "mean_support_size()").mean_support_size(); })
       .def("energy_residual", [](const Simulation& s) { return initialised(s, "energy_residual()").energy_residual(); })
       .def("energies",

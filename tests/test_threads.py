@@ -56,6 +56,7 @@ def _run(threads: int, resolve_strain: float | None = None):
             "failed": sim.point_failed.copy(), "impulses": np.asarray(sim.take_impulses()),
             "rigid_x": np.asarray(sim.rigid_position()), "n_failed": sim.n_failed, "step": sim.step,
             "rebuilds": sim.support_rebuilds, "part_seconds": sim.part_seconds(), "timers": sim.timers(),
+            "tail_handoffs": sim.tail_handoffs,
             "energies": np.array(list(sim.energies().values())),
             "momentum_defect": np.asarray(sim.momentum_defect())}
 
@@ -114,6 +115,10 @@ def test_more_point_blocks_than_threads_give_bitwise_the_same_run():
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)
     assert three["part_seconds"].shape == (2, 3)  # eight blocks: a team of three in their passes
+    # A thread done with its blocks and with every solve takes over the rows above a node of what is
+    # left of a block in the shape pass (its claimer the rows below): the comparison must cover runs
+    # in which that happened.
+    assert one["tail_handoffs"] == 0 and two["tail_handoffs"] + three["tail_handoffs"] > 0
     for run in (two, three):
         for key in KEYS:
             assert np.array_equal(one[key], run[key], equal_nan=True), key

@@ -1313,12 +1313,81 @@ void Simulation::clear_block_sums(int k, bool crack_rows, bool lagged_rows) {
   if (lagged_rows) std::fill(lagged_acc_.data() + first, lagged_acc_.data() + last, 0.0);
 }
 
-void Simulation::sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum, bool lagged_rows) {
+void Simulation::sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum, bool lagged_rows,
+                                      int node_from, int node_to) {
   if (p >= n_points_) return;  // tracers carry no mass and no stress
-  scatter_point(nd_.data(), shape_node_.data(), block_slot(k), supports_.offsets()[p], shape_end_[p],
-                &carry_[carry_stride * static_cast<std::size_t>(p)], cached ? gnorm_.data() : nullptr, crack_rows,
-                momentum, node_acc_.data(), lagged_rows && cached ? lagged_acc_.data() : nullptr,
-                crack_rows ? by_crack_acc_.data() : nullptr);
+  // A point's entries ascend in node order: the range's entries are one stretch of them.
+  const int* node = shape_node_.data();
+  int begin = supports_.offsets()[p], end = shape_end_[p];
+  if (node_from > 0) begin = static_cast<int>(std::lower_bound(node + begin, node + end, node_from) - node);
+  if (node_to < std::numeric_limits<int>::max())
+    end = static_cast<int>(std::lower_bound(node + begin, node + end, node_to) - node);
+  scatter_point(nd_.data(), node, block_slot(k), begin, end, &carry_[carry_stride * static_cast<std::size_t>(p)],
+                cached ? gnorm_.data() : nullptr, crack_rows, momentum, node_acc_.data(),
+                lagged_rows && cached ? lagged_acc_.data() : nullptr, crack_rows ? by_crack_acc_.data() : nullptr);
+}
+
+// The claimer of block k, about to sum point p of its points up to last, answers a helper's request:
+// the helper sums the rows at and above a node, the claimer the rows below, of p and the points after
+// it; the claimer's terms of the earlier points are in all rows before it answers (release), so every
+// row still adds its points in ascending order. The node splits the candidates of a sample of those
+// points in half (the candidate lists, unlike the entries of points still being solved, do not change
+// during the pass). Returns the split, or 0 where it declines (too few points left).
+int Simulation::answer_tail(int k, int p, int last) {
+  BlockTail& tail = block_tail_[k];
+  if (last - p < tail_min_points) {
+    tail.state.store(tail_closed, std::memory_order_release);
+    return 0;
+  }
+  constexpr int samples = 15;
+  int middles[samples];
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  for (int i = 0; i < samples; ++i) {
+    const int q = p + static_cast<int>((static_cast<long>(last - p) * (2 * i + 1)) / (2 * samples));
+    middles[i] = off[q + 1] > off[q] ? idx[(off[q] + off[q + 1]) / 2] : 0;
+  }
+  std::nth_element(middles, middles + samples / 2, middles + samples);
+  const int split = std::max(1, middles[samples / 2]);
+  tail.from = p;
+  tail.split = split;
+  tail.state.store(tail_answered, std::memory_order_release);
+  return split;
+}
+
+// At the end of its block: no helper can take a tail any more (a request not yet answered is declined).
+void Simulation::close_tail(int k) {
+  int expected = tail_open;
+  if (!block_tail_[k].state.compare_exchange_strong(expected, tail_closed, std::memory_order_acq_rel) &&
+      expected == tail_requested)
+    block_tail_[k].state.store(tail_closed, std::memory_order_release);
+}
+
+// A thread with no block and no solve left to claim asks each block still being summed for its tail,
+// and sums the rows the claimer hands over, point by point in ascending order once each is solved.
+void Simulation::help_with_tails(bool keep_norms, bool crack_rows, bool lagged_rows) {
+  const int blocks = sum_blocks();
+  int first_block, last_block;
+  thread_blocks(blocks, first_block, last_block);
+  for (int j = 0; j < blocks; ++j) {
+    const int k = (last_block + j) % blocks;
+    BlockTail& tail = block_tail_[k];
+    int expected = tail_open;
+    if (!tail.state.compare_exchange_strong(expected, tail_requested, std::memory_order_acq_rel)) continue;
+    int state;
+    while ((state = tail.state.load(std::memory_order_acquire)) == tail_requested) {
+    }
+    if (state != tail_answered) continue;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp atomic
+#endif
+    ++tail_handoffs_;
+    for (int p = tail.from, last = block_begin(k + 1); p < last; ++p) {
+      while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
+      }
+      sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows, tail.split);
+    }
+  }
 }
 
 void Simulation::restore_old_momentum(int p, int first_entry) {
@@ -1421,6 +1490,11 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     c[15] = lagged_rows && !cut_off ? lagged_point_sum(p) : 0.0;
   };
   begin_block_claims();
+  if (block_tail_size_ != blocks) {
+    block_tail_.reset(new BlockTail[blocks]);
+    block_tail_size_ = blocks;
+  }
+  for (int k = 0; k < blocks; ++k) block_tail_[k].state.store(tail_open, std::memory_order_relaxed);
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) reduction(+ : newton, solves) if (block_threads() > 1)
 #endif
@@ -1448,14 +1522,22 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     };
     take_blocks([&](int k) {
       clear_block_sums(k, crack_rows, lagged_rows);
+      int split = std::numeric_limits<int>::max();  // from a handover on, the rows below it only
+      bool open = true;
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
+        if (open && block_tail_[k].state.load(std::memory_order_relaxed) == tail_requested) {
+          const int answer = answer_tail(k, p, last);
+          if (answer > 0) split = answer;
+          open = false;
+        }
         if (claim(p))
           solve_claimed(p);
         else
           while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
           }
-        sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows);
+        sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows, 0, split);
       }
+      if (open) close_tail(k);
     });
     // Then the solves of the blocks still being summed, from their ends, starting after this thread's
     // own run (its blocks, and any it took, are all claimed).
@@ -1470,6 +1552,8 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
           solve_claimed(p);
         }
       }
+    // Every point is claimed now: what is left is the sums of the blocks still being walked.
+    help_with_tails(keep_norms, crack_rows, lagged_rows);
     add_part_seconds(1, std::chrono::duration<double>(Clock::now() - thread_start).count());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical
