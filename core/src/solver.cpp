@@ -1146,9 +1146,54 @@ void Simulation::update_points(double dt) {
   node_acc_.resize(node_acc_stride * static_cast<std::size_t>(block_slot_begin_[blocks]));
   double* acc = node_acc_.data();
   prepare_part_seconds();
-  // Whether each point leaves its momentum out is set by its block's thread just before it is read (a
+  // Whether each point leaves its momentum out is set with its update, before any block reads it (a
   // serial pass over the points here was 0.5 % of the cracked step with the other thread waiting).
   const bool marks_left_out = !momentum_left_out_.empty();
+  // A point's own update (position, F, volume, velocity) depends on nothing but the point, so it goes
+  // by chunks of the index that any thread can claim; its momentum goes into its block's sums, in
+  // point order, by the block's claimer. A claimer updates each chunk it reaches that no thread has
+  // taken (or waits for the thread that has); a thread done with its blocks takes the others' chunks
+  // from their ends, as the shape pass takes solves: a whole block's update had left one thread
+  // waiting at the pass's end (120-360 us per step of both threads' time from the broken state,
+  // region_accounting.py).
+  const auto update_point = [&](int p) {
+    if (marks_left_out && p < n_points_) momentum_left_out_[p] = keep_predicted_[p] && !failed_[p] && !must_solve_[p];
+    if (is_debris(p)) return;  // (no node moves it: below)
+    double rows[12];
+    const bool mapped = maps_gradients(p);
+    // A kept point's rows sum u_a (x) g_a from zero: dF = I + (sum u_a (x) g_a) Q.
+    displacement_rows(nd_.data(), node, off[p], end[p], ndx_.data(), mapped ? 0.0 : 1.0, rows);
+    const double ux = rows[0], uy = rows[4], uz = rows[8];
+    Eigen::Matrix3d dF;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) dF(i, j) = rows[4 * i + 1 + j];
+    if (mapped) dF = Eigen::Matrix3d::Identity() + dF * mat3(&gradient_map_[9 * static_cast<std::size_t>(p)]);
+    px_[3 * p] += ux;
+    px_[3 * p + 1] += uy;
+    px_[3 * p + 2] += uz;
+    if (p < n_points_) {
+      double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+      c[1] = ux * inv_dt;
+      c[2] = uy * inv_dt;
+      c[3] = uz * inv_dt;
+    }
+    if (p >= n_points_ || !failed_[p]) {
+      auto F = mat3(&pF_[9 * p]);
+      const Eigen::Matrix3d Fn = dF * F;
+      F = Fn;
+      if (p < n_points_) pV_[p] *= dF.determinant();
+    }
+  };
+  const int chunks = (n_all_ + chunk_points - 1) / chunk_points;
+  reset_claims(gather_claim_, gather_claim_size_, chunks);
+  const auto claim = [&](int c) {
+    std::uint8_t free = claim_free;
+    return gather_claim_[c].compare_exchange_strong(free, claim_solving, std::memory_order_acq_rel);
+  };
+  const auto update_chunk = [&](int c) {
+    for (int p = c * chunk_points, last = std::min((c + 1) * chunk_points, n_all_); p < last; ++p) update_point(p);
+    gather_claim_[c].store(claim_done, std::memory_order_release);
+  };
   begin_block_claims();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
@@ -1158,42 +1203,37 @@ void Simulation::update_points(double dt) {
     take_blocks([&](int k) {
       const int* slot = block_slot(k);
       clear_block_sums(k, false);  // (a row is one cache line: its momentum alone costs the same)
+      int updated_to = block_begin(k);  // the points before it are updated
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
-        if (marks_left_out && p < n_points_) momentum_left_out_[p] = keep_predicted_[p] && !failed_[p] && !must_solve_[p];
-        if (is_debris(p)) continue;  // (no node moves it: below)
-        double rows[12];
-        const bool mapped = maps_gradients(p);
-        // A kept point's rows sum u_a (x) g_a from zero: dF = I + (sum u_a (x) g_a) Q.
-        displacement_rows(nd_.data(), node, off[p], end[p], ndx_.data(), mapped ? 0.0 : 1.0, rows);
-        const double ux = rows[0], uy = rows[4], uz = rows[8];
-        Eigen::Matrix3d dF;
-        for (int i = 0; i < 3; ++i)
-          for (int j = 0; j < 3; ++j) dF(i, j) = rows[4 * i + 1 + j];
-        if (mapped) dF = Eigen::Matrix3d::Identity() + dF * mat3(&gradient_map_[9 * static_cast<std::size_t>(p)]);
-        const double vx = ux * inv_dt, vy = uy * inv_dt, vz = uz * inv_dt;
-        px_[3 * p] += ux;
-        px_[3 * p + 1] += uy;
-        px_[3 * p + 2] += uz;
-        if (p < n_points_) {
-          double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
-          c[1] = vx;
-          c[2] = vy;
-          c[3] = vz;
+        if (p >= updated_to) {
+          const int c = p / chunk_points;
+          if (claim(c))
+            update_chunk(c);
+          else
+            while (gather_claim_[c].load(std::memory_order_acquire) != claim_done) {
+            }
+          updated_to = (c + 1) * chunk_points;
         }
-        if (p >= n_points_ || !failed_[p]) {
-          auto F = mat3(&pF_[9 * p]);
-          const Eigen::Matrix3d Fn = dF * F;
-          F = Fn;
-          if (p < n_points_) pV_[p] *= dF.determinant();
-        }
-        if (p >= n_points_) continue;  // tracers carry no mass
+        if (p >= n_points_ || is_debris(p)) continue;  // tracers carry no mass
         // A point that keeps its N, as most do between solves, carries no momentum here
         // (leaves_out_momentum).
         if (leaves_out_momentum(p)) continue;
-        const double mv[4] = {carry_[carry_stride * static_cast<std::size_t>(p)], vx, vy, vz};
-        scatter_momentum(nd_.data(), node, slot, off[p], end[p], mv, acc);
+        const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
+        scatter_momentum(nd_.data(), node, slot, off[p], end[p], c, acc);
       }
     });
+    // Then the chunks of the blocks still being walked, from their ends.
+    int first_block, last_block;
+    thread_blocks(blocks, first_block, last_block);
+    if (last_block - first_block < blocks)
+      for (int j = 0; j < blocks; ++j) {
+        const int k = (last_block + j) % blocks;
+        if (k >= first_block && k < last_block) continue;
+        for (int c = (block_begin(k + 1) - 1) / chunk_points, first = block_begin(k) / chunk_points; c >= first; --c) {
+          if (!claim(c)) break;  // its block's thread has come this far
+          update_chunk(c);
+        }
+      }
     add_part_seconds(0, std::chrono::duration<double>(Clock::now() - thread_start).count());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp barrier

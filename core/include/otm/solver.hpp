@@ -492,6 +492,10 @@ class Simulation {
   int block_claim_size_ = 0;
   std::unique_ptr<std::atomic<std::uint8_t>[]> chunk_claim_;  // per chunk of points, in a pass: taken
   int chunk_claim_size_ = 0;
+  // Per chunk of chunk_points points and tracers (of the index, across the blocks), in update_points:
+  // whether its points' own update is free, taken or done (claim_free, claim_solving, claim_done).
+  std::unique_ptr<std::atomic<std::uint8_t>[]> gather_claim_;
+  int gather_claim_size_ = 0;
   // Per point and tracer, in shape_functions_and_nodal_sums: whether its solve is free, taken, done.
   static constexpr std::uint8_t claim_free = 0, claim_solving = 1, claim_done = 2;
   std::unique_ptr<std::atomic<std::uint8_t>[]> solve_claim_;
