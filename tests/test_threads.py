@@ -115,9 +115,9 @@ def test_more_point_blocks_than_threads_give_bitwise_the_same_run():
         core.set_num_threads(before)
         core.set_parallel_thresholds(*thresholds)
     assert three["part_seconds"].shape == (2, 3)  # eight blocks: a team of three in their passes
-    # A thread done with its blocks and with every solve takes over the rows above a node of what is
-    # left of a block in the shape pass (its claimer the rows below): the comparison must cover runs
-    # in which that happened.
+    # A thread done with its blocks and with every solve (every chunk of the gather's point updates)
+    # takes over the rows above a node of what is left of a block in the shape pass (the gather), its
+    # claimer the rows below: the comparison must cover runs in which that happened.
     assert one["tail_handoffs"] == 0 and two["tail_handoffs"] + three["tail_handoffs"] > 0
     for run in (two, three):
         for key in KEYS:

@@ -1133,6 +1133,79 @@ void Simulation::add_part_seconds(int row, double seconds) {
   if (static_cast<std::size_t>(me) < threads) part_seconds_[row * threads + me] += seconds;
 }
 
+// The claimer of block k, about to sum point p of its points up to last, answers a helper's request:
+// the helper sums the rows at and above a node, the claimer the rows below, of p and the points after
+// it; the claimer's terms of the earlier points are in all rows before it answers (release), so every
+// row still adds its points in ascending order. The node splits the candidates of a sample of those
+// points in half (the candidate lists, unlike the entries of points still being solved, do not change
+// during the pass). Returns the split, or 0 where it declines (too few points left).
+int Simulation::answer_tail(int k, int p, int last) {
+  BlockTail& tail = block_tail_[k];
+  if (last - p < tail_min_points) {
+    tail.state.store(tail_closed, std::memory_order_release);
+    return 0;
+  }
+  constexpr int samples = 15;
+  int middles[samples];
+  const int* off = supports_.offsets();
+  const int* idx = supports_.indices();
+  for (int i = 0; i < samples; ++i) {
+    const int q = p + static_cast<int>((static_cast<long>(last - p) * (2 * i + 1)) / (2 * samples));
+    middles[i] = off[q + 1] > off[q] ? idx[(off[q] + off[q + 1]) / 2] : 0;
+  }
+  std::nth_element(middles, middles + samples / 2, middles + samples);
+  const int split = std::max(1, middles[samples / 2]);
+  tail.from = p;
+  tail.split = split;
+  tail.state.store(tail_answered, std::memory_order_release);
+  return split;
+}
+
+// At the end of its block: no helper can take a tail any more (a request not yet answered is declined).
+void Simulation::close_tail(int k) {
+  int expected = tail_open;
+  if (!block_tail_[k].state.compare_exchange_strong(expected, tail_closed, std::memory_order_acq_rel) &&
+      expected == tail_requested)
+    block_tail_[k].state.store(tail_closed, std::memory_order_release);
+}
+
+void Simulation::begin_block_tails() {
+  const int blocks = sum_blocks();
+  if (block_tail_size_ != blocks) {
+    block_tail_.reset(new BlockTail[blocks]);
+    block_tail_size_ = blocks;
+  }
+  for (int k = 0; k < blocks; ++k) block_tail_[k].state.store(tail_open, std::memory_order_relaxed);
+}
+
+// A thread with no block and nothing else left to claim asks each block still being summed for its
+// tail, and adds the rows the claimer hands over, point by point in ascending order once each point's
+// own work is done (ready).
+template <class Ready, class Sum>
+void Simulation::help_with_tails(Ready&& ready, Sum&& sum) {
+  const int blocks = sum_blocks();
+  int first_block, last_block;
+  thread_blocks(blocks, first_block, last_block);
+  for (int j = 0; j < blocks; ++j) {
+    const int k = (last_block + j) % blocks;
+    BlockTail& tail = block_tail_[k];
+    int expected = tail_open;
+    if (!tail.state.compare_exchange_strong(expected, tail_requested, std::memory_order_acq_rel)) continue;
+    int state;
+    while ((state = tail.state.load(std::memory_order_acquire)) == tail_requested) {
+    }
+    if (state != tail_answered) continue;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp atomic
+#endif
+    ++tail_handoffs_;
+    for (int p = tail.from, last = block_begin(k + 1); p < last; ++p) {
+      ready(p);
+      sum(k, p, tail.split);
+    }
+  }
+}
+
 void Simulation::update_points(double dt) {
   PhaseTimer t{timers_, phase_gather};
   gathered_layout_ = layout_;
@@ -1194,33 +1267,53 @@ void Simulation::update_points(double dt) {
     for (int p = c * chunk_points, last = std::min((c + 1) * chunk_points, n_all_); p < last; ++p) update_point(p);
     gather_claim_[c].store(claim_done, std::memory_order_release);
   };
+  const auto wait_for_chunk = [&](int c) {
+    while (gather_claim_[c].load(std::memory_order_acquire) != claim_done) {
+    }
+  };
+  // p's momentum m_p N_ap v_p at the nodes in [node_from, node_to) into its block's rows (a point's
+  // entries ascend in node order: one stretch of them).
+  const auto add_momentum = [&](int k, int p, int node_from, int node_to) {
+    if (p >= n_points_ || is_debris(p)) return;  // tracers carry no mass
+    // A point that keeps its N, as most do between solves, carries no momentum here
+    // (leaves_out_momentum).
+    if (leaves_out_momentum(p)) return;
+    int begin = off[p], stop = end[p];
+    if (node_from > 0) begin = static_cast<int>(std::lower_bound(node + begin, node + stop, node_from) - node);
+    if (node_to < std::numeric_limits<int>::max())
+      stop = static_cast<int>(std::lower_bound(node + begin, node + stop, node_to) - node);
+    scatter_momentum(nd_.data(), node, block_slot(k), begin, stop, &carry_[carry_stride * static_cast<std::size_t>(p)],
+                     acc);
+  };
   begin_block_claims();
+  begin_block_tails();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) if (block_threads() > 1)
 #endif
   {
     const Clock::time_point thread_start = Clock::now();
     take_blocks([&](int k) {
-      const int* slot = block_slot(k);
       clear_block_sums(k, false);  // (a row is one cache line: its momentum alone costs the same)
       int updated_to = block_begin(k);  // the points before it are updated
+      int split = std::numeric_limits<int>::max();  // from a handover on, the rows below it only
+      bool open = true;
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
+        if (open && block_tail_[k].state.load(std::memory_order_relaxed) == tail_requested) {
+          const int answer = answer_tail(k, p, last);
+          if (answer > 0) split = answer;
+          open = false;
+        }
         if (p >= updated_to) {
           const int c = p / chunk_points;
           if (claim(c))
             update_chunk(c);
           else
-            while (gather_claim_[c].load(std::memory_order_acquire) != claim_done) {
-            }
+            wait_for_chunk(c);
           updated_to = (c + 1) * chunk_points;
         }
-        if (p >= n_points_ || is_debris(p)) continue;  // tracers carry no mass
-        // A point that keeps its N, as most do between solves, carries no momentum here
-        // (leaves_out_momentum).
-        if (leaves_out_momentum(p)) continue;
-        const double* c = &carry_[carry_stride * static_cast<std::size_t>(p)];
-        scatter_momentum(nd_.data(), node, slot, off[p], end[p], c, acc);
+        add_momentum(k, p, 0, split);
       }
+      if (open) close_tail(k);
     });
     // Then the chunks of the blocks still being walked, from their ends.
     int first_block, last_block;
@@ -1234,6 +1327,9 @@ void Simulation::update_points(double dt) {
           update_chunk(c);
         }
       }
+    // Every chunk is claimed now: what is left is the momentum of the blocks still being walked.
+    help_with_tails([&](int p) { wait_for_chunk(p / chunk_points); },
+                    [&](int k, int p, int split) { add_momentum(k, p, split, std::numeric_limits<int>::max()); });
     add_part_seconds(0, std::chrono::duration<double>(Clock::now() - thread_start).count());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp barrier
@@ -1367,69 +1463,6 @@ void Simulation::sum_point_into_block(int k, int p, bool cached, bool crack_rows
                 lagged_rows && cached ? lagged_acc_.data() : nullptr, crack_rows ? by_crack_acc_.data() : nullptr);
 }
 
-// The claimer of block k, about to sum point p of its points up to last, answers a helper's request:
-// the helper sums the rows at and above a node, the claimer the rows below, of p and the points after
-// it; the claimer's terms of the earlier points are in all rows before it answers (release), so every
-// row still adds its points in ascending order. The node splits the candidates of a sample of those
-// points in half (the candidate lists, unlike the entries of points still being solved, do not change
-// during the pass). Returns the split, or 0 where it declines (too few points left).
-int Simulation::answer_tail(int k, int p, int last) {
-  BlockTail& tail = block_tail_[k];
-  if (last - p < tail_min_points) {
-    tail.state.store(tail_closed, std::memory_order_release);
-    return 0;
-  }
-  constexpr int samples = 15;
-  int middles[samples];
-  const int* off = supports_.offsets();
-  const int* idx = supports_.indices();
-  for (int i = 0; i < samples; ++i) {
-    const int q = p + static_cast<int>((static_cast<long>(last - p) * (2 * i + 1)) / (2 * samples));
-    middles[i] = off[q + 1] > off[q] ? idx[(off[q] + off[q + 1]) / 2] : 0;
-  }
-  std::nth_element(middles, middles + samples / 2, middles + samples);
-  const int split = std::max(1, middles[samples / 2]);
-  tail.from = p;
-  tail.split = split;
-  tail.state.store(tail_answered, std::memory_order_release);
-  return split;
-}
-
-// At the end of its block: no helper can take a tail any more (a request not yet answered is declined).
-void Simulation::close_tail(int k) {
-  int expected = tail_open;
-  if (!block_tail_[k].state.compare_exchange_strong(expected, tail_closed, std::memory_order_acq_rel) &&
-      expected == tail_requested)
-    block_tail_[k].state.store(tail_closed, std::memory_order_release);
-}
-
-// A thread with no block and no solve left to claim asks each block still being summed for its tail,
-// and sums the rows the claimer hands over, point by point in ascending order once each is solved.
-void Simulation::help_with_tails(bool keep_norms, bool crack_rows, bool lagged_rows) {
-  const int blocks = sum_blocks();
-  int first_block, last_block;
-  thread_blocks(blocks, first_block, last_block);
-  for (int j = 0; j < blocks; ++j) {
-    const int k = (last_block + j) % blocks;
-    BlockTail& tail = block_tail_[k];
-    int expected = tail_open;
-    if (!tail.state.compare_exchange_strong(expected, tail_requested, std::memory_order_acq_rel)) continue;
-    int state;
-    while ((state = tail.state.load(std::memory_order_acquire)) == tail_requested) {
-    }
-    if (state != tail_answered) continue;
-#ifdef OTM_HAVE_OPENMP
-#pragma omp atomic
-#endif
-    ++tail_handoffs_;
-    for (int p = tail.from, last = block_begin(k + 1); p < last; ++p) {
-      while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
-      }
-      sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows, tail.split);
-    }
-  }
-}
-
 void Simulation::restore_old_momentum(int p, int first_entry) {
   if (!leaves_out_momentum(p)) return;
   momentum_left_out_[p] = 0;
@@ -1530,11 +1563,7 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     c[15] = lagged_rows && !cut_off ? lagged_point_sum(p) : 0.0;
   };
   begin_block_claims();
-  if (block_tail_size_ != blocks) {
-    block_tail_.reset(new BlockTail[blocks]);
-    block_tail_size_ = blocks;
-  }
-  for (int k = 0; k < blocks; ++k) block_tail_[k].state.store(tail_open, std::memory_order_relaxed);
+  begin_block_tails();
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel num_threads(block_threads()) reduction(+ : newton, solves) if (block_threads() > 1)
 #endif
@@ -1593,7 +1622,14 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
         }
       }
     // Every point is claimed now: what is left is the sums of the blocks still being walked.
-    help_with_tails(keep_norms, crack_rows, lagged_rows);
+    help_with_tails(
+        [&](int p) {
+          while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
+          }
+        },
+        [&](int k, int p, int split) {
+          sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows, split);
+        });
     add_part_seconds(1, std::chrono::duration<double>(Clock::now() - thread_start).count());
 #ifdef OTM_HAVE_OPENMP
 #pragma omp critical

@@ -217,7 +217,8 @@ class Simulation {
   long support_rebuilds() const { return supports_.rebuilds(); }
   // updates at which the skin bound failed but the fast-node test kept the lists
   long support_fast_node_checks() const { return supports_.fast_node_checks(); }
-  // How many times a thread took over part of another's last block in the shape pass (diagnostics).
+  // How many times a thread took over part of another's last block in the shape pass or the gather
+  // (diagnostics).
   long tail_handoffs() const { return tail_handoffs_; }
   double mean_support_size() const;
 
@@ -375,9 +376,9 @@ class Simulation {
   // share out: shape_functions_and_nodal_sums).
   void sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum = true, bool lagged_rows = false,
                             int node_from = 0, int node_to = std::numeric_limits<int>::max());
-  // The tail of a block in the shape pass: a thread with nothing left to claim asks the block's
-  // claimer for the rows at and above a node of the points the claimer has not summed yet
-  // (tail_request); the claimer answers at its next point (tail_from, tail_split) or, near its end,
+  // The tail of a block in the shape pass and the gather: a thread with nothing left to claim asks
+  // the block's claimer for the rows at and above a node of the points the claimer has not summed yet
+  // (BlockTail::state); the claimer answers at its next point (from, split) or, near its end,
   // declines; each row still adds its points in order, so the bits do not change.
   static constexpr int tail_open = 0, tail_requested = 1, tail_answered = 2, tail_closed = 3;
   static constexpr int tail_min_points = 64;  // fewer left: the claimer finishes alone
@@ -388,9 +389,12 @@ class Simulation {
   std::unique_ptr<BlockTail[]> block_tail_;
   int block_tail_size_ = 0;
   long tail_handoffs_ = 0;  // (diagnostics: how many block tails were shared, over the run)
+  void begin_block_tails();
   int answer_tail(int k, int p, int last);
   void close_tail(int k);
-  void help_with_tails(bool keep_norms, bool crack_rows, bool lagged_rows);
+  // ready(p) returns once p's own work is done; sum(k, p, node) adds p's terms at node and above.
+  template <class Ready, class Sum>
+  void help_with_tails(Ready&& ready, Sum&& sum);
   // A point that keeps its N carries the same momentum to its nodes under the old and the new N, so
   // the re-lumping l += q_new - q_old (advance) needs neither term: both sums leave it out (the
   // gather, before the shape functions, by the decision keep_shape_functions made a step before).
