@@ -1327,7 +1327,8 @@ void Simulation::update_points(double dt) {
           update_chunk(c);
         }
       }
-    // Every chunk is claimed now: what is left is the momentum of the blocks still being walked.
+    // Then the momentum of the blocks still being walked (the helper waits for each point's chunk: in a
+    // block of this thread's own run that another thread took, its walker updates them).
     help_with_tails([&](int p) { wait_for_chunk(p / chunk_points); },
                     [&](int k, int p, int split) { add_momentum(k, p, split, std::numeric_limits<int>::max()); });
     add_part_seconds(0, std::chrono::duration<double>(Clock::now() - thread_start).count());
@@ -1621,7 +1622,8 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
           solve_claimed(p);
         }
       }
-    // Every point is claimed now: what is left is the sums of the blocks still being walked.
+    // Then the sums of the blocks still being walked (the helper waits for each point's solve: in a
+    // block of this thread's own run that another thread took, its walker makes them).
     help_with_tails(
         [&](int p) {
           while (solve_claim_[p].load(std::memory_order_acquire) != claim_done) {
