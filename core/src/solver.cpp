@@ -1066,6 +1066,16 @@ void Simulation::take_chunks(Body&& body) {
             [&](int c) { body(c * chunk_points, std::min((c + 1) * chunk_points, n_points_)); });
 }
 
+// body(k) for every block outside the calling thread's own run, starting after it.
+template <class Body>
+void Simulation::for_other_runs_blocks(Body&& body) {
+  const int blocks = sum_blocks();
+  int first, last;
+  thread_blocks(blocks, first, last);
+  for (int k = last; k < blocks; ++k) body(k);
+  for (int k = 0; k < first; ++k) body(k);
+}
+
 void Simulation::ensure_block_slots() {
   const int blocks = sum_blocks();
   const std::size_t N = static_cast<std::size_t>(n_nodes_);
@@ -1138,12 +1148,13 @@ void Simulation::add_part_seconds(int row, double seconds) {
 // it; the claimer's terms of the earlier points are in all rows before it answers (release), so every
 // row still adds its points in ascending order. The node splits the candidates of a sample of those
 // points in half (the candidate lists, unlike the entries of points still being solved, do not change
-// during the pass). Returns the split, or 0 where it declines (too few points left).
+// during the pass). Returns the split, or no split (the largest int) where it declines (too few
+// points left).
 int Simulation::answer_tail(int k, int p, int last) {
   BlockTail& tail = block_tail_[k];
   if (last - p < tail_min_points) {
     tail.state.store(tail_closed, std::memory_order_release);
-    return 0;
+    return std::numeric_limits<int>::max();
   }
   constexpr int samples = 15;
   int middles[samples];
@@ -1161,7 +1172,8 @@ int Simulation::answer_tail(int k, int p, int last) {
   return split;
 }
 
-// At the end of its block: no helper can take a tail any more (a request not yet answered is declined).
+// At the end of its block: no helper can take a tail any more (a request not yet answered is declined;
+// an answered or declined one stays as it is).
 void Simulation::close_tail(int k) {
   int expected = tail_open;
   if (!block_tail_[k].state.compare_exchange_strong(expected, tail_closed, std::memory_order_acq_rel) &&
@@ -1271,17 +1283,14 @@ void Simulation::update_points(double dt) {
     while (gather_claim_[c].load(std::memory_order_acquire) != claim_done) {
     }
   };
-  // p's momentum m_p N_ap v_p at the nodes in [node_from, node_to) into its block's rows (a point's
-  // entries ascend in node order: one stretch of them).
+  // p's momentum m_p N_ap v_p at the nodes in [node_from, node_to) into its block's rows.
   const auto add_momentum = [&](int k, int p, int node_from, int node_to) {
     if (p >= n_points_ || is_debris(p)) return;  // tracers carry no mass
     // A point that keeps its N, as most do between solves, carries no momentum here
     // (leaves_out_momentum).
     if (leaves_out_momentum(p)) return;
-    int begin = off[p], stop = end[p];
-    if (node_from > 0) begin = static_cast<int>(std::lower_bound(node + begin, node + stop, node_from) - node);
-    if (node_to < std::numeric_limits<int>::max())
-      stop = static_cast<int>(std::lower_bound(node + begin, node + stop, node_to) - node);
+    int begin, stop;
+    entries_at_nodes(p, node_from, node_to, begin, stop);
     scatter_momentum(nd_.data(), node, block_slot(k), begin, stop, &carry_[carry_stride * static_cast<std::size_t>(p)],
                      acc);
   };
@@ -1296,13 +1305,8 @@ void Simulation::update_points(double dt) {
       clear_block_sums(k, false);  // (a row is one cache line: its momentum alone costs the same)
       int updated_to = block_begin(k);  // the points before it are updated
       int split = std::numeric_limits<int>::max();  // from a handover on, the rows below it only
-      bool open = true;
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
-        if (open && block_tail_[k].state.load(std::memory_order_relaxed) == tail_requested) {
-          const int answer = answer_tail(k, p, last);
-          if (answer > 0) split = answer;
-          open = false;
-        }
+        if (block_tail_[k].state.load(std::memory_order_relaxed) == tail_requested) split = answer_tail(k, p, last);
         if (p >= updated_to) {
           const int c = p / chunk_points;
           if (claim(c))
@@ -1313,20 +1317,15 @@ void Simulation::update_points(double dt) {
         }
         add_momentum(k, p, 0, split);
       }
-      if (open) close_tail(k);
+      close_tail(k);
     });
     // Then the chunks of the blocks still being walked, from their ends.
-    int first_block, last_block;
-    thread_blocks(blocks, first_block, last_block);
-    if (last_block - first_block < blocks)
-      for (int j = 0; j < blocks; ++j) {
-        const int k = (last_block + j) % blocks;
-        if (k >= first_block && k < last_block) continue;
-        for (int c = (block_begin(k + 1) - 1) / chunk_points, first = block_begin(k) / chunk_points; c >= first; --c) {
-          if (!claim(c)) break;  // its block's thread has come this far
-          update_chunk(c);
-        }
+    for_other_runs_blocks([&](int k) {
+      for (int c = (block_begin(k + 1) - 1) / chunk_points, first = block_begin(k) / chunk_points; c >= first; --c) {
+        if (!claim(c)) break;  // its block's thread has come this far
+        update_chunk(c);
       }
+    });
     // Then the momentum of the blocks still being walked (the helper waits for each point's chunk: in a
     // block of this thread's own run that another thread took, its walker updates them).
     help_with_tails([&](int p) { wait_for_chunk(p / chunk_points); },
@@ -1450,15 +1449,22 @@ void Simulation::clear_block_sums(int k, bool crack_rows, bool lagged_rows) {
   if (lagged_rows) std::fill(lagged_acc_.data() + first, lagged_acc_.data() + last, 0.0);
 }
 
-void Simulation::sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum, bool lagged_rows,
-                                      int node_from, int node_to) {
-  if (p >= n_points_) return;  // tracers carry no mass and no stress
+void Simulation::entries_at_nodes(int p, int node_from, int node_to, int& begin, int& end) const {
   // A point's entries ascend in node order: the range's entries are one stretch of them.
   const int* node = shape_node_.data();
-  int begin = supports_.offsets()[p], end = shape_end_[p];
+  begin = supports_.offsets()[p];
+  end = shape_end_[p];
   if (node_from > 0) begin = static_cast<int>(std::lower_bound(node + begin, node + end, node_from) - node);
   if (node_to < std::numeric_limits<int>::max())
     end = static_cast<int>(std::lower_bound(node + begin, node + end, node_to) - node);
+}
+
+void Simulation::sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum, bool lagged_rows,
+                                      int node_from, int node_to) {
+  if (p >= n_points_) return;  // tracers carry no mass and no stress
+  const int* node = shape_node_.data();
+  int begin, end;
+  entries_at_nodes(p, node_from, node_to, begin, end);
   scatter_point(nd_.data(), node, block_slot(k), begin, end, &carry_[carry_stride * static_cast<std::size_t>(p)],
                 cached ? gnorm_.data() : nullptr, crack_rows, momentum, node_acc_.data(),
                 lagged_rows && cached ? lagged_acc_.data() : nullptr, crack_rows ? by_crack_acc_.data() : nullptr);
@@ -1532,7 +1538,6 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     assemble_nodal();
     return true;
   }
-  const int blocks = sum_blocks();
   PhaseTimer t{timers_, phase_shape};
   prepare_part_seconds();
   const bool keep_norms = begin_shape_pass();
@@ -1593,13 +1598,8 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
     take_blocks([&](int k) {
       clear_block_sums(k, crack_rows, lagged_rows);
       int split = std::numeric_limits<int>::max();  // from a handover on, the rows below it only
-      bool open = true;
       for (int p = block_begin(k), last = block_begin(k + 1); p < last; ++p) {
-        if (open && block_tail_[k].state.load(std::memory_order_relaxed) == tail_requested) {
-          const int answer = answer_tail(k, p, last);
-          if (answer > 0) split = answer;
-          open = false;
-        }
+        if (block_tail_[k].state.load(std::memory_order_relaxed) == tail_requested) split = answer_tail(k, p, last);
         if (claim(p))
           solve_claimed(p);
         else
@@ -1607,21 +1607,16 @@ bool Simulation::shape_functions_and_nodal_sums(Instability& error) {
           }
         sum_point_into_block(k, p, keep_norms, crack_rows, !leaves_out_momentum(p), lagged_rows, 0, split);
       }
-      if (open) close_tail(k);
+      close_tail(k);
     });
-    // Then the solves of the blocks still being summed, from their ends, starting after this thread's
-    // own run (its blocks, and any it took, are all claimed).
-    int first_block, last_block;
-    thread_blocks(blocks, first_block, last_block);
-    if (last_block - first_block < blocks)
-      for (int j = 0; j < blocks; ++j) {
-        const int k = (last_block + j) % blocks;
-        if (k >= first_block && k < last_block) continue;
-        for (int p = block_begin(k + 1) - 1, first = block_begin(k); p >= first; --p) {
-          if (!claim(p)) break;  // its thread has come this far
-          solve_claimed(p);
-        }
+    // Then the solves of the blocks still being summed, from their ends (this thread's own blocks, and
+    // any it took, are all claimed).
+    for_other_runs_blocks([&](int k) {
+      for (int p = block_begin(k + 1) - 1, first = block_begin(k); p >= first; --p) {
+        if (!claim(p)) break;  // its thread has come this far
+        solve_claimed(p);
       }
+    });
     // Then the sums of the blocks still being walked (the helper waits for each point's solve: in a
     // block of this thread's own run that another thread took, its walker makes them).
     help_with_tails(

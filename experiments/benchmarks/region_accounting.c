@@ -166,24 +166,18 @@ void GOMP_parallel(void (*body)(void*), void* data, unsigned threads, unsigned f
     }                                                             \
   } while (0)
 
-void GOMP_barrier(void) {
-  static void (*real)(void);
-  if (!real) real = (void (*)(void))runtime_symbol("GOMP_barrier");
-  TIMED_WAIT(real());
-}
+// A wait of libgomp that takes and returns nothing, handed on and timed.
+#define TIMED_VOID_WAIT(name)                                            \
+  void name(void) {                                                      \
+    static void (*real)(void);                                           \
+    if (!real) real = (void (*)(void))runtime_symbol(#name);             \
+    TIMED_WAIT(real());                                                  \
+  }
 
-void GOMP_critical_start(void) {
-  static void (*real)(void);
-  if (!real) real = (void (*)(void))runtime_symbol("GOMP_critical_start");
-  TIMED_WAIT(real());
-}
-
+TIMED_VOID_WAIT(GOMP_barrier)
+TIMED_VOID_WAIT(GOMP_critical_start)
 // (The lock of atomic updates the hardware cannot make in one instruction, which reductions may take.)
-void GOMP_atomic_start(void) {
-  static void (*real)(void);
-  if (!real) real = (void (*)(void))runtime_symbol("GOMP_atomic_start");
-  TIMED_WAIT(real());
-}
+TIMED_VOID_WAIT(GOMP_atomic_start)
 
 _Bool GOMP_loop_end(void) {
   static _Bool (*real)(void);

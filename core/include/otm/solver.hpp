@@ -360,6 +360,8 @@ class Simulation {
   void begin_chunk_claims();
   template <class Body>
   void take_chunks(Body&& body);
+  template <class Body>
+  void for_other_runs_blocks(Body&& body);  // blocks outside the calling thread's run, after it
   void ensure_block_slots();
   const int* block_slot(int k) const { return &block_slot_[static_cast<std::size_t>(n_nodes_) * k]; }
   // Node a's rows in the blocks' sums, in block order; n of them.
@@ -376,6 +378,8 @@ class Simulation {
   // share out: shape_functions_and_nodal_sums).
   void sum_point_into_block(int k, int p, bool cached, bool crack_rows, bool momentum = true, bool lagged_rows = false,
                             int node_from = 0, int node_to = std::numeric_limits<int>::max());
+  // The stretch [begin, end) of p's entries at the nodes in [node_from, node_to).
+  void entries_at_nodes(int p, int node_from, int node_to, int& begin, int& end) const;
   // The tail of a block in the shape pass and the gather: a thread with nothing left to claim asks
   // the block's claimer for the rows at and above a node of the points the claimer has not summed yet
   // (BlockTail::state); the claimer answers at its next point (from, split) or, near its end,
