@@ -14,6 +14,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -32,7 +33,7 @@ def _module():
     return module
 
 
-def _records_text(threads: int = 2) -> str:
+def _records_text(threads: int) -> str:
     zeros = " 0 0" * (threads - 2)
     return textwrap.dedent(f"""\
         accounted 10000000 threads {threads}
@@ -74,7 +75,7 @@ def test_records_give_each_regions_working_idle_and_serial_time(tmp_path):
 def test_records_it_cannot_read_are_named_with_their_line(tmp_path, text, message):
     path = tmp_path / "bad.txt"
     path.write_text(text)
-    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace("'", "'")):
+    with pytest.raises(ValueError, match=re.escape(message)):
         _module().read_records(path)
 
 
