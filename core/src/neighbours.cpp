@@ -309,7 +309,12 @@ void SupportLists::add_sphere_blockers(const double* centres_X0, const double* r
   sphere_centre_.insert(sphere_centre_.end(), centres_X0, centres_X0 + 3 * static_cast<size_t>(n));
   sphere_radius_.insert(sphere_radius_.end(), radii, radii + n);
   sphere_radius_max_ = std::max(sphere_radius_max_, new_max);
-  sphere_grid_.build(sphere_centre_.data(), n_spheres(), 2.0 * sphere_radius_max_);
+  // The grid of all spheres is built when a pair test first reads it (prune_spheres searches the new
+  // spheres' own grid). While a crack runs, spheres come at nearly every step and rebuilding it for
+  // each was the longest serial piece of the cracked step (146 us per step in the full paper beam,
+  // the other thread waiting; region_accounting.py), but only 41 of 176 such additions were followed
+  // by a pair test before the next.
+  sphere_grid_stale_ = 1;
   if (!dirty_ && reference_set_)
     prune_spheres(first);
   else
@@ -412,16 +417,11 @@ void SupportLists::prune_spheres(int first_sphere) {
 #endif
     near_points.insert(near_points.end(), found.begin(), found.end());
   }
-  // In ascending order (the order of pruned_points_). While a crack runs, thousands of points are
-  // near the new spheres at a step, and their serial sort was 0.7 % of the cracked step's samples
-  // with the other thread waiting: a scan of the marks gives the same list in less time then.
-  if (near_points.size() > static_cast<std::size_t>(n_points_) / 32) {
-    near_points.clear();
-    for (int p = 0; p < n_points_; ++p)
-      if (point_mark_[p]) near_points.push_back(p);
-  } else {
-    std::sort(near_points.begin(), near_points.end());
-  }
+  // In the order the threads found them: the masking below does not depend on it, and only the
+  // points that lost a pair are sorted at the end (they are fewer). While a crack runs, thousands of
+  // points are near the new spheres at a step, and putting them in order first (a sort, or a scan of
+  // every point's mark) was the longest serial piece of the cracked step after the sphere grid's
+  // rebuild.
   const int n_near = static_cast<int>(near_points.size());
   // Blocked pairs are masked in place: the lists keep their layout, so whatever was built on it
   // (shape-function storage, the node -> entry transpose) stays valid. In chunks: only the points
@@ -431,9 +431,9 @@ void SupportLists::prune_spheres(int first_sphere) {
 #pragma omp parallel if (n_near >= 256)
 #endif
   {
-    std::vector<int> near;
+    std::vector<int> near, pruned;
 #ifdef OTM_HAVE_OPENMP
-#pragma omp for schedule(dynamic, 32)
+#pragma omp for schedule(dynamic, 32) nowait
 #endif
     for (int i = 0; i < n_near; ++i) {
       const int p = near_points[i];
@@ -457,13 +457,14 @@ void SupportLists::prune_spheres(int first_sphere) {
           }
         }
       }
-      if (cut) point_mark_[p] = 2;
+      if (cut) pruned.push_back(p);
     }
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical
+#endif
+    pruned_points_.insert(pruned_points_.end(), pruned.begin(), pruned.end());
   }
-  for (int p : near_points) {
-    if (point_mark_[p] == 2) pruned_points_.push_back(p);
-    point_mark_[p] = 0;
-  }
+  std::sort(pruned_points_.begin(), pruned_points_.end());
   if (!pruned_points_.empty()) any_blocked_ = true;
 }
 
@@ -530,8 +531,30 @@ bool SupportLists::update(const double* node_x, const double* point_x, const dou
   return true;
 }
 
-bool SupportLists::pair_blocked(int p, int a) const {
+void SupportLists::refresh_sphere_grid() {
+  // Called by the fast-node check's threads too: one builds the grid, the others wait for it. The
+  // flag is only written inside the critical section, after the grid is complete.
+  int stale;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp atomic read seq_cst
+#endif
+  stale = sphere_grid_stale_;
+  if (!stale) return;
+#ifdef OTM_HAVE_OPENMP
+#pragma omp critical(otm_sphere_grid)
+#endif
+  if (sphere_grid_stale_) {
+    sphere_grid_.build(sphere_centre_.data(), n_spheres(), 2.0 * sphere_radius_max_);
+#ifdef OTM_HAVE_OPENMP
+#pragma omp atomic write seq_cst
+#endif
+    sphere_grid_stale_ = 0;
+  }
+}
+
+bool SupportLists::pair_blocked(int p, int a) {
   // As a rebuild tests a pair, with every rect and the spheres that can reach the segment.
+  refresh_sphere_grid();
   const double* Xp = &point_X0_[3 * static_cast<size_t>(p)];
   const double* Xa = &node_X0_[3 * static_cast<size_t>(a)];
   std::vector<int> rect_ids(rects_.size()), sphere_ids;
@@ -661,6 +684,7 @@ void SupportLists::rebuild(const double* node_x, const double* point_x, const do
   const bool reuse = lists_valid_;
   const std::uint8_t* old_blocked = any_blocked_ ? blocked_.data() : nullptr;
   if (have_rects || have_spheres) blocked_nodes_.resize(n_points_);
+  if (have_spheres) refresh_sphere_grid();
   int used_threads = 1;
 
 #ifdef OTM_HAVE_OPENMP

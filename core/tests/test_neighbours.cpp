@@ -354,6 +354,66 @@ TEST(SupportLists, FastNodesAreTestedInsteadOfRebuilding) {
     ASSERT_EQ(list_of(sl, p), brute_list(sc, xn, xp, p, sc.radius[p] + skin)) << "point " << p;
 }
 
+TEST(SupportLists, FastNodesSeeTheSpheresAddedSinceTheLastRebuild) {
+  // The grid of the crack's spheres is built only when a pair test reads it, and the fast-node check's
+  // threads may be the first to read it after new spheres came. A node moved onto a point whose every
+  // pair with it crosses a sphere added after the last rebuild must keep the lists (no rebuild): a
+  // check that read a grid without that sphere would find the pairs open and rebuild.
+  std::mt19937 rng(9);
+  const int nn = 4000, np = 1500;
+  Scene sc = make_scene(rng, nn, np);  // support radii 0.05-0.09 in the unit box
+  const double skin = 0.02;
+  otm::SupportLists sl;
+  sl.set_reference(sc.X0_nodes.data(), nn, sc.X0_points.data(), np);
+  std::vector<double> xn = sc.X0_nodes, xp = sc.X0_points;
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  auto add = [&](const double* c, double r) {
+    sl.add_sphere_blockers(c, &r, 1);
+    sc.sphere_c.insert(sc.sphere_c.end(), c, c + 3);
+    sc.sphere_r.push_back(r);
+  };
+  // A first sphere far from what follows, then a rebuild, which builds the grid with it.
+  const double corner[3] = {0.1, 0.1, 0.1};
+  add(corner, 0.02);
+  EXPECT_TRUE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin, true));
+  // A point p at x in (0.7, 0.75) and a node at x < 0.38 level with it (within 0.02 in y and z); a
+  // sphere of radius 0.1 centred at x = 0.5 level with p. Every point within 0.09 of p lies outside
+  // it (x > 0.61), and the reference segment from the node to any of them passes within 0.06 of
+  // its centre at x = 0.5: the sphere cuts all the node's new pairs.
+  int p = -1, node = -1;
+  for (int q = 0; q < np && p < 0; ++q)
+    if (sc.X0_points[3 * q] > 0.7 && sc.X0_points[3 * q] < 0.75 && std::abs(sc.X0_points[3 * q + 1] - 0.5) < 0.3 &&
+        std::abs(sc.X0_points[3 * q + 2] - 0.5) < 0.3)
+      p = q;
+  ASSERT_GE(p, 0);
+  for (int a = 0; a < nn && node < 0; ++a)
+    if (sc.X0_nodes[3 * a] < 0.38 && sc.X0_nodes[3 * a] > 0.3 &&
+        std::abs(sc.X0_nodes[3 * a + 1] - sc.X0_points[3 * p + 1]) < 0.02 &&
+        std::abs(sc.X0_nodes[3 * a + 2] - sc.X0_points[3 * p + 2]) < 0.02)
+      node = a;
+  ASSERT_GE(node, 0);
+  const double centre[3] = {0.5, sc.X0_points[3 * p + 1], sc.X0_points[3 * p + 2]};
+  add(centre, 0.1);
+  for (int k = 0; k < 3; ++k) xn[3 * node + k] = xp[3 * p + k];
+  EXPECT_FALSE(sl.update(xn.data(), xp.data(), sc.radius.data(), skin));
+  EXPECT_EQ(sl.rebuilds(), 2);
+  EXPECT_EQ(sl.fast_node_checks(), 1);
+  // Not vacuous: the node now lies within the support radius of p and of its neighbours, and only
+  // the new sphere keeps it out of their lists.
+  int near = 0;
+  for (int q = 0; q < np; ++q) {
+    if (dist2(&xn[3 * node], &xp[3 * q]) > sc.radius[q] * sc.radius[q]) continue;
+    ++near;
+    EXPECT_TRUE(brute_sphere(&sc.X0_nodes[3 * node], &sc.X0_points[3 * q], centre, 0.1)) << "point " << q;
+  }
+  EXPECT_GT(near, 0);
+  for (int q = 0; q < np; ++q) {
+    const std::vector<int> have = list_of(sl, q);
+    for (int j : brute_list(sc, xn, xp, q, sc.radius[q]))
+      ASSERT_TRUE(std::binary_search(have.begin(), have.end(), j)) << "point " << q << " lacks node " << j;
+  }
+}
+
 TEST(SupportLists, RectBlockersUseReferencePositions) {
   std::mt19937 rng(3);
   const int nn = 4000, np = 1500;

@@ -193,7 +193,8 @@ class SupportLists {
   void build_radius_classes();  // radius_classes_build_ from the positions and radii of the last rebuild
   bool fast_nodes_keep_lists(const double* node_x, const double* point_x, const double* radius,
                              double allowance, double point_motion);
-  bool pair_blocked(int p, int a) const;  // a blocker cuts the reference segment (as at a rebuild)
+  bool pair_blocked(int p, int a);  // a blocker cuts the reference segment (as at a rebuild)
+  void refresh_sphere_grid();        // builds sphere_grid_ when spheres came since its last build
   double longest_reference_pair(const double* Xp, const int* nodes, int n) const;
 
   int n_nodes_ = 0;
@@ -207,6 +208,7 @@ class SupportLists {
   std::vector<double> sphere_centre_, sphere_radius_;
   double sphere_radius_max_ = 0.0;
   CellGrid sphere_grid_;
+  int sphere_grid_stale_ = 0;  // (read and cleared with OpenMP atomics: see refresh_sphere_grid)
   CellGrid node_grid_;
   std::vector<double> node_x_build_, point_x_build_, radius_build_;
   std::vector<int> offsets_{0};
