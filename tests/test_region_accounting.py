@@ -110,31 +110,42 @@ def test_a_regions_wall_time_is_the_time_its_caller_measures_around_it(tmp_path)
     # parallel_probe reads a steady clock just before its one parallel region and just after it (its
     # result lists are allocated before): the library's wall for that region must lie within that time
     # and miss at most the two clock readings and the fork's call, here 50 us (a region of ~10 ms).
+    # The host can take the vCPU between a clock reading and the fork, which adds to the caller's time
+    # only: so each thread count runs four times, every run must lie within the caller's time, and the
+    # best must miss at most 50 us (a library that timed the wrong interval would miss in all four).
     # On one thread the region's body runs on the forking thread alone: the second place stays empty.
-    result = _accounted_run(tmp_path, """
+    tries = 4
+    result = _accounted_run(tmp_path, f"""
         import ctypes, json, sys
         from pathlib import Path
         from otmfrac import _core
         lib = ctypes.CDLL(None)
-        out = {}
-        for place, threads in ((0, 2), (1, 1)):
-            lib.region_accounting_start(place)
-            seconds, _ = _core.parallel_probe("arithmetic", 160, threads)
-            lib.region_accounting_stop()
-            path = Path(sys.argv[1]) / f"probe{threads}.txt"
-            lib.region_accounting_write(str(path).encode(), place)
-            out[threads] = {"seconds": seconds, "path": str(path)}
+        out = {{}}
+        for threads in (2, 1):
+            out[threads] = []
+            for k in range({tries}):
+                place = {tries} * (threads - 1) + k  # (sets 0-7 of the library's 8)
+                lib.region_accounting_start(place)
+                seconds, _ = _core.parallel_probe("arithmetic", 160, threads)
+                lib.region_accounting_stop()
+                path = Path(sys.argv[1]) / f"probe{{threads}}_{{k}}.txt"
+                lib.region_accounting_write(str(path).encode(), place)
+                out[threads].append({{"seconds": seconds, "path": str(path)}})
         print(json.dumps(out))
     """)
     module = _module()
     for threads in ("2", "1"):
-        records = module.read_records(Path(result[threads]["path"]))
-        (region,) = records.regions.values()
-        wall = region.wall_ns * 1e-9
-        assert region.calls == 1
-        assert result[threads]["seconds"] - 50e-6 <= wall <= result[threads]["seconds"], (wall, result[threads])
-        assert all(0 < busy <= region.wall_ns for busy in region.busy_ns[:int(threads)])
-        assert all(busy == 0 for busy in region.busy_ns[int(threads):])
+        missed = []
+        for run in result[threads]:
+            records = module.read_records(Path(run["path"]))
+            (region,) = records.regions.values()
+            wall = region.wall_ns * 1e-9
+            assert region.calls == 1
+            assert wall <= run["seconds"], (wall, run)
+            assert all(0 < busy <= region.wall_ns for busy in region.busy_ns[:int(threads)])
+            assert all(busy == 0 for busy in region.busy_ns[int(threads):])
+            missed.append(run["seconds"] - wall)
+        assert min(missed) <= 50e-6, (threads, missed)
 
 
 def test_a_simulations_regions_obey_the_inequalities_of_any_correct_accounting(tmp_path):
