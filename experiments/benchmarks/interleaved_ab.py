@@ -46,12 +46,14 @@ all that the host gave that kind of work in those seconds.
 With --pair (the same thread modes), each round also has a chunk in which N one-thread copies of the
 step run at once: the simulation on one thread and, beside it on Python threads of their own, N - 1
 companions built from the same state, each also on one OpenMP thread (the extension releases the
-GIL while it advances), stepping until the chunk is over. The slowest copy's median step there (a
-companion's over its steps within the simulation's timed chunk) over N times the threads=1 step of
-the same round is what the host gives N streams of exactly this work (its arithmetic and its memory
-traffic in its proportions) when nothing is divided: the ceiling for this kernel's own mix, 1/N when
-the copies do not slow each other. Until session 37 only the simulation's own steps were timed, which
-leaves out what the host takes from the companions' vCPUs (it is printed too, as the pair's timed copy). Per ceiling, r is the correlation
+GIL while it advances), stepping until the chunk is over. Every copy's median step there (a
+companion's over its steps within the simulation's timed chunk) gives its rate; one step divided
+ideally over the N vCPUs at those rates would take 1 / (sum of the rates), and that over the threads=1
+step of the same round is what the host gives N streams of exactly this work (its arithmetic and its
+memory traffic in its proportions) when nothing is divided: the ceiling for this kernel's own mix, 1/N
+when the copies do not slow each other. Until session 37 only the simulation's own steps were timed
+(N times its median step over the threads=1 step), which leaves out what the host takes from the
+companions' vCPUs; it is printed too, as the pair's timed copy. Per ceiling, r is the correlation
 over the rounds of the step's ratio with the ceiling's: near 1 when the ceiling follows what the step
 meets from round to round, near 0 when the ceiling's own noise or a different load decides it.
 
@@ -169,10 +171,9 @@ def main() -> None:
     phase_ms: dict[str, list[dict[str, float]]] = {name: [] for name in names}
     # With --ceilings: per kind and round, the probe's N-thread seconds over its one-thread seconds.
     ceiling: dict[str, list[float]] = {kind: [] for kind in bench.PROBE_UNITS} if args.ceilings else {}
-    # With --pair: per round, the slowest copy's median step among N one-thread copies, and the
-    # simulation's alone (the only one timed until session 37).
-    pair_ms: list[float] = []
-    pair_timed_ms: list[float] = []
+    # With --pair: per round, each copy's median step among N one-thread copies (the simulation's first,
+    # the only one timed until session 37).
+    pair_copies_ms: list[list[float]] = []
     # With --pair and --phases: per round, each phase's median ms of the simulation among the copies.
     pair_phase_ms: list[dict[str, float]] = []
     marks = args.marks.open("w") if args.marks is not None else None
@@ -204,13 +205,13 @@ def main() -> None:
 
     def pair_chunk() -> tuple[list[float], list[dict[str, float]], float]:
         """timed_chunk on one thread with the companions stepping beside it, each on one thread, throughout;
-        also the slowest companion's median step (ms) among its steps within the timed chunk."""
+        also each companion's median step (ms) among its steps within the timed chunk."""
         apply(("threads", 1))
         done = threading.Event()
         failures: list[BaseException] = []
         # Per companion, each step's first and last instant: the host can slow a companion's vCPU without
-        # the simulation's own steps showing it (two copies timed both, session 37: 1.03-1.12 of a solo
-        # step, the slower one either), so the pair's ceiling is its slowest copy's.
+        # the simulation's own steps showing it (in session 37 a companion took up to 1.7 times the
+        # simulation's step in the same chunk), so every copy's rate goes into the pair's ceiling.
         spans: list[list[tuple[float, float]]] = [[] for _ in companions]
 
         def companion(i: int, other) -> None:
@@ -234,12 +235,12 @@ def main() -> None:
                 worker.join()
         if failures:
             raise RuntimeError(f"a companion of the pair chunk failed: {failures[0]!r}") from failures[0]
-        slowest = 0.0
+        companions_ms = []
         for steps in spans:
             inside = [1e3 * (b - a) for a, b in steps if a >= window[0] and b <= window[1]]
-            # A companion that finished no step inside the chunk took longer than the chunk per step.
-            slowest = max(slowest, statistics.median(inside) if inside else 1e3 * (window[1] - window[0]))
-        return chunk, phases, slowest
+            # A companion that finished no step inside the chunk took at least the chunk per step.
+            companions_ms.append(statistics.median(inside) if inside else 1e3 * (window[1] - window[0]))
+        return chunk, phases, companions_ms
     round_trip_ns: list[float] = []
     order_of_rounds = random.Random(args.seed)
     try:
@@ -251,8 +252,7 @@ def main() -> None:
             for name, mode in order:
                 if mode == "pair":
                     chunk, phases, companions_ms = pair_chunk()
-                    pair_timed_ms.append(statistics.median(chunk))
-                    pair_ms.append(max(pair_timed_ms[-1], companions_ms))
+                    pair_copies_ms.append([statistics.median(chunk), *companions_ms])
                     if args.phases:
                         pair_phase_ms.append({k: statistics.median(step[k] for step in phases) for k in phases[0]})
                     continue
@@ -295,15 +295,15 @@ def main() -> None:
     if args.ceilings or args.pair:
         step = [statistics.median(steps_ms[many][r]) / statistics.median(steps_ms[one][r]) for r in range(args.rounds)]
         if args.pair:
-            ceiling["pair"] = [pair_ms[r] / (n * statistics.median(steps_ms[one][r])) for r in range(args.rounds)]
-            ceiling["pair's timed copy"] = [pair_timed_ms[r] / (n * statistics.median(steps_ms[one][r]))
-                                            for r in range(args.rounds)]
+            solo = [statistics.median(steps_ms[one][r]) for r in range(args.rounds)]
+            ceiling["pair"] = [1.0 / (solo[r] * sum(1.0 / t for t in pair_copies_ms[r])) for r in range(args.rounds)]
+            ceiling["pair's timed copy"] = [pair_copies_ms[r][0] / (n * solo[r]) for r in range(args.rounds)]
         print(f"  the ceilings ({many}'s time over {one}'s, per round; {1 / n:.2f} is all "
               f"of the extra threads), and the step's {many} over {one} by chunks' median step divided by them:",
               flush=True)
         for kind, ratios in ceiling.items():
             own = [a / b for a, b in zip(step, ratios)]
-            what = (f"pair ({n} one-thread copies of the step at once, the slowest copy's median step)" if kind == "pair"
+            what = (f"pair ({n} one-thread copies of the step at once, all their rates)" if kind == "pair"
                     else "pair's timed copy (the simulation's own median step among them, as until session 37)"
                     if kind == "pair's timed copy" else f"{kind} ({bench.PROBE_UNITS[kind]} units)")
             print(f"    {what}: {median_and_quartiles(ratios)}; the step over it {median_and_quartiles(own)}; "

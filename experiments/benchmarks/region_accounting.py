@@ -206,7 +206,7 @@ def shim_interface() -> ctypes.CDLL:
 
 
 def run_modes(args, core, lib) -> tuple[dict[str, list[float]], int]:
-    """The rounds; returns per mode each chunk's ms per step (a pair mode's: the slowest copy's), and the points."""
+    """The rounds; returns per mode each chunk's ms per step (a pair mode's: at the copies' summed rate), and the points."""
     scene = bench.paper_scene(args.full, args.scale)
     core.set_num_threads(args.threads)
     sims = [bench.prepare(scene, 5, args.start, args.state) for _ in range(args.threads)]
@@ -264,7 +264,9 @@ def run_modes(args, core, lib) -> tuple[dict[str, list[float]], int]:
         lib.region_accounting_stop()
         if failures:
             raise RuntimeError(f"a copy of the {mode} chunk failed: {failures[0]!r}") from failures[0]
-        chunk_ms[mode].append(1e3 * max(elapsed) / args.chunk)  # the slowest copy's: the pair's throughput
+        # The copies' rates summed (N over it: a copy's step at the pair's throughput), not the first
+        # copy's alone: the host can slow one vCPU without the other's copy showing it.
+        chunk_ms[mode].append(1e3 * len(elapsed) / sum(1.0 / e for e in elapsed) / args.chunk)
 
     for _ in range(args.rounds):
         order = list(MODES)
@@ -279,7 +281,7 @@ def report(records: dict[str, Records], chunk_ms: dict[str, list[float]], args, 
     steps = {mode: args.rounds * args.chunk * (n if mode in ("pair", "in step") else 1) for mode in MODES}
     print(f"{args.rounds} rounds of {args.chunk} steps per mode in random order (seed {args.seed}), every chunk "
           f"from the state at t = {args.start:g} s ({points} points); {n} threads / copies")
-    print("  ms per step over the rounds (the slowest copy's for pair and in step): median and mean, and the median of its "
+    print("  ms per step over the rounds (for pair and in step a copy's at their summed rate): median and mean, and the median of its "
           "ratio to solo in the same round")
     for mode in MODES:
         ratios = [a / b for a, b in zip(chunk_ms[mode], chunk_ms["solo"])]
