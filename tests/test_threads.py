@@ -264,6 +264,23 @@ def test_interleaved_builds_benchmark_refuses_what_it_cannot_run_before_loading_
     assert message in done.stderr
 
 
+def test_the_pairs_ceiling_counts_every_copys_rate():
+    # interleaved_ab.py --pair reads what the host gives two threads from two one-thread copies run at
+    # once: one step divided ideally at the rates both copies got. Until session 37 only the first copy
+    # was timed, so a host that slowed the other vCPU left the ceiling at 2x. Known by construction:
+    # both copies at solo speed give 1/2; one at solo speed and one at half of it give 1 / (1 + 1/2);
+    # three copies at solo speed give 1/3. A ceiling read from the first copy alone would give 1/2 for
+    # the second case.
+    path = Path(__file__).resolve().parents[1] / "experiments" / "benchmarks" / "interleaved_ab.py"
+    spec = importlib.util.spec_from_file_location("interleaved_ab", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.copies_ceiling(10.0, [10.0, 10.0]) == pytest.approx(0.5, rel=1e-12)
+    assert module.copies_ceiling(10.0, [10.0, 20.0]) == pytest.approx(1.0 / 1.5, rel=1e-12)
+    assert module.copies_ceiling(10.0, [10.0, 10.0, 10.0]) == pytest.approx(1.0 / 3.0, rel=1e-12)
+    assert module.copies_ceiling(10.0, [20.0, 10.0]) == module.copies_ceiling(10.0, [10.0, 20.0])
+
+
 def _chunk_profile_module():
     path = Path(__file__).resolve().parents[1] / "experiments" / "benchmarks" / "chunk_profile.py"
     spec = importlib.util.spec_from_file_location("chunk_profile", path)

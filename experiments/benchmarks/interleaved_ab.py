@@ -96,6 +96,14 @@ def parse_mode(text: str) -> tuple[str, int]:
     return key, int(value)
 
 
+def copies_ceiling(solo_ms: float, copies_ms: list[float]) -> float:
+    """What N one-thread copies at once, each at its median step copies_ms[i], say the host gives N
+    threads: one step divided ideally over their vCPUs at the rates they got, 1 / sum(1 / t_i), over the
+    one-thread step solo_ms of the same round (1/N when every copy ran at solo speed; above it when the
+    host slowed any of them)."""
+    return 1.0 / (solo_ms * sum(1.0 / t for t in copies_ms))
+
+
 def median_and_quartiles(values: list[float]) -> str:
     """'median (first quartile-third quartile)' of the values, to three places (one value: itself thrice)."""
     q = statistics.quantiles(values, n=4) if len(values) > 1 else [values[0]] * 3
@@ -296,7 +304,7 @@ def main() -> None:
         step = [statistics.median(steps_ms[many][r]) / statistics.median(steps_ms[one][r]) for r in range(args.rounds)]
         if args.pair:
             solo = [statistics.median(steps_ms[one][r]) for r in range(args.rounds)]
-            ceiling["pair"] = [1.0 / (solo[r] * sum(1.0 / t for t in pair_copies_ms[r])) for r in range(args.rounds)]
+            ceiling["pair"] = [copies_ceiling(solo[r], pair_copies_ms[r]) for r in range(args.rounds)]
             ceiling["pair's timed copy"] = [pair_copies_ms[r][0] / (n * solo[r]) for r in range(args.rounds)]
         print(f"  the ceilings ({many}'s time over {one}'s, per round; {1 / n:.2f} is all "
               f"of the extra threads), and the step's {many} over {one} by chunks' median step divided by them:",
