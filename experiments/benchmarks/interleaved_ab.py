@@ -101,7 +101,7 @@ def copies_ceiling(solo_ms: float, copies_ms: list[float]) -> float:
     threads: one step divided ideally over their vCPUs at the rates they got, 1 / sum(1 / t_i), over the
     one-thread step solo_ms of the same round (1/N when every copy ran at solo speed; above it when the
     host slowed any of them)."""
-    return 1.0 / (solo_ms * sum(1.0 / t for t in copies_ms))
+    return bench.divided_step(copies_ms) / solo_ms
 
 
 def median_and_quartiles(values: list[float]) -> str:
@@ -191,6 +191,8 @@ def main() -> None:
             marks.write(f"{label} {begin:.9f} {time.clock_gettime(time.CLOCK_MONOTONIC):.9f} {steps}\n")
             marks.flush()
 
+    window = [0.0, 0.0]  # the last timed chunk's first and last instant (perf_counter)
+
     def timed_chunk(label: str) -> tuple[list[float], list[dict[str, float]]]:
         """One untimed step (a rebuild of the blocks' rows lands there), then --chunk steps timed one by one."""
         sim.advance(sim.time + sim.dt_next * 0.5)
@@ -208,8 +210,6 @@ def main() -> None:
         window[1] = time.perf_counter()
         mark(label, begin, args.chunk)
         return chunk, phases
-
-    window = [0.0, 0.0]  # the last timed chunk's first and last instant (perf_counter)
 
     def pair_chunk() -> tuple[list[float], list[dict[str, float]], float]:
         """timed_chunk on one thread with the companions stepping beside it, each on one thread, throughout;
@@ -309,11 +309,11 @@ def main() -> None:
         print(f"  the ceilings ({many}'s time over {one}'s, per round; {1 / n:.2f} is all "
               f"of the extra threads), and the step's {many} over {one} by chunks' median step divided by them:",
               flush=True)
+        labels = {"pair": f"pair ({n} one-thread copies of the step at once, all their rates)",
+                  "pair's timed copy": "pair's timed copy (the simulation's own median step among them, as until session 37)"}
         for kind, ratios in ceiling.items():
             own = [a / b for a, b in zip(step, ratios)]
-            what = (f"pair ({n} one-thread copies of the step at once, all their rates)" if kind == "pair"
-                    else "pair's timed copy (the simulation's own median step among them, as until session 37)"
-                    if kind == "pair's timed copy" else f"{kind} ({bench.PROBE_UNITS[kind]} units)")
+            what = labels.get(kind) or f"{kind} ({bench.PROBE_UNITS[kind]} units)"
             print(f"    {what}: {median_and_quartiles(ratios)}; the step over it {median_and_quartiles(own)}; "
                   f"r {correlation(step, ratios)}", flush=True)
         kinds = list(ceiling)

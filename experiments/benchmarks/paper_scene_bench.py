@@ -197,6 +197,13 @@ def host_ceiling(core, kind: str, threads: int, order: random.Random | None = No
     return seconds[threads] / seconds[1]
 
 
+def divided_step(copies_steps: list[float]) -> float:
+    """One step divided ideally over the vCPUs of one-thread copies that ran at once, each at its own
+    step time: 1 / (the sum of their rates). The copies' throughput, which the first copy's time alone
+    does not show when the host slows another's vCPU (interleaved_ab.py --pair, region_accounting.py)."""
+    return 1.0 / sum(1.0 / t for t in copies_steps)
+
+
 def prepare(scene, warmup: int, start: float = 0.0, state_file: Path | None = None):
     """A simulation of `scene` brought to `start` (reach_start) and `warmup` steps past it."""
     from otmfrac import runner

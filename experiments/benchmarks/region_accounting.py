@@ -264,9 +264,8 @@ def run_modes(args, core, lib) -> tuple[dict[str, list[float]], int]:
         lib.region_accounting_stop()
         if failures:
             raise RuntimeError(f"a copy of the {mode} chunk failed: {failures[0]!r}") from failures[0]
-        # The copies' rates summed (N over it: a copy's step at the pair's throughput), not the first
-        # copy's alone: the host can slow one vCPU without the other's copy showing it.
-        chunk_ms[mode].append(1e3 * len(elapsed) / sum(1.0 / e for e in elapsed) / args.chunk)
+        # A copy's step at the copies' throughput, not the first copy's alone (bench.divided_step).
+        chunk_ms[mode].append(1e3 * len(elapsed) * bench.divided_step(elapsed) / args.chunk)
 
     for _ in range(args.rounds):
         order = list(MODES)
