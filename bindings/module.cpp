@@ -210,7 +210,8 @@ PYBIND11_MODULE(_core, m) {
                        CArray<double> point_volume, CArray<double> point_h, CArray<int> point_material,
                        std::vector<otm::Material> materials, double gamma, double support_tolerance, double cfl,
                        double contact_penalty, double energy_tolerance, double skin_fraction,
-                       double contact_damping, double resolve_strain, bool principal_strains_where_read) {
+                       double contact_damping, double resolve_strain, bool principal_strains_where_read,
+                       bool exact_rows_of_few_nodes) {
              const py::ssize_t n = node_h.size(), mp = point_volume.size();
              otm::SolverSettings s;
              s.lme.gamma = gamma;
@@ -222,6 +223,7 @@ PYBIND11_MODULE(_core, m) {
              s.skin_fraction = skin_fraction;
              s.resolve_strain = resolve_strain;
              s.principal_strains_where_read = principal_strains_where_read;
+             s.exact_rows_of_few_nodes = exact_rows_of_few_nodes;
              const int* mat = checked(point_material, mp, 1, "point_material");
              for (py::ssize_t p = 0; p < mp; ++p)
                if (mat[p] < 0 || mat[p] >= static_cast<int>(materials.size()))
@@ -235,7 +237,7 @@ PYBIND11_MODULE(_core, m) {
            py::arg("point_material"), py::arg("materials"), py::arg("gamma"), py::arg("support_tolerance"),
            py::arg("cfl"), py::arg("contact_penalty"), py::arg("energy_tolerance"), py::arg("skin_fraction"),
            py::arg("contact_damping") = 0.0, py::arg("resolve_strain") = 0.0,
-           py::arg("principal_strains_where_read") = true)
+           py::arg("principal_strains_where_read") = true, py::arg("exact_rows_of_few_nodes") = true)
       .def("set_node_velocity",
            [](Simulation& s, CArray<double> v) { s.set_node_velocity(checked(v, s.n_nodes(), 3, "velocity")); })
       .def("set_fixed", [](Simulation& s, CArray<std::uint8_t> f) { s.set_fixed(checked(f, s.n_nodes(), 1, "fixed")); })
@@ -383,6 +385,7 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("n_failed", &Simulation::n_failed)
       .def_property_readonly("n_isolated", &Simulation::n_isolated)
       .def_property_readonly("gershgorin_skips", &Simulation::gershgorin_skips)
+      .def_property_readonly("few_row_steps", &Simulation::few_row_steps)
       .def_property_readonly("lagged_omega2_last", &Simulation::lagged_omega2_last)
       .def_property_readonly("n_debris", &Simulation::n_debris)
       .def_property_readonly("debris_mass", &Simulation::debris_mass)

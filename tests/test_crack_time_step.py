@@ -91,6 +91,45 @@ def test_lagged_bound_is_above_the_exact_one_and_spares_its_passes(coarse_beam_r
     assert sim.gershgorin_skips > 0.5 * len(ratios)
 
 
+def _default_beam_to(t_end: float, monkeypatch=None, few_nodes: bool = True):
+    """The default (10 mm) drop-weight beam on one thread to t_end: its Simulation."""
+    core = pytest.importorskip("otmfrac._core")
+    if not few_nodes:
+        class EveryNodesExactRow(core.Simulation):
+            def __init__(self, *args, **kwargs):
+                super().__init__(*args, exact_rows_of_few_nodes=False, **kwargs)
+
+        monkeypatch.setattr(core, "Simulation", EveryNodesExactRow)
+    core.set_num_threads(1)
+    sim = runner.build_model(otmfrac.load_scene(BEAM, [f"end_time={t_end}"])).sim
+    sim.initialise()
+    sim.advance(t_end)
+    return sim
+
+
+@requires_kernel
+def test_exact_bound_from_the_few_refusing_nodes_is_the_full_passes_to_the_bit(monkeypatch):
+    # Where the lagged bound refuses the spacing's step, the exact rows are summed only for the nodes
+    # whose lagged rows refuse it (one or two here; every other node's exact row lies below its lagged
+    # one), in gershgorin_row_sums' order of additions. Against the reference switch (every node's
+    # exact rows whenever the lagged bound refuses), the default beam to 0.3 ms: the crack has run, and
+    # the few nodes' rows replaced the full pass at 183 of its 499 steps (measured with a scratch
+    # counter: at 138 of the first 150 the cap they gave set the step, at 12 none of them refused it).
+    # A step off by one ulp would move every position. (Summed point by point without the blocks'
+    # grouping, the run came out otherwise and this test failed, the skips 137 against 146: checked
+    # with a scratch change.)
+    lean = _default_beam_to(3e-4)
+    reference = _default_beam_to(3e-4, monkeypatch, few_nodes=False)
+    assert lean.n_failed > 500
+    assert lean.few_row_steps > 100 and reference.few_row_steps == 0
+    assert lean.gershgorin_skips == reference.gershgorin_skips
+    assert (lean.step, lean.time, lean.dt_min, lean.dt_max) == (reference.step, reference.time, reference.dt_min,
+                                                                reference.dt_max)
+    assert np.array_equal(lean.point_x, reference.point_x)
+    assert np.array_equal(lean.node_momentum(), reference.node_momentum())
+    assert lean.energies() == reference.energies()
+
+
 # The paper's mesh (h 2 mm at the mid-section, graded to 16 mm, refined over +-3 mm) and the raised
 # fracture band of README's 1 ms runs, the full model (no symmetry), to 0.135 ms: the crack starts
 # at 0.086 ms and is at ~70 mm by then; ~1,060 steps, about a minute on two threads.

@@ -98,6 +98,9 @@ constexpr double lagged_bound_margin = 1e-12;
 // exactly in the lagged bound; the others' are scaled by it (the bound is then at most this much
 // looser than the exact one, where the post-failure step has a margin of 20-30 % after the crack).
 constexpr double lagged_mass_ratio_allowance = 1.05;
+// Beyond this many nodes whose lagged rows refuse the step, their exact rows (each node's 100-300
+// points' sums, on one thread) would cost about what the full pass over the entries costs on two.
+constexpr int few_exact_rows_limit = 64;
 // Power iterations for omega_max in the time-step check (check_time_step): within 0.3 % of the
 // converged value on the drop-weight beam, 0.5 s at 3,800 points on one thread.
 constexpr int stability_iterations = 100;
@@ -2049,6 +2052,50 @@ double Simulation::lagged_omega2_bound() {
   return row * (1.0 + lagged_bound_margin);
 }
 
+bool Simulation::few_exact_rows(double dt, double contact2, double& omega2) {
+  // A node whose lagged row (plus contact2) lies below omega2_at_dt has a cap above dt by 5e-7 of it,
+  // far beyond rounding, and its exact row is below its lagged row (lagged_omega2_bound): it neither
+  // refuses dt nor holds the largest row where some node refuses it.
+  const double r = lagged_mass_ratio_allowance;
+  const double omega_at_dt = crack_step_fraction * 2.0 / (dt * settings_.cfl);
+  const double omega2_at_dt = omega_at_dt * omega_at_dt * (1.0 - 1e-6);
+  list_ascending(n_nodes_, n_nodes_ >= parallel_thresholds.cheap, index_shares_, refusing_nodes_, [&](int a) {
+    const double w = inv_root_mass_[a];
+    return w != 0.0 && w * (r * lagged_row_[a] + lagged_excess_[a]) * (1.0 + lagged_bound_margin) + contact2 >=
+                           omega2_at_dt;
+  });
+  if (refusing_nodes_.size() > static_cast<std::size_t>(few_exact_rows_limit)) return false;
+  ensure_transpose();
+  const bool cached = gnorm_step_ == step_;
+  double largest = 0.0;
+  for (int a : refusing_nodes_) {
+    // gershgorin_row_sums' row of node a with its additions in its order: each block's points in
+    // ascending order from zero (the transpose lists a's points ascending), then the blocks' sums in
+    // block order (over_blocks; a block with none of them adds an exact zero).
+    double row_sum = 0.0, block_sum = 0.0;
+    int k = 0;
+    for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
+      const int p = t_points_[j];
+      if (p >= block_begin(k + 1)) {
+        row_sum += block_sum;
+        block_sum = 0.0;
+        while (p >= block_begin(k + 1)) ++k;
+      }
+      const int e = shape_entry(p, a);
+      if (e < 0) continue;
+      const double point_sum = gershgorin_point_sum(p, true);
+      if (point_sum == 0.0) continue;
+      block_sum += gradient_norm(e, cached) * point_sum;
+    }
+    row_sum += block_sum;
+    largest = std::max(largest, gershgorin_row_from_sum(a, row_sum, true));
+  }
+  // Where a node reaches omega2_at_dt, every other node's row is below it: largest is the maximum
+  // gershgorin_omega2 takes. Where none does, the exact bound allows dt, which 0 says.
+  omega2 = largest + contact2 >= omega2_at_dt ? largest + contact2 : 0.0;
+  return true;
+}
+
 void Simulation::gershgorin_row_sums(bool mass_scaled) {
   // Point-major over the point blocks (as assemble_nodal, whose crack rows are these sums with the
   // plain point sums: the same order of additions, the same bits).
@@ -2421,7 +2468,16 @@ void Simulation::estimate_time_step(double spacing) {
     if (allowed) {
       ++gershgorin_skips_;
     } else {
-      const double omega2 = gershgorin_omega2(true) + contact2;
+      // Once the beam has broken, the lagged bound refused the spacing's step at 194 of 205 steps,
+      // and there the full exact pass was 11 % of the step; yet only one or two nodes' lagged rows
+      // refused it. Their exact rows give the exact bound (docs/performance.md "Thirty-first part").
+      double omega2;
+      if (settings_.exact_rows_of_few_nodes && lagged_row_step_ == step_ && std::isfinite(lagged_omega2_last_) &&
+          few_exact_rows(dt, contact2, omega2)) {
+        ++few_row_steps_;
+      } else {
+        omega2 = gershgorin_omega2(true) + contact2;
+      }
       if (omega2 > 0.0) dt = std::min(dt, cap(omega2));
     }
     lagged_inv_root_mass_ = inv_root_mass_;

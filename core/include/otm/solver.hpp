@@ -61,6 +61,11 @@ struct SolverSettings {
   // step (Simulation::update_stress). false: at every point and step, the reference that
   // tests/test_stress_state.py compares the run with, bit for bit.
   bool principal_strains_where_read = true;
+  // Where the lagged bound refuses the spacing's step after the first failure, the exact rows of the
+  // few nodes it refuses at, from their own points, instead of every node's (estimate_time_step).
+  // false: every node's exact rows whenever the lagged bound refuses, the reference that
+  // tests/test_crack_time_step.py compares the run with, bit for bit.
+  bool exact_rows_of_few_nodes = true;
 };
 
 struct Instability {
@@ -161,6 +166,9 @@ class Simulation {
   // Post-failure steps at which the lagged bound showed the exact Gershgorin rows could not bind
   // (estimate_time_step), so they were not summed.
   long gershgorin_skips() const { return gershgorin_skips_; }
+  // Post-failure steps at which the lagged bound refused the step and the exact bound came from the
+  // rows of the few nodes it refused at instead of every node's (exact_rows_of_few_nodes).
+  long few_row_steps() const { return few_row_steps_; }
   // The lagged bound on omega^2 (without the contact springs' share) of the last step's estimate, NaN
   // when that step had none (tests compare it with gershgorin_rows(true)).
   double lagged_omega2_last() const { return lagged_omega2_last_; }
@@ -307,7 +315,12 @@ class Simulation {
   // The lagged bound's omega^2 (>= the exact mass-scaled Gershgorin bound), from lagged_row_, the
   // points' lagged sums (carry column 15) and inv_root_mass_ of now.
   double lagged_omega2_bound();
-  double lagged_point_sum(int p) const;  // V_p M_p gb2_p sum_b |grad N_bp| w_b,before (0 when failed)
+  double lagged_point_sum(int p) const;
+  // The exact mass-scaled bound's omega^2 (plus contact2, as estimate_time_step takes it) from the rows
+  // of the nodes whose lagged rows (lagged_omega2_bound's of this step) refuse dt, to the bit: omega2
+  // the largest of them, or 0 where none of them refuses dt (then none does). false where those nodes
+  // are too many to pay.
+  bool few_exact_rows(double dt, double contact2, double& omega2);  // V_p M_p gb2_p sum_b |grad N_bp| w_b,before (0 when failed)
   bool node_moves(int a) const;                // has mass and is not held in all three directions
   double gradient_norm(int e, bool cached) const;  // |grad N| of entry e (cached: from gnorm_)
   double gershgorin_point_sum(int p, bool mass_scaled) const;
@@ -442,10 +455,12 @@ class Simulation {
   // spacing's step, the exact rows (two more passes over the entries) change nothing.
   std::vector<double> lagged_inv_root_mass_, lagged_row_, lagged_excess_, lagged_point_excess_;
   std::vector<int> lagged_fast_nodes_, lagged_points_;
+  std::vector<int> refusing_nodes_;  // few_exact_rows' nodes whose lagged rows refuse the step
   std::vector<std::vector<int>> index_shares_;  // list_ascending's per-thread lists (solver.cpp)
   std::vector<std::uint8_t> lagged_point_flag_;
   long lagged_row_step_ = -1;  // the step whose shape pass summed lagged_row_
   long gershgorin_skips_ = 0;
+  long few_row_steps_ = 0;
   double lagged_omega2_last_ = std::numeric_limits<double>::quiet_NaN();
   bool lagged_rows_wanted() const {
     return crack_mass_active() && lagged_inv_root_mass_.size() == static_cast<std::size_t>(n_nodes_);
