@@ -597,9 +597,11 @@ def run(scene: Scene, *, progress: bool | None = None, threads: int | None = Non
                  time_step_min=float(sim.dt_min), time_step_max=float(sim.dt_max), wall_time=wall,
                  threads=int(used_threads), host=socket.gethostname(), newton_mean=float(sim.newton_mean),
                  solve_fraction=float(sim.solve_fraction),
-                 gershgorin_skips=int(sim.gershgorin_skips), few_row_steps=int(sim.few_row_steps),
+                 gershgorin_skips=int(sim.gershgorin_skips),
                  support_rebuilds=int(sim.support_rebuilds), mean_support_size=float(sim.mean_support_size()),
                  **{f"timer_{k}": float(v) for k, v in timers.items()})
+    if hasattr(sim, "few_row_steps"):  # (a build of session 37 or before, run by run_with_core.py, has none)
+        extra["few_row_steps"] = int(sim.few_row_steps)
     if checkpoint_every is not None:
         # rerun needs it: the checkpoints' rebuilds are part of the trajectory
         extra["checkpoint_every"] = float(checkpoint_every)
