@@ -2071,7 +2071,9 @@ bool Simulation::few_exact_rows(double dt, double contact2, double& omega2) {
   for (int a : refusing_nodes_) {
     // gershgorin_row_sums' row of node a with its additions in its order: each block's points in
     // ascending order from zero (the transpose lists a's points ascending), then the blocks' sums in
-    // block order (over_blocks; a block with none of them adds an exact zero).
+    // block order (over_blocks; a block with none of them adds an exact zero). (An OTM_NATIVE build
+    // may fuse the multiply-adds of one loop and not the other's; the bound then holds to rounding.
+    // The bitwise test runs the default x86-64 build, which has no fused multiply-add.)
     double row_sum = 0.0, block_sum = 0.0;
     int k = 0;
     for (int j = t_offsets_[a]; j < t_offsets_[a + 1]; ++j) {
