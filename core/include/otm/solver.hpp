@@ -315,12 +315,12 @@ class Simulation {
   // The lagged bound's omega^2 (>= the exact mass-scaled Gershgorin bound), from lagged_row_, the
   // points' lagged sums (carry column 15) and inv_root_mass_ of now.
   double lagged_omega2_bound();
-  double lagged_point_sum(int p) const;
+  double lagged_point_sum(int p) const;  // V_p M_p gb2_p sum_b |grad N_bp| w_b,before (0 when failed)
   // The exact mass-scaled bound's omega^2 (plus contact2, as estimate_time_step takes it) from the rows
   // of the nodes whose lagged rows (lagged_omega2_bound's of this step) refuse dt, to the bit: omega2
   // the largest of them, or 0 where none of them refuses dt (then none does). false where those nodes
   // are too many to pay.
-  bool few_exact_rows(double dt, double contact2, double& omega2);  // V_p M_p gb2_p sum_b |grad N_bp| w_b,before (0 when failed)
+  bool few_exact_rows(double dt, double contact2, double& omega2);
   bool node_moves(int a) const;                // has mass and is not held in all three directions
   double gradient_norm(int e, bool cached) const;  // |grad N| of entry e (cached: from gnorm_)
   double gershgorin_point_sum(int p, bool mass_scaled) const;
