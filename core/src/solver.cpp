@@ -2044,25 +2044,24 @@ double Simulation::lagged_omega2_bound() {
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(static) reduction(max : row) if (n_nodes_ >= parallel_thresholds.cheap)
 #endif
-  for (int a = 0; a < n_nodes_; ++a) {
-    const double w = inv_root_mass_[a];
-    if (w != 0.0) row = std::max(row, w * (r * lagged_row_[a] + lagged_excess_[a]));
-  }
+  for (int a = 0; a < n_nodes_; ++a)
+    if (inv_root_mass_[a] != 0.0) row = std::max(row, lagged_node_row(a));
   // The margin covers the rounding of the sums (tens of terms, each a few ulp).
   return row * (1.0 + lagged_bound_margin);
+}
+
+double Simulation::lagged_node_row(int a) const {
+  return inv_root_mass_[a] * (lagged_mass_ratio_allowance * lagged_row_[a] + lagged_excess_[a]);
 }
 
 bool Simulation::few_exact_rows(double dt, double contact2, double& omega2) {
   // A node whose lagged row (plus contact2) lies below omega2_at_dt has a cap above dt by 5e-7 of it,
   // far beyond rounding, and its exact row is below its lagged row (lagged_omega2_bound): it neither
   // refuses dt nor holds the largest row where some node refuses it.
-  const double r = lagged_mass_ratio_allowance;
   const double omega_at_dt = crack_step_fraction * 2.0 / (dt * settings_.cfl);
   const double omega2_at_dt = omega_at_dt * omega_at_dt * (1.0 - 1e-6);
   list_ascending(n_nodes_, n_nodes_ >= parallel_thresholds.cheap, index_shares_, refusing_nodes_, [&](int a) {
-    const double w = inv_root_mass_[a];
-    return w != 0.0 && w * (r * lagged_row_[a] + lagged_excess_[a]) * (1.0 + lagged_bound_margin) + contact2 >=
-                           omega2_at_dt;
+    return inv_root_mass_[a] != 0.0 && lagged_node_row(a) * (1.0 + lagged_bound_margin) + contact2 >= omega2_at_dt;
   });
   if (refusing_nodes_.size() > static_cast<std::size_t>(few_exact_rows_limit)) return false;
   ensure_transpose();

@@ -315,6 +315,9 @@ class Simulation {
   // The lagged bound's omega^2 (>= the exact mass-scaled Gershgorin bound), from lagged_row_, the
   // points' lagged sums (carry column 15) and inv_root_mass_ of now.
   double lagged_omega2_bound();
+  // Node a's row in that bound, w_a (r lagged_row_[a] + lagged_excess_[a]), before its margin (for a
+  // node that moves: inv_root_mass_[a] != 0).
+  double lagged_node_row(int a) const;
   double lagged_point_sum(int p) const;  // V_p M_p gb2_p sum_b |grad N_bp| w_b,before (0 when failed)
   // The exact mass-scaled bound's omega^2 (plus contact2, as estimate_time_step takes it) from the rows
   // of the nodes whose lagged rows (lagged_omega2_bound's of this step) refuse dt, to the bit: omega2
