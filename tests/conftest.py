@@ -64,6 +64,26 @@ def kernel_ready() -> bool:
     return hasattr(core, "Simulation")
 
 
+def default_beam_run(t_end: float, monkeypatch=None, **simulation_settings):
+    """The scene's default (10 mm) drop-weight beam run on one thread to t_end: its Simulation.
+    simulation_settings (a kernel reference switch, e.g. principal_strains_where_read=False) go to the
+    Simulation the runner builds, through monkeypatch, so that a test can compare the run with it."""
+    import otmfrac
+    import otmfrac._core as core
+    from otmfrac import runner
+    if simulation_settings:
+        class Switched(core.Simulation):
+            def __init__(self, *args, **kwargs):
+                super().__init__(*args, **simulation_settings, **kwargs)
+
+        monkeypatch.setattr(core, "Simulation", Switched)
+    core.set_num_threads(1)
+    sim = runner.build_model(otmfrac.load_scene(SCENES / "drop_weight_hsc.yaml", [f"end_time={t_end}"])).sim
+    sim.initialise()
+    sim.advance(t_end)
+    return sim
+
+
 def stop_after_checkpoints(monkeypatch, n: int) -> list:
     """Makes the n-th restart-file write stop the run as Ctrl-C at the next callback would (after
     writing it). Returns the list that collects each written checkpoint's next_sample; undo with

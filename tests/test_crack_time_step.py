@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import otmfrac
-from conftest import SCENES, requires_kernel
+from conftest import SCENES, default_beam_run, requires_kernel
 from otmfrac import runner
 
 BEAM = SCENES / "drop_weight_hsc.yaml"
@@ -91,22 +91,6 @@ def test_lagged_bound_is_above_the_exact_one_and_spares_its_passes(coarse_beam_r
     assert sim.gershgorin_skips > 0.5 * len(ratios)
 
 
-def _default_beam_to(t_end: float, monkeypatch=None, few_nodes: bool = True):
-    """The default (10 mm) drop-weight beam on one thread to t_end: its Simulation."""
-    core = pytest.importorskip("otmfrac._core")
-    if not few_nodes:
-        class EveryNodesExactRow(core.Simulation):
-            def __init__(self, *args, **kwargs):
-                super().__init__(*args, exact_rows_of_few_nodes=False, **kwargs)
-
-        monkeypatch.setattr(core, "Simulation", EveryNodesExactRow)
-    core.set_num_threads(1)
-    sim = runner.build_model(otmfrac.load_scene(BEAM, [f"end_time={t_end}"])).sim
-    sim.initialise()
-    sim.advance(t_end)
-    return sim
-
-
 @requires_kernel
 def test_exact_bound_from_the_few_refusing_nodes_is_the_full_passes_to_the_bit(monkeypatch):
     # Where the lagged bound refuses the spacing's step, the exact rows are summed only for the nodes
@@ -118,8 +102,8 @@ def test_exact_bound_from_the_few_refusing_nodes_is_the_full_passes_to_the_bit(m
     # A step off by one ulp would move every position. (Summed point by point without the blocks'
     # grouping, the run came out otherwise and this test failed, the skips 137 against 146: checked
     # with a scratch change.)
-    lean = _default_beam_to(3e-4)
-    reference = _default_beam_to(3e-4, monkeypatch, few_nodes=False)
+    lean = default_beam_run(3e-4)
+    reference = default_beam_run(3e-4, monkeypatch, exact_rows_of_few_nodes=False)
     assert lean.n_failed > 500
     assert lean.few_row_steps > 100 and reference.few_row_steps == 0
     assert lean.gershgorin_skips == reference.gershgorin_skips

@@ -23,7 +23,7 @@ if not hasattr(core, "Simulation"):
 
 import otmfrac  # noqa: E402
 from otmfrac import runner  # noqa: E402
-from conftest import SCENES  # noqa: E402
+from conftest import SCENES, default_beam_run  # noqa: E402
 
 E, NU, RHO = 31e9, 0.2, 2368.0  # the drop-weight scene's concrete
 MU = E / (2 * (1 + NU))
@@ -79,22 +79,6 @@ def test_the_step_and_a_checkpoint_see_the_principal_strains_left_out():
     assert (h * lower / c).min() < spacing * (1 - 1e-6)
 
 
-def _run_to(t_end: float, monkeypatch=None, where_read: bool = True):
-    """The coarse drop-weight beam run to t_end on one thread: (model, sim)."""
-    if not where_read:
-        class EveryPrincipalStrain(core.Simulation):
-            def __init__(self, *args, **kwargs):
-                super().__init__(*args, principal_strains_where_read=False, **kwargs)
-
-        monkeypatch.setattr(core, "Simulation", EveryPrincipalStrain)
-    scene = otmfrac.load_scene(SCENES / "drop_weight_hsc.yaml", [f"end_time={t_end}"])
-    model = runner.build_model(scene)
-    sim = model.sim
-    sim.initialise()
-    sim.advance(t_end)
-    return model, sim
-
-
 def test_the_run_is_the_one_with_every_principal_strain(monkeypatch):
     # Against the reference switch (principal_strains_where_read=False: every point's eigenvalues at
     # every step), the coarse beam through its first 0.4 ms: the crack starts at about 0.1 ms, and as
@@ -103,8 +87,8 @@ def test_the_run_is_the_one_with_every_principal_strain(monkeypatch):
     # Everything the run is made of must be the same bits: a step's length off by the bounds' gap
     # (~1e-4) would move every position, and a tensile energy left out where erosion reads it would
     # move the crack.
-    _, lean = _run_to(4e-4)
-    _, reference = _run_to(4e-4, monkeypatch, where_read=False)
+    lean = default_beam_run(4e-4)
+    reference = default_beam_run(4e-4, monkeypatch, principal_strains_where_read=False)
     assert lean.n_failed > 50
     assert (lean.step, lean.time, lean.dt_min, lean.dt_max) == (reference.step, reference.time, reference.dt_min,
                                                                 reference.dt_max)
