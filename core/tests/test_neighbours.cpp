@@ -192,6 +192,17 @@ Scene make_scene(std::mt19937& rng, int n_nodes, int n_points) {
   return sc;
 }
 
+// The first point with x in (x_lo, x_hi) that lies within 0.3 of the unit box's mid-line in y and
+// z (clear of the box's faces), or -1.
+int first_point_in_slab(const Scene& sc, double x_lo, double x_hi) {
+  const int np = static_cast<int>(sc.X0_points.size() / 3);
+  for (int q = 0; q < np; ++q) {
+    const double* x = &sc.X0_points[3 * q];
+    if (x[0] > x_lo && x[0] < x_hi && std::abs(x[1] - 0.5) < 0.3 && std::abs(x[2] - 0.5) < 0.3) return q;
+  }
+  return -1;
+}
+
 TEST(SupportLists, MatchesBruteForceAndSkinLogic) {
   std::mt19937 rng(2);
   const int nn = 4000, np = 1500;
@@ -321,11 +332,8 @@ TEST(SupportLists, FastNodesAreTestedInsteadOfRebuilding) {
   EXPECT_TRUE(covers());
   // (2) A node from x < 0.48 put on a point at x > 0.6, every point within reach of which lies across
   // the plane: all its new pairs are blocked, the lists stay valid.
-  int across = -1, node = -1;
-  for (int p = 0; p < np && across < 0; ++p)
-    if (sc.X0_points[3 * p] > 0.6 && sc.X0_points[3 * p] < 0.65 && std::abs(sc.X0_points[3 * p + 1] - 0.5) < 0.3 &&
-        std::abs(sc.X0_points[3 * p + 2] - 0.5) < 0.3)
-      across = p;
+  const int across = first_point_in_slab(sc, 0.6, 0.65);
+  int node = -1;
   ASSERT_GE(across, 0);
   for (int a = 0; a < nn && node < 0; ++a)
     if (sc.X0_nodes[3 * a] < 0.48 && std::abs(sc.X0_nodes[3 * a + 1] - sc.X0_points[3 * across + 1]) < 0.05 &&
@@ -380,11 +388,8 @@ TEST(SupportLists, FastNodesSeeTheSpheresAddedSinceTheLastRebuild) {
   // sphere of radius 0.1 centred at x = 0.5 level with p. Every point within 0.09 of p lies outside
   // it (x > 0.61), and the reference segment from the node to any of them passes within 0.06 of
   // its centre at x = 0.5: the sphere cuts all the node's new pairs.
-  int p = -1, node = -1;
-  for (int q = 0; q < np && p < 0; ++q)
-    if (sc.X0_points[3 * q] > 0.7 && sc.X0_points[3 * q] < 0.75 && std::abs(sc.X0_points[3 * q + 1] - 0.5) < 0.3 &&
-        std::abs(sc.X0_points[3 * q + 2] - 0.5) < 0.3)
-      p = q;
+  const int p = first_point_in_slab(sc, 0.7, 0.75);
+  int node = -1;
   ASSERT_GE(p, 0);
   for (int a = 0; a < nn && node < 0; ++a)
     if (sc.X0_nodes[3 * a] < 0.38 && sc.X0_nodes[3 * a] > 0.3 &&
