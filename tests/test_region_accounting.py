@@ -186,3 +186,24 @@ def test_a_simulations_regions_obey_the_inequalities_of_any_correct_accounting(t
             assert 0 <= waited <= busy <= region.wall_ns
     assert sum(r.wall_ns for r in records.regions.values()) <= records.accounted_ns
     assert all(gap.ns >= 0 and gap.count >= 1 for gap in records.gaps.values())
+
+
+@pytest.mark.parametrize("demangled, short", [
+    # addr2line -f -C's names as g++ 12 demangles the kernel's outlined regions (nm -C on a build)
+    ("otm::Simulation::update_points(double) [clone ._omp_fn.0]", "update_points"),
+    ("otm::SupportLists::prune_spheres(double const*, double const*) [clone ._omp_fn.1]",
+     "SupportLists::prune_spheres"),
+    ("void otm::(anonymous namespace)::list_ascending<otm::Simulation::add_crack_mass(double)::{lambda(int)#2}>"
+     "(int, bool, std::vector<std::vector<int, std::allocator<int> >, std::allocator<std::vector<int, "
+     "std::allocator<int> > > >&, std::vector<int, std::allocator<int> >&, "
+     "otm::Simulation::add_crack_mass(double)::{lambda(int)#2}) [clone ._omp_fn.0]",
+     "list_ascending<add_crack_mass>"),
+    ("void otm::(anonymous namespace)::list_ascending<otm::Simulation::few_exact_rows(double, double, double&)"
+     "::{lambda(int)#1}>(int, bool, std::vector<int, std::allocator<int> >&, "
+     "otm::Simulation::few_exact_rows(double, double, double&)::{lambda(int)#1}) [clone ._omp_fn.0]",
+     "list_ascending<few_exact_rows>"),
+])
+def test_a_templates_regions_are_named_by_the_function_whose_lambda_they_take(demangled, short):
+    # The five list_ascending regions had all printed as "void" (the name was cut at the first
+    # parenthesis, that of "(anonymous namespace)"), so their rows could not be told apart.
+    assert _module().short_function_name(demangled) == short

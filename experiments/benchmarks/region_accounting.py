@@ -110,6 +110,18 @@ def read_records(path: Path) -> Records:
 
 
 FUNCTION_NOISE = re.compile(r"\(.*|\s*\[clone.*")
+# A template's regions (list_ascending's, one per caller) differ only in the lambda they take: named
+# by the function that wrote it, list_ascending<add_crack_mass>.
+LAMBDA_ARGUMENT = re.compile(r"<[\w:]*?(\w+)\([^()]*\)(?: const)?::\{lambda\([^()]*\)#\d+\}>")
+RETURN_TYPE = re.compile(r"^[\w:<>]+ (?=[\w:]+(?:<[^<>]*>)?\()")
+
+
+def short_function_name(function: str) -> str:
+    """addr2line's demangled name without namespaces, return type and arguments."""
+    function = function.replace("(anonymous namespace)::", "").replace("otm::Simulation::", "").replace("otm::", "")
+    function = LAMBDA_ARGUMENT.sub(r"<\1>", function)
+    function = RETURN_TYPE.sub("", function)
+    return FUNCTION_NOISE.sub("", function)
 
 
 def region_names(modules: dict[str, set[str]]) -> dict[tuple[str, str], str]:
@@ -127,8 +139,7 @@ def region_names(modules: dict[str, set[str]]) -> dict[tuple[str, str], str]:
             if function == "??":
                 names[(module, offset)] = f"{Path(module).name}+{offset}"
                 continue
-            function = FUNCTION_NOISE.sub("", function).replace("otm::Simulation::", "").replace("otm::", "")
-            names[(module, offset)] = f"{function} {place.rsplit('/', 1)[-1].split(' ')[0]}"
+            names[(module, offset)] = f"{short_function_name(function)} {place.rsplit('/', 1)[-1].split(' ')[0]}"
     return names
 
 
