@@ -197,11 +197,11 @@ def test_a_simulations_regions_obey_the_inequalities_of_any_correct_accounting(t
      "(int, bool, std::vector<std::vector<int, std::allocator<int> >, std::allocator<std::vector<int, "
      "std::allocator<int> > > >&, std::vector<int, std::allocator<int> >&, "
      "otm::Simulation::add_crack_mass(double)::{lambda(int)#2}) [clone ._omp_fn.0]",
-     "list_ascending<add_crack_mass>"),
+     "list_ascending<add_crack_mass#2>"),
     ("void otm::(anonymous namespace)::list_ascending<otm::Simulation::few_exact_rows(double, double, double&)"
      "::{lambda(int)#1}>(int, bool, std::vector<int, std::allocator<int> >&, "
      "otm::Simulation::few_exact_rows(double, double, double&)::{lambda(int)#1}) [clone ._omp_fn.0]",
-     "list_ascending<few_exact_rows>"),
+     "list_ascending<few_exact_rows#1>"),
 ])
 def test_a_templates_regions_are_named_by_the_function_whose_lambda_they_take(demangled, short):
     # The five list_ascending regions had all printed as "void" (the name was cut at the first

@@ -111,15 +111,15 @@ def read_records(path: Path) -> Records:
 
 FUNCTION_NOISE = re.compile(r"\(.*|\s*\[clone.*")
 # A template's regions (list_ascending's, one per caller) differ only in the lambda they take: named
-# by the function that wrote it, list_ascending<add_crack_mass>.
-LAMBDA_ARGUMENT = re.compile(r"<[\w:]*?(\w+)\([^()]*\)(?: const)?::\{lambda\([^()]*\)#\d+\}>")
+# by the function that wrote it and the lambda's number there, list_ascending<add_crack_mass#2>.
+LAMBDA_ARGUMENT = re.compile(r"<[\w:]*?(\w+)\([^()]*\)(?: const)?::\{lambda\([^()]*\)#(\d+)\}>")
 RETURN_TYPE = re.compile(r"^[\w:<>]+ (?=[\w:]+(?:<[^<>]*>)?\()")
 
 
 def short_function_name(function: str) -> str:
     """addr2line's demangled name without namespaces, return type and arguments."""
     function = function.replace("(anonymous namespace)::", "").replace("otm::Simulation::", "").replace("otm::", "")
-    function = LAMBDA_ARGUMENT.sub(r"<\1>", function)
+    function = LAMBDA_ARGUMENT.sub(r"<\1#\2>", function)
     function = RETURN_TYPE.sub("", function)
     return FUNCTION_NOISE.sub("", function)
 
@@ -307,15 +307,15 @@ def report(records: dict[str, Records], chunk_ms: dict[str, list[float]], args, 
     names = region_names(modules)
     print("  per region: one copy's working time (us per step; divided: its threads together), then over solo,")
     print("  and the divided mode's idle time (its threads', us per step)")
-    print(f"    {'region':46s} {'solo':>8s} {'divided':>8s} {'pair':>8s} {'in step':>8s}   {'divided':>7s} "
+    print(f"    {'region':54s} {'solo':>8s} {'divided':>8s} {'pair':>8s} {'in step':>8s}   {'divided':>7s} "
           f"{'pair':>6s} {'in step':>7s}  {'idle':>6s}")
     for row in rows[:args.top]:
         solo = row.working_us["solo"]
         times = " ".join(f"{row.working_us[m]:8.1f}" for m in MODES[1:])
         ratios = " ".join(f"{row.working_us[m] / solo:7.3f}" if solo else f"{'-':>7s}" for m in MODES[1:])
-        print(f"    {names.get(row.key, row.key[1])[:46]:46s} {solo:8.1f} {times}   {ratios}  {row.idle_us:6.1f}")
+        print(f"    {names.get(row.key, row.key[1])[:54]:54s} {solo:8.1f} {times}   {ratios}  {row.idle_us:6.1f}")
     total = {m: sum(row.working_us[m] for row in rows) for m in MODES}
-    print(f"    {'all regions':46s} {total['solo']:8.1f} " + " ".join(f"{total[m]:8.1f}" for m in MODES[1:]) + "   "
+    print(f"    {'all regions':54s} {total['solo']:8.1f} " + " ".join(f"{total[m]:8.1f}" for m in MODES[1:]) + "   "
           + " ".join(f"{total[m] / total['solo']:7.3f}" for m in MODES[1:]))
     print(f"  divided over pair, all regions' working time: {total['divided'] / total['pair']:.3f}; "
           f"over in step: {total['divided'] / total['in step']:.3f}")
@@ -329,8 +329,8 @@ def report(records: dict[str, Records], chunk_ms: dict[str, list[float]], args, 
     print("  the divided mode's longest serial gaps (us per step), after one region and before the next:")
     gaps = sorted(divided.gaps.values(), key=lambda g: -g.ns)[:8]
     for gap in gaps:
-        print(f"    {1e-3 * gap.ns / steps['divided']:7.1f}  after {names.get((gap.module, gap.before), gap.before)[:40]:40s}"
-              f" before {names.get((gap.module, gap.after), gap.after)[:40]}")
+        print(f"    {1e-3 * gap.ns / steps['divided']:7.1f}  after {names.get((gap.module, gap.before), gap.before)[:54]:54s}"
+              f" before {names.get((gap.module, gap.after), gap.after)[:54]}")
 
 
 def main() -> None:
