@@ -2026,8 +2026,8 @@ double Simulation::lagged_omega2_bound() {
     const int n_lagged = static_cast<int>(lagged_points_.size());
     lagged_point_excess_.resize(n_lagged);
     // In chunks to whichever thread is free: the listed points lie where the crack runs, in the blocks
-    // of one thread or the other, and a static split of the list had left one thread waiting 34-49 us
-    // per step from the broken state against 5 us so (region_accounting.py).
+    // of one thread or the other, and a static split of the list had left one thread waiting 31-49 us
+    // per step from the broken state (three runs) against 5 us so (two; region_accounting.py).
 #ifdef OTM_HAVE_OPENMP
 #pragma omp parallel for schedule(dynamic, 64) if (n_lagged >= parallel_thresholds.heavy / 8)
 #endif
