@@ -109,6 +109,7 @@ def read_records(path: Path) -> Records:
     return Records(int(head[1]), regions, gaps)
 
 
+NAME_WIDTH = 54  # the report's region-name columns: a list_ascending<caller#n> name and its file:line
 FUNCTION_NOISE = re.compile(r"\(.*|\s*\[clone.*")
 # A template's regions (list_ascending's, one per caller) differ only in the lambda they take: named
 # by the function that wrote it and the lambda's number there, list_ascending<add_crack_mass#2>.
@@ -307,15 +308,15 @@ def report(records: dict[str, Records], chunk_ms: dict[str, list[float]], args, 
     names = region_names(modules)
     print("  per region: one copy's working time (us per step; divided: its threads together), then over solo,")
     print("  and the divided mode's idle time (its threads', us per step)")
-    print(f"    {'region':54s} {'solo':>8s} {'divided':>8s} {'pair':>8s} {'in step':>8s}   {'divided':>7s} "
+    print(f"    {'region':{NAME_WIDTH}s} {'solo':>8s} {'divided':>8s} {'pair':>8s} {'in step':>8s}   {'divided':>7s} "
           f"{'pair':>6s} {'in step':>7s}  {'idle':>6s}")
     for row in rows[:args.top]:
         solo = row.working_us["solo"]
         times = " ".join(f"{row.working_us[m]:8.1f}" for m in MODES[1:])
         ratios = " ".join(f"{row.working_us[m] / solo:7.3f}" if solo else f"{'-':>7s}" for m in MODES[1:])
-        print(f"    {names.get(row.key, row.key[1])[:54]:54s} {solo:8.1f} {times}   {ratios}  {row.idle_us:6.1f}")
+        print(f"    {names.get(row.key, row.key[1])[:NAME_WIDTH]:{NAME_WIDTH}s} {solo:8.1f} {times}   {ratios}  {row.idle_us:6.1f}")
     total = {m: sum(row.working_us[m] for row in rows) for m in MODES}
-    print(f"    {'all regions':54s} {total['solo']:8.1f} " + " ".join(f"{total[m]:8.1f}" for m in MODES[1:]) + "   "
+    print(f"    {'all regions':{NAME_WIDTH}s} {total['solo']:8.1f} " + " ".join(f"{total[m]:8.1f}" for m in MODES[1:]) + "   "
           + " ".join(f"{total[m] / total['solo']:7.3f}" for m in MODES[1:]))
     print(f"  divided over pair, all regions' working time: {total['divided'] / total['pair']:.3f}; "
           f"over in step: {total['divided'] / total['in step']:.3f}")
@@ -329,8 +330,8 @@ def report(records: dict[str, Records], chunk_ms: dict[str, list[float]], args, 
     print("  the divided mode's longest serial gaps (us per step), after one region and before the next:")
     gaps = sorted(divided.gaps.values(), key=lambda g: -g.ns)[:8]
     for gap in gaps:
-        print(f"    {1e-3 * gap.ns / steps['divided']:7.1f}  after {names.get((gap.module, gap.before), gap.before)[:54]:54s}"
-              f" before {names.get((gap.module, gap.after), gap.after)[:54]}")
+        print(f"    {1e-3 * gap.ns / steps['divided']:7.1f}  after {names.get((gap.module, gap.before), gap.before)[:NAME_WIDTH]:{NAME_WIDTH}s}"
+              f" before {names.get((gap.module, gap.after), gap.after)[:NAME_WIDTH]}")
 
 
 def main() -> None:
